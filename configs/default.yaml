@@ -1,0 +1,10 @@
+# The committed results: 3 seeds, <= 2 hours wall time on the 2-core CPU (SPEC section 10).
+name: default
+description: the committed results; 3 seeds on the 2-core CPU
+seeds: [0, 1, 2]
+cores: 2
+device: cpu
+render: {resolution: 128}
+demos: {episodes_per_suite: 100}
+train: {steps: 3000, batch_size: 256}
+eval: {episodes_per_cell: 10}

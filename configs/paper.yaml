@@ -1,0 +1,11 @@
+# The sizes a GPU or a cluster can afford: more seeds, >= 50 episodes a cell.
+# On a machine with a CUDA GPU, device "auto" trains and renders there.
+name: paper
+description: GPU or cluster scale; more seeds, >= 50 episodes a cell
+seeds: [0, 1, 2, 3, 4]
+cores: 16
+device: auto
+render: {resolution: 128}
+demos: {episodes_per_suite: 500}
+train: {steps: 30000, batch_size: 256}
+eval: {episodes_per_cell: 50}

@@ -1,0 +1,11 @@
+# Every stage at toy size: the whole pipeline, notebooks included, in <= 10 minutes on
+# the 2-core CPU. CI runs it.
+name: smoke
+description: every stage, tiny sizes (CI)
+seeds: [0]
+cores: 2
+device: cpu
+render: {resolution: 64}
+demos: {episodes_per_suite: 2}
+train: {steps: 4, batch_size: 16}
+eval: {episodes_per_cell: 1}

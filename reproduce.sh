@@ -1,0 +1,163 @@
+#!/usr/bin/env bash
+# progal: reproduce the ProGAL-VLA replication end to end.
+#
+#   ./reproduce.sh                     run the main job on the default profile
+#   ./reproduce.sh --profile NAME      ... on another profile (smoke, default, paper, or a YAML path)
+#   ./reproduce.sh test [PYTEST ARGS]  run the test suite
+#   ./reproduce.sh doctor              versions, render device, CPU threads, CUDA
+#   ./reproduce.sh table ID            regenerate one table   (./reproduce.sh targets lists them)
+#   ./reproduce.sh figure ID           regenerate one figure
+#   ./reproduce.sh paper               build the replication report (paper/) to PDF
+#   ./reproduce.sh targets             list tables and figures, and which are built
+#   ./reproduce.sh --cluster slurm ... run the workflow through Snakemake's SLURM executor
+#
+# On first use it builds .venv from environment.lock (hash-checked pins) and, when SAPIEN
+# finds no Vulkan device, installs Mesa's lavapipe (root only; otherwise it prints the commands).
+set -euo pipefail
+cd "$(dirname "$0")"
+ROOT=$(pwd)
+VENV="$ROOT/.venv"
+PROFILE=default
+CLUSTER=""
+VERB=run
+ARGS=()
+
+say() { printf '[reproduce] %s\n' "$*" >&2; }
+die() { printf '[reproduce] error: %s\n' "$*" >&2; exit 1; }
+
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --profile) [ $# -ge 2 ] || die "--profile needs a name"; PROFILE=$2; shift 2 ;;
+    --profile=*) PROFILE=${1#*=}; shift ;;
+    --cluster) [ $# -ge 2 ] || die "--cluster needs a name (slurm)"; CLUSTER=$2; shift 2 ;;
+    -h|--help|help) sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    run|test|doctor|table|figure|paper|targets)
+      VERB=$1; shift; ARGS=("$@"); break ;;
+    *) die "unknown argument '$1' (try ./reproduce.sh help)" ;;
+  esac
+done
+
+find_python() {
+  for py in python3.11 python3; do
+    if command -v "$py" >/dev/null 2>&1 && "$py" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
+      command -v "$py"; return 0
+    fi
+  done
+  return 1
+}
+
+bootstrap_venv() {
+  local lock_sum stamp="$VENV/.progal-lock.sha256"
+  lock_sum=$(sha256sum environment.lock pyproject.toml | sha256sum | cut -d' ' -f1)
+  if [ -x "$VENV/bin/python" ] && [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$lock_sum" ]; then
+    return 0
+  fi
+  local py
+  py=$(find_python) || die "Python 3.11 not found: install python3.11 (the lock is made for it)"
+  local t0=$SECONDS
+  say "building .venv from environment.lock with $py (hash-checked pins; a few minutes, once)"
+  [ -x "$VENV/bin/python" ] || "$py" -m venv "$VENV"
+  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
+      --require-hashes --no-deps -r environment.lock 2> >(grep -v "^WARNING: Location" >&2)
+  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
+      --no-deps --no-build-isolation -e . 2> >(grep -v "^WARNING: Location" >&2)
+  echo "$lock_sum" > "$stamp"
+  say ".venv ready in $((SECONDS - t0)) s"
+}
+
+vulkan_install_cmds() {
+  local version; version=$(cut -d. -f1 /etc/debian_version 2>/dev/null || echo unknown)
+  case "$version" in
+    12)
+      cat <<'CMDS'
+cat > /etc/apt/sources.list.d/progal-backports.sources <<'SRC'
+Types: deb
+URIs: http://deb.debian.org/debian
+Suites: bookworm-backports
+Components: main
+Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg
+SRC
+apt-get update
+DEBIAN_FRONTEND=noninteractive apt-get install -y -t bookworm-backports mesa-vulkan-drivers libvulkan1
+CMDS
+      ;;
+    13|trixie*)
+      printf 'apt-get update\nDEBIAN_FRONTEND=noninteractive apt-get install -y mesa-vulkan-drivers libvulkan1\n' ;;
+    *) return 1 ;;
+  esac
+}
+
+bootstrap_vulkan() {
+  if "$VENV/bin/progal" doctor >/dev/null 2>&1; then return 0; fi
+  say "SAPIEN finds no Vulkan render device: it needs Mesa's lavapipe >= 24.3 (or a GPU driver)"
+  local cmds
+  cmds=$(vulkan_install_cmds) || die "not Debian 12 or 13: install a Vulkan driver with VK_KHR_external_semaphore_fd (Mesa >= 24.3) by hand"
+  if [ "$(id -u)" -ne 0 ]; then
+    printf '[reproduce] run these as root, then rerun:\n%s\n' "$cmds" >&2
+    exit 1
+  fi
+  say "installing Mesa's lavapipe (Debian $(cat /etc/debian_version))"
+  bash -c "$cmds" >/dev/null
+  "$VENV/bin/progal" doctor >/dev/null || { "$VENV/bin/progal" doctor; die "still no render device after installing Mesa"; }
+  say "render device ready"
+}
+
+bootstrap() {
+  bootstrap_venv
+  bootstrap_vulkan
+  export PATH="$VENV/bin:$PATH"
+  mkdir -p "${TMPDIR:-/tmp}/progal-xdg-$(id -u)"; chmod 700 "${TMPDIR:-/tmp}/progal-xdg-$(id -u)"
+  export XDG_RUNTIME_DIR="${TMPDIR:-/tmp}/progal-xdg-$(id -u)"
+  export HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1   # no model hubs here: the encoder ships in a wheel
+}
+
+profile_file() {
+  case "$PROFILE" in
+    *.yaml|*.yml) echo "$PROFILE" ;;
+    *) echo "configs/$PROFILE.yaml" ;;
+  esac
+}
+
+snakemake_run() {
+  local cfg cores; cfg=$(profile_file)
+  progal profile "$PROFILE" >/dev/null   # a clear error for a bad profile before Snakemake starts
+  cores=$(progal profile "$PROFILE" --field cores)
+  local wf=(--workflow-profile workflow/profiles/local)
+  [ -n "$CLUSTER" ] && wf=(--workflow-profile "workflow/profiles/$CLUSTER")
+  say "snakemake on profile '$PROFILE' ($cfg), $cores cores: $*"
+  snakemake --snakefile workflow/Snakefile --configfile "$cfg" --cores "$cores" "${wf[@]}" "$@"
+}
+
+case "$VERB" in
+  run)
+    bootstrap
+    t0=$SECONDS
+    snakemake_run
+    say "profile '$PROFILE' done in $((SECONDS - t0)) s; results in results/$(progal profile "$PROFILE" --field name)/"
+    ;;
+  test)
+    bootstrap
+    say "running the tests: pytest ${ARGS[*]:-}"
+    exec python -m pytest "${ARGS[@]}"
+    ;;
+  doctor)
+    bootstrap_venv
+    bootstrap_vulkan || true
+    exec "$VENV/bin/progal" doctor "${ARGS[@]}"
+    ;;
+  targets)
+    bootstrap
+    exec progal targets "${ARGS[@]}"
+    ;;
+  table|figure)
+    [ ${#ARGS[@]} -ge 1 ] || die "$VERB needs an id: ./reproduce.sh targets lists them"
+    bootstrap
+    progal targets --check "$VERB" "${ARGS[0]}" >/dev/null || exit 2
+    snakemake_run "${VERB}_${ARGS[0]//-/_}"
+    ;;
+  paper)
+    bootstrap
+    [ -f paper/main.tex ] || die "the replication report is not built yet (paper/main.tex does not exist); ./reproduce.sh targets lists what is"
+    snakemake_run build_paper
+    ;;
+esac

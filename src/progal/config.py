@@ -1,0 +1,163 @@
+"""Typed run profiles (``configs/<name>.yaml``), validated on construction.
+
+A profile is checked twice: against the JSON schema ``workflow/config.schema.yaml`` (unknown
+keys, types, ranges; the same schema the Snakefile validates with) and by the dataclasses'
+``__post_init__`` (combinations). Every results directory gets the resolved profile and the
+git commit beside it (:func:`write_run_record`), so a number can be traced to its run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import platform
+import subprocess
+from dataclasses import dataclass, field
+from functools import cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import dacite
+import jsonschema
+import yaml
+
+from progal.utils.io import atomic_write_json
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+CONFIG_DIR = REPO_ROOT / "configs"
+
+
+class ConfigError(ValueError):
+    """A profile or model config is invalid; the message says which key and why."""
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    resolution: int = 128
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    episodes_per_suite: int = 4
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    steps: int = 10
+    batch_size: int = 32
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    episodes_per_cell: int = 2
+
+
+@dataclass(frozen=True)
+class Profile:
+    """The sizes of one run of the whole pipeline (SPEC section 10)."""
+
+    name: str
+    seeds: tuple[int, ...]
+    cores: int
+    device: str
+    description: str = ""
+    render: RenderConfig = field(default_factory=RenderConfig)
+    demos: DemoConfig = field(default_factory=DemoConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+
+    def __post_init__(self) -> None:
+        if self.train.batch_size > 4096:
+            raise ConfigError(f"train.batch_size={self.train.batch_size} is larger than 4096")
+
+    @property
+    def results_dir(self) -> Path:
+        return REPO_ROOT / "results" / self.name
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@cache
+def profile_schema() -> dict[str, Any]:
+    text = resources.files("progal.workflow").joinpath("config.schema.yaml").read_text()
+    return yaml.safe_load(text)
+
+
+def validate_profile_dict(data: Any, source: str = "<profile>") -> None:
+    """Raise :class:`ConfigError` naming the first bad key, with the valid ones."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: a profile is a mapping of keys, got {type(data).__name__}")
+    validator = jsonschema.Draft202012Validator(profile_schema())
+    errors = sorted(validator.iter_errors(data), key=lambda e: list(e.absolute_path))
+    if not errors:
+        return
+    err = errors[0]
+    where = ".".join(str(p) for p in err.absolute_path) or "(top level)"
+    schema = err.schema if isinstance(err.schema, dict) else {}
+    hint = ""
+    if err.validator == "additionalProperties":
+        hint = f" Valid keys here: {', '.join(sorted(schema.get('properties', {})))}."
+    raise ConfigError(f"{source}: {where}: {err.message}.{hint}")
+
+
+def profile_from_dict(data: dict[str, Any], source: str = "<profile>") -> Profile:
+    validate_profile_dict(data, source)
+    try:
+        return dacite.from_dict(Profile, data, config=dacite.Config(strict=True, cast=[tuple]))
+    except dacite.DaciteError as err:
+        raise ConfigError(f"{source}: {err}") from err
+
+
+def available_profiles() -> list[str]:
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+
+
+def load_profile(name_or_path: str | Path) -> Profile:
+    """Load ``configs/<name>.yaml`` or a YAML file path; raise a clear error when it is wrong."""
+    path = Path(name_or_path)
+    if path.suffix not in (".yaml", ".yml"):
+        path = CONFIG_DIR / f"{name_or_path}.yaml"
+    if not path.exists():
+        raise ConfigError(
+            f"unknown profile {str(name_or_path)!r}: choose one of "
+            f"{', '.join(available_profiles())} or give the path of a YAML file"
+        )
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {err}") from err
+    return profile_from_dict(data, source=str(path))
+
+
+def git_commit() -> dict[str, Any]:
+    """The commit the code ran at, and whether the tree had uncommitted changes."""
+
+    def run(*args: str) -> str:
+        return subprocess.run(
+            ["git", *args], cwd=REPO_ROOT, capture_output=True, text=True, check=False
+        ).stdout.strip()
+
+    commit = run("rev-parse", "HEAD") or "unknown"
+    dirty = bool(run("status", "--porcelain", "--untracked-files=no"))
+    return {"commit": commit, "dirty": dirty}
+
+
+def write_run_record(out_dir: str | Path, config: Any, **extra: Any) -> Path:
+    """Write ``run.json`` beside a result: the resolved config, the commit, the machine.
+
+    Kept apart from the results file itself, so that the same seed and config give a
+    byte-identical results file while the record says when and where it was made.
+    """
+    cfg = config.to_dict() if hasattr(config, "to_dict") else dataclasses.asdict(config)
+    record = {
+        "config": cfg,
+        "git": git_commit(),
+        "machine": {
+            "python": platform.python_version(),
+            "platform": platform.platform(),
+            "processor": platform.processor() or platform.machine(),
+        },
+        **extra,
+    }
+    return atomic_write_json(Path(out_dir) / "run.json", record)

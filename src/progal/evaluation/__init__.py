@@ -1,0 +1,1 @@
+"""Closed-loop rollouts, metrics (SPEC section 6) and the tables."""

@@ -1,0 +1,3 @@
+"""The prospective planner pi_slow: instruction -> symbolic sub-goal templates (paper section
+3, eq. 1).
+"""

@@ -1,0 +1,1 @@
+"""Small shared helpers: atomic I/O, table printing, the render environment."""

@@ -1,0 +1,61 @@
+"""The render environment SAPIEN needs, and a check that it can render.
+
+SAPIEN 3 renders through Vulkan. On a machine without a GPU it needs Mesa's lavapipe
+with ``VK_KHR_external_semaphore_fd`` (Mesa >= 24.3; FACTS.md). ManiSkill builds render
+materials for every actor even with ``render_backend="none"``, so without a device even
+state-only environments fail; :func:`check_render_device` turns that into one clear line.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+FIX_HINT = (
+    "no Vulkan render device: run './reproduce.sh doctor' as root to install Mesa's lavapipe "
+    "(Debian 12: apt-get install -t bookworm-backports mesa-vulkan-drivers libvulkan1; "
+    "Debian 13: apt-get install mesa-vulkan-drivers libvulkan1)"
+)
+
+
+class NoRenderDeviceError(RuntimeError):
+    """SAPIEN found no Vulkan device that it can render with."""
+
+
+@dataclass(frozen=True)
+class RenderDevice:
+    name: str
+    kind: str  # "cpu" (lavapipe) or "cuda"
+    summary: str
+
+
+def setup_render_env() -> None:
+    """Give the Vulkan loader a private XDG_RUNTIME_DIR (mode 700) and one LP thread default."""
+    if not os.environ.get("XDG_RUNTIME_DIR") or not Path(os.environ["XDG_RUNTIME_DIR"]).is_dir():
+        path = Path(tempfile.gettempdir()) / f"progal-xdg-{os.getuid()}"
+        path.mkdir(mode=0o700, exist_ok=True)
+        path.chmod(0o700)
+        os.environ["XDG_RUNTIME_DIR"] = str(path)
+
+
+def check_render_device(prefer: str = "auto") -> RenderDevice:
+    """Return the device SAPIEN renders with, or raise :class:`NoRenderDeviceError`.
+
+    ``prefer``: "auto" (a CUDA device when SAPIEN finds one, else the CPU), "cpu" or "cuda".
+    """
+    setup_render_env()
+    import sapien
+
+    summary = sapien.render.get_device_summary()
+    order = {"auto": ["cuda", "cpu"], "cpu": ["cpu"], "cuda": ["cuda"]}[prefer]
+    errors = []
+    for kind in order:
+        try:
+            device = sapien.Device(kind)
+            sapien.render.RenderSystem(device)
+            return RenderDevice(name=device.name, kind=kind, summary=summary.strip())
+        except Exception as err:  # SAPIEN raises RuntimeError with varying text
+            errors.append(f"{kind}: {err}")
+    raise NoRenderDeviceError(f"{FIX_HINT}. SAPIEN said: {'; '.join(errors)}")

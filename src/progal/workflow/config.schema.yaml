@@ -1,0 +1,69 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: progal profile
+description: >
+  One profile (configs/<name>.yaml) fixes every size of a run of the workflow. The same
+  schema validates the profile in Python (progal.config.load_profile) and in the Snakefile.
+type: object
+additionalProperties: false
+required: [name, seeds, cores, device]
+properties:
+  name:
+    type: string
+    description: Profile name; results go to results/<name>/.
+  description:
+    type: string
+    description: What the profile is for, and what it costs.
+  seeds:
+    type: array
+    items: {type: integer, minimum: 0}
+    minItems: 1
+    uniqueItems: true
+    description: Training and evaluation seeds (fixed lists, cleanrl-style).
+  cores:
+    type: integer
+    minimum: 1
+    description: Snakemake --cores on one machine.
+  device:
+    enum: [auto, cpu, cuda]
+    description: Torch and render device; auto takes CUDA when present.
+  render:
+    type: object
+    additionalProperties: false
+    properties:
+      resolution:
+        type: integer
+        minimum: 32
+        maximum: 512
+        default: 128
+        description: Square camera resolution in pixels.
+  demos:
+    type: object
+    additionalProperties: false
+    properties:
+      episodes_per_suite:
+        type: integer
+        minimum: 1
+        default: 4
+        description: Scripted-expert demonstrations recorded per suite.
+  train:
+    type: object
+    additionalProperties: false
+    properties:
+      steps:
+        type: integer
+        minimum: 1
+        default: 10
+        description: Gradient steps per (variant, seed).
+      batch_size:
+        type: integer
+        minimum: 1
+        default: 32
+  eval:
+    type: object
+    additionalProperties: false
+    properties:
+      episodes_per_cell:
+        type: integer
+        minimum: 1
+        default: 2
+        description: Rollouts per (variant, seed, suite, perturbation level) cell.

@@ -1,0 +1,145 @@
+"""Contracts of the foundation: imports, profiles, atomic I/O, the CLI, doctor."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+import progal
+from progal.cli import COMMANDS, build_parser, main
+from progal.config import ConfigError, available_profiles, load_profile, profile_from_dict
+from progal.utils.io import CorruptResultError, atomic_write_json, atomic_write_text, read_json
+from progal.workflow.targets import TARGETS, UnknownTargetError, get_target
+
+SUBPACKAGES = [
+    "envs",
+    "perception",
+    "planning",
+    "models",
+    "training",
+    "evaluation",
+    "theory",
+    "workflow",
+]
+
+
+@pytest.mark.parametrize("sub", SUBPACKAGES)
+def test_subpackages_import(sub: str) -> None:
+    __import__(f"progal.{sub}")
+    assert progal.__version__
+
+
+@pytest.mark.parametrize("name", ["smoke", "default", "paper"])
+def test_profiles_load(name: str) -> None:
+    prof = load_profile(name)
+    assert prof.name == name
+    assert prof.seeds and prof.cores >= 1
+
+
+def test_default_profile_has_three_seeds() -> None:
+    assert len(load_profile("default").seeds) == 3
+
+
+def test_profiles_on_disk_are_the_three_named() -> None:
+    assert set(available_profiles()) >= {"smoke", "default", "paper"}
+
+
+def _base() -> dict:
+    return {"name": "t", "seeds": [0], "cores": 1, "device": "cpu"}
+
+
+def test_unknown_key_is_named_with_the_valid_ones() -> None:
+    with pytest.raises(ConfigError, match=r"'trian' was unexpected.*Valid keys here: .*train"):
+        profile_from_dict({**_base(), "trian": {"steps": 1}})
+
+
+def test_nested_unknown_key() -> None:
+    with pytest.raises(ConfigError, match=r"train: .*'stepz' was unexpected"):
+        profile_from_dict({**_base(), "train": {"stepz": 1}})
+
+
+@pytest.mark.parametrize(
+    ("patch", "match"),
+    [
+        ({"cores": 0}, "cores"),
+        ({"device": "tpu"}, "device"),
+        ({"seeds": []}, "seeds"),
+        ({"train": {"batch_size": 10000}}, "batch_size"),
+    ],
+)
+def test_bad_values_raise(patch: dict, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        profile_from_dict({**_base(), **patch})
+
+
+def test_unknown_profile_lists_choices() -> None:
+    with pytest.raises(ConfigError, match="smoke"):
+        load_profile("no-such-profile")
+
+
+def test_atomic_write_keeps_old_file_on_failure(tmp_path) -> None:
+    path = tmp_path / "r.json"
+    atomic_write_json(path, {"a": 1})
+    with pytest.raises(TypeError):
+        atomic_write_json(path, {"a": object()})
+    assert read_json(path) == {"a": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["r.json"]
+
+
+def test_atomic_json_is_deterministic(tmp_path) -> None:
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    atomic_write_json(a, {"b": 2, "a": [1.5, 2]})
+    atomic_write_json(b, {"a": [1.5, 2], "b": 2})
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_corrupt_results_file_says_what_to_do(tmp_path) -> None:
+    path = atomic_write_text(tmp_path / "r.json", '{"a": 1')
+    with pytest.raises(CorruptResultError, match="delete it and rerun"):
+        read_json(path)
+
+
+def test_every_table_command_has_json() -> None:
+    parser = build_parser()
+    for cmd in COMMANDS.values():
+        if cmd.table:
+            sub = parser._subparsers._group_actions[0].choices[cmd.name]
+            assert any("--json" in a.option_strings for a in sub._actions), cmd.name
+
+
+def test_targets_json(capsys) -> None:
+    assert main(["targets", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert {r["id"] for r in rows} == set(TARGETS)
+
+
+def test_unbuilt_target_does_not_pretend() -> None:
+    unbuilt = [t for t in TARGETS.values() if not t.built]
+    for t in unbuilt:
+        with pytest.raises(UnknownTargetError, match="not built yet"):
+            get_target(t.kind, t.id)
+    with pytest.raises(UnknownTargetError, match="unknown table"):
+        get_target("table", "nope")
+
+
+def test_profile_command_reports_bad_profile(capsys) -> None:
+    assert main(["profile", "no-such-profile"]) == 2
+    assert "choose one of" in capsys.readouterr().err
+
+
+@pytest.mark.render
+def test_doctor_reports_a_render_device() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "progal", "doctor", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    rows = {r["check"]: r["value"] for r in json.loads(out.stdout)}
+    assert rows["render device"] != "none"
+    assert rows["torch"].startswith("2.13.0")
+    assert rows["mani-skill"] == "3.0.1"

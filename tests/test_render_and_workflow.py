@@ -1,0 +1,73 @@
+"""A real ManiSkill scene renders RGB-D on this machine, and the workflow parses."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import pytest
+
+
+@pytest.mark.render
+def test_pickcube_renders_rgbd_on_the_cpu() -> None:
+    import gymnasium as gym
+    import mani_skill.envs  # noqa: F401  (registers PickCube-v1)
+    import numpy as np
+
+    env = gym.make(
+        "PickCube-v1", obs_mode="rgb+depth", render_backend="cpu", control_mode="pd_ee_delta_pose"
+    )
+    try:
+        obs, _ = env.reset(seed=0)
+        cam = obs["sensor_data"]["base_camera"]
+        rgb, depth = cam["rgb"].numpy(), cam["depth"].numpy()
+        assert rgb.shape[-1] == 3 and rgb.dtype == np.uint8
+        assert rgb.std() > 5, "the frame is blank"
+        assert depth.shape[-1] == 1 and (depth > 0).mean() > 0.5
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("profile", ["smoke", "default", "paper"])
+def test_workflow_dry_run(profile: str, repo_root) -> None:
+    snakemake = shutil.which("snakemake")
+    assert snakemake, "snakemake is not on PATH (run through ./reproduce.sh test)"
+    out = subprocess.run(
+        [
+            snakemake,
+            "-s",
+            "workflow/Snakefile",
+            "--configfile",
+            f"configs/{profile}.yaml",
+            "--cores",
+            "1",
+            "--dry-run",
+            "--quiet",
+        ],
+        cwd=repo_root,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_slurm_profile_dry_run(repo_root) -> None:
+    out = subprocess.run(
+        [
+            shutil.which("snakemake"),
+            "-s",
+            "workflow/Snakefile",
+            "--configfile",
+            "configs/paper.yaml",
+            "--workflow-profile",
+            "workflow/profiles/slurm",
+            "--dry-run",
+            "--quiet",
+        ],
+        cwd=repo_root,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
