@@ -48,7 +48,10 @@ def check_render_device(prefer: str = "auto") -> RenderDevice:
     setup_render_env()
     import sapien
 
-    summary = sapien.render.get_device_summary()
+    try:
+        summary = sapien.render.get_device_summary()
+    except RuntimeError as err:
+        raise NoRenderDeviceError(f"{FIX_HINT}. SAPIEN said: {err}") from err
     order = {"auto": ["cuda", "cpu"], "cpu": ["cpu"], "cuda": ["cuda"]}[prefer]
     errors = []
     for kind in order:
