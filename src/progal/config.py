@@ -43,8 +43,19 @@ class DemoConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
+    """Optimisation of one (variant, seed): AdamW with linear warm-up (paper, supplement)."""
+
     steps: int = 10
     batch_size: int = 32
+    lr: float = 3e-4
+    weight_decay: float = 1e-4
+    warmup_steps: int = 100
+    grad_clip: float = 1.0
+    checkpoint_every: int = 500
+
+    def __post_init__(self) -> None:
+        if self.warmup_steps > self.steps:
+            object.__setattr__(self, "warmup_steps", self.steps)
 
 
 @dataclass(frozen=True)

@@ -58,6 +58,29 @@ properties:
         type: integer
         minimum: 1
         default: 32
+      lr:
+        type: number
+        exclusiveMinimum: 0
+        default: 0.0003
+        description: AdamW peak learning rate (the paper's 2e-5 is for a 7B backbone).
+      weight_decay:
+        type: number
+        minimum: 0
+        default: 0.0001
+      warmup_steps:
+        type: integer
+        minimum: 0
+        default: 100
+        description: Linear warm-up steps (the paper uses linear warm-up).
+      grad_clip:
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0
+      checkpoint_every:
+        type: integer
+        minimum: 1
+        default: 500
+        description: Save a resumable checkpoint every this many steps.
   eval:
     type: object
     additionalProperties: false

@@ -1,0 +1,173 @@
+"""The training loop every variant shares: AdamW, linear warm-up, resume, determinism.
+
+A policy is any ``nn.Module`` whose ``forward(batch) -> (loss, loss_dict)`` (lerobot style);
+for ProGAL the loss is L_total = L_action + lambda * L_GAC (paper eq. 10), for the baselines
+their own imitation losses. The loop knows nothing of the variant, so every model gets the
+same budget: the same demos, the same number of gradient steps and batch size (SPEC section 4,
+"a fair baseline").
+
+Resume: a checkpoint (model, optimiser, scheduler, step, RNG states) is written atomically
+every ``checkpoint_every`` steps and at the end; rerunning the same command continues from it.
+Determinism: one seed fixes initialisation and batch order; the CPU path uses deterministic
+algorithms, so the same seed and config give the same weights.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+from tqdm.auto import tqdm
+
+from progal.config import TrainConfig
+from progal.utils.io import atomic_save
+
+Batch = Mapping[str, torch.Tensor]
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint is missing, unreadable, or belongs to another configuration."""
+
+
+def seed_everything(seed: int) -> None:
+    torch.manual_seed(seed)
+    torch.use_deterministic_algorithms(True, warn_only=False)
+
+
+def batches(data: Mapping[str, torch.Tensor], batch_size: int, seed: int) -> Iterator[Batch]:
+    """Endless shuffled mini-batches over the rows of ``data`` (tensors sharing dim 0).
+
+    The order depends only on ``seed`` and the epoch, so a resumed run can skip ahead.
+    """
+    n = len(next(iter(data.values())))
+    if n == 0:
+        raise ValueError("the training set is empty: were the demonstrations made?")
+    epoch = 0
+    while True:
+        g = torch.Generator().manual_seed(seed * 100_003 + epoch)
+        perm = torch.randperm(n, generator=g)
+        for i in range(0, n - batch_size + 1 if n >= batch_size else 1, batch_size):
+            idx = perm[i : i + batch_size]
+            yield {k: v[idx] for k, v in data.items()}
+        epoch += 1
+
+
+def lr_lambda(cfg: TrainConfig) -> Callable[[int], float]:
+    """Linear warm-up, then cosine decay to 10% (a standard schedule; the paper names warm-up)."""
+
+    def f(step: int) -> float:
+        if cfg.warmup_steps and step < cfg.warmup_steps:
+            return (step + 1) / cfg.warmup_steps
+        t = (step - cfg.warmup_steps) / max(1, cfg.steps - cfg.warmup_steps)
+        return 0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, t)))
+
+    return f
+
+
+@dataclass
+class TrainResult:
+    steps: int
+    seconds: float
+    final_losses: dict[str, float]
+    resumed_from: int
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Load a checkpoint dict, with an error that says what to do when it is bad."""
+    path = Path(path)
+    if not path.exists():
+        raise CheckpointError(
+            f"no checkpoint at {path}: train it first (progal train --variant ... --seed ...)"
+        )
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:
+        raise CheckpointError(
+            f"{path} is not a readable checkpoint ({type(err).__name__}: {err}); it was "
+            f"probably cut off by an interrupted run: delete it and retrain"
+        ) from err
+    if not isinstance(ckpt, dict) or "model" not in ckpt or "config" not in ckpt:
+        raise CheckpointError(f"{path} is not a progal checkpoint (no model/config entries)")
+    return ckpt
+
+
+def train(
+    model: nn.Module,
+    data: Mapping[str, torch.Tensor],
+    cfg: TrainConfig,
+    seed: int,
+    ckpt_path: str | Path,
+    meta: dict[str, Any],
+    progress: bool = True,
+    stop_at: int | None = None,
+) -> TrainResult:
+    """Train ``model`` for ``cfg.steps`` steps, resuming from ``ckpt_path`` when it exists.
+
+    ``meta`` (the resolved variant config, commit, data description) is stored in every
+    checkpoint; a resume refuses a checkpoint whose config differs.
+    """
+    seed_everything(seed)
+    ckpt_path = Path(ckpt_path)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_lambda(cfg))
+    start = 0
+    if ckpt_path.exists():
+        ckpt = load_checkpoint(ckpt_path)
+        if ckpt["config"] != meta.get("config"):
+            raise CheckpointError(
+                f"{ckpt_path} was trained with another config; move it away to retrain"
+            )
+        model.load_state_dict(ckpt["model"])
+        if "optimizer" in ckpt:
+            opt.load_state_dict(ckpt["optimizer"])
+            sched.load_state_dict(ckpt["scheduler"])
+        start = int(ckpt["step"])
+    it = batches(data, cfg.batch_size, seed)
+    for _ in range(start):  # replay the batch order so a resumed run equals an unbroken one
+        next(it)
+
+    def save(step: int) -> None:
+        state = {
+            "model": model.state_dict(),
+            "optimizer": opt.state_dict(),
+            "scheduler": sched.state_dict(),
+            "step": step,
+            **meta,
+        }
+        atomic_save(ckpt_path, lambda p: torch.save(state, p))
+
+    t0 = time.perf_counter()
+    losses: dict[str, float] = {}
+    model.train()
+    bar = tqdm(
+        range(start, cfg.steps),
+        initial=start,
+        total=cfg.steps,
+        disable=not progress,
+        desc=meta.get("name", "train"),
+        dynamic_ncols=True,
+    )
+    for step in bar:
+        if stop_at is not None and step >= stop_at:
+            save(step)
+            return TrainResult(step, time.perf_counter() - t0, losses, start)
+        batch = next(it)
+        loss, loss_dict = model(batch)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+        opt.step()
+        sched.step()
+        losses = {k: float(v) for k, v in loss_dict.items()}
+        bar.set_postfix({k: f"{v:.3g}" for k, v in losses.items()}, refresh=False)
+        if (step + 1) % cfg.checkpoint_every == 0 and step + 1 < cfg.steps:
+            save(step + 1)
+    save(cfg.steps)
+    model.eval()
+    return TrainResult(cfg.steps, time.perf_counter() - t0, losses, start)
