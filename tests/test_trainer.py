@@ -57,7 +57,7 @@ def test_training_reduces_the_loss_and_is_deterministic(tmp_path) -> None:
         assert torch.equal(p1, p2)
     torch.manual_seed(123)
     untrained_loss, _ = Regressor()(_data())
-    assert r1.final_losses["action"] < 0.5 * float(untrained_loss)
+    assert r1.final_losses["action"] < 0.5 * float(untrained_loss.detach())
 
 
 def test_resume_equals_an_unbroken_run(tmp_path) -> None:
