@@ -1,0 +1,181 @@
+"""The monolithic baselines: Base VLA (the OpenVLA stand-in) and Base OFT (OpenVLA-OFT+).
+
+Both read the same inputs, RGB patch tokens + instruction tokens + proprio q_t, through one
+network with no grounding step (SPEC section 4):
+
+- :class:`BaseVLA` follows OpenVLA's action discretisation: each of the 7 action dimensions
+  is a 256-way classification over uniform bins on [-1, 1] (the ``pd_ee_delta_pose`` range),
+  trained with cross-entropy. Departure: the 7 action tokens are predicted in parallel from
+  7 learned queries instead of autoregressively by a language model, and bins are uniform
+  on the controller's range instead of OpenVLA's 1st-99th percentile bins.
+  Its ambiguity score is the entropy of its action-token distribution; its entity-retrieval
+  score is the attention mass its instruction tokens put on each entity's patches.
+- :class:`BaseOFT` takes OFT's changes (Kim et al. 2025): a continuous head that regresses a
+  chunk of ``chunk`` future actions in parallel with an L1 loss, FiLM language conditioning
+  of the visual features, and proprio input.
+
+Batches (the same keys for every image policy): ``rgb`` (B, H, W, 3) uint8, ``proprio``
+(B, P) float, ``instr_id`` (B,) long into the table given to :meth:`set_instructions`,
+``actions`` (B, K, 7) float (K >= 1; the Base VLA trains on the first step only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from progal.models.vision import AttnBlock, PatchEncoder, instruction_tokens
+from progal.planning.encoder import EMBED_DIM
+
+ACTION_DIM = 7
+N_BINS = 256
+
+
+@dataclass(frozen=True)
+class MonolithicConfig:
+    """Sizes of a monolithic image policy (one config for both baselines)."""
+
+    image_size: int = 128
+    proprio_dim: int = 18
+    dim: int = 128
+    heads: int = 4
+    layers: int = 3
+    chunk: int = 8
+
+    def __post_init__(self) -> None:
+        if self.dim % self.heads:
+            raise ValueError(f"dim={self.dim} is not divisible by heads={self.heads}")
+        if self.chunk < 1:
+            raise ValueError(f"chunk={self.chunk} must be >= 1")
+
+
+def to_bins(actions: torch.Tensor) -> torch.Tensor:
+    """Continuous actions in [-1, 1] -> bin indices 0..255 (uniform bins)."""
+    return ((actions.clamp(-1, 1) + 1) / 2 * (N_BINS - 1)).round().long()
+
+
+def from_bins(bins: torch.Tensor) -> torch.Tensor:
+    return bins.float() / (N_BINS - 1) * 2 - 1
+
+
+class _Backbone(nn.Module):
+    """Patch tokens + instruction tokens + a proprio token + readout queries -> transformer."""
+
+    def __init__(self, cfg: MonolithicConfig, n_queries: int, film: bool) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.patches = PatchEncoder(cfg.dim, cfg.image_size, film_dim=EMBED_DIM if film else None)
+        self.text = nn.Linear(EMBED_DIM, cfg.dim)
+        self.proprio = nn.Sequential(nn.Linear(cfg.proprio_dim, cfg.dim), nn.GELU(),
+                                     nn.Linear(cfg.dim, cfg.dim))
+        self.queries = nn.Parameter(torch.randn(1, n_queries, cfg.dim) * 0.02)
+        self.type_emb = nn.Parameter(torch.zeros(4, cfg.dim))
+        self.blocks = nn.ModuleList(AttnBlock(cfg.dim, cfg.heads) for _ in range(cfg.layers))
+        self.norm = nn.LayerNorm(cfg.dim)
+        self.register_buffer("instr_tok", torch.zeros(0, 1, EMBED_DIM), persistent=False)
+        self.register_buffer("instr_mask", torch.zeros(0, 1, dtype=torch.bool), persistent=False)
+
+    def set_instructions(self, texts: list[str]) -> None:
+        tok, mask = instruction_tokens(texts)
+        self.instr_tok, self.instr_mask = tok, mask
+
+    def forward(
+        self, rgb: torch.Tensor, proprio: torch.Tensor, instr_id: torch.Tensor
+    ) -> tuple[torch.Tensor, list[torch.Tensor], int]:
+        """Return (query outputs (B, Q, d), attention maps per layer, number of patches)."""
+        img = rgb.permute(0, 3, 1, 2).float() / 255.0
+        tok, tmask = self.instr_tok[instr_id], self.instr_mask[instr_id]
+        pooled = (tok * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)
+        patches = self.patches(img, pooled if self.patches.films is not None else None)
+        b, p = patches.shape[:2]
+        parts = [patches + self.type_emb[0], self.text(tok) + self.type_emb[1],
+                 self.proprio(proprio)[:, None] + self.type_emb[2],
+                 self.queries.expand(b, -1, -1) + self.type_emb[3]]
+        x = torch.cat(parts, 1)
+        free = torch.zeros(b, 1, dtype=torch.bool, device=x.device)
+        pad = torch.cat([free.expand(b, p), ~tmask, free,
+                         free.expand(b, self.queries.shape[1])], 1)
+        maps = []
+        for blk in self.blocks:
+            x, w = blk(x, pad)
+            maps.append(w)
+        return self.norm(x[:, -self.queries.shape[1] :]), maps, p
+
+
+class BaseVLA(nn.Module):
+    """OpenVLA stand-in: 7 action dimensions x 256 bins, cross-entropy (SPEC section 4)."""
+
+    def __init__(self, cfg: MonolithicConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.backbone = _Backbone(cfg, ACTION_DIM, film=False)
+        self.head = nn.Linear(cfg.dim, N_BINS)
+
+    def set_instructions(self, texts: list[str]) -> None:
+        self.backbone.set_instructions(texts)
+
+    def logits(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        out, _, _ = self.backbone(batch["rgb"], batch["proprio"], batch["instr_id"])
+        return self.head(out)  # (B, 7, 256)
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+        logits = self.logits(batch)
+        target = to_bins(batch["actions"][:, 0])
+        loss = F.cross_entropy(logits.reshape(-1, N_BINS), target.reshape(-1))
+        return loss, {"action_ce": loss.detach()}
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Greedy action tokens -> (B, 1, 7) continuous actions (one step, as OpenVLA)."""
+        return from_bins(self.logits(batch).argmax(-1))[:, None]
+
+    @torch.no_grad()
+    def ambiguity_score(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Mean entropy (nats) of the 7 action-token distributions: the paper's baseline score."""
+        logp = self.logits(batch).log_softmax(-1)
+        return -(logp.exp() * logp).sum(-1).mean(-1)
+
+    @torch.no_grad()
+    def entity_attention(self, batch: dict[str, torch.Tensor], masks: torch.Tensor) -> torch.Tensor:
+        """Attention mass of the instruction tokens on each entity's patches, (B, n_entities).
+
+        ``masks``: (B, n, H, W) boolean entity masks at image resolution; a patch belongs to an
+        entity in proportion to the fraction of its pixels the mask covers.
+        """
+        _, maps, p = self.backbone(batch["rgb"], batch["proprio"], batch["instr_id"])
+        tmask = self.backbone.instr_mask[batch["instr_id"]]
+        att = maps[-1][:, p : p + tmask.shape[1], :p]  # text queries -> patch keys
+        att = (att * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)
+        grid = self.backbone.patches.grid
+        cover = F.adaptive_avg_pool2d(masks.float(), grid).flatten(2)  # (B, n, P)
+        return (cover * att[:, None]).sum(-1)
+
+
+class BaseOFT(nn.Module):
+    """OpenVLA-OFT+ stand-in: parallel continuous action chunk (L1), FiLM, proprio."""
+
+    def __init__(self, cfg: MonolithicConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.backbone = _Backbone(cfg, cfg.chunk, film=True)
+        self.head = nn.Sequential(nn.Linear(cfg.dim, cfg.dim), nn.GELU(),
+                                  nn.Linear(cfg.dim, ACTION_DIM))
+
+    def set_instructions(self, texts: list[str]) -> None:
+        self.backbone.set_instructions(texts)
+
+    def predict(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        out, _, _ = self.backbone(batch["rgb"], batch["proprio"], batch["instr_id"])
+        return torch.tanh(self.head(out))  # (B, chunk, 7) in the controller's [-1, 1]
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+        target = batch["actions"][:, : self.cfg.chunk]
+        loss = F.l1_loss(self.predict(batch), target)
+        return loss, {"action_l1": loss.detach()}
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        return self.predict(batch)
