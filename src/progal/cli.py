@@ -17,6 +17,8 @@ from dataclasses import dataclass
 COMMAND_MODULES = [
     "progal.doctor",
     "progal.workflow.commands",
+    "progal.planning.commands",
+    "progal.envs.perturbation_commands",
 ]
 
 

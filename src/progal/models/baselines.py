@@ -69,8 +69,9 @@ class _Backbone(nn.Module):
         self.cfg = cfg
         self.patches = PatchEncoder(cfg.dim, cfg.image_size, film_dim=EMBED_DIM if film else None)
         self.text = nn.Linear(EMBED_DIM, cfg.dim)
-        self.proprio = nn.Sequential(nn.Linear(cfg.proprio_dim, cfg.dim), nn.GELU(),
-                                     nn.Linear(cfg.dim, cfg.dim))
+        self.proprio = nn.Sequential(
+            nn.Linear(cfg.proprio_dim, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, cfg.dim)
+        )
         self.queries = nn.Parameter(torch.randn(1, n_queries, cfg.dim) * 0.02)
         self.type_emb = nn.Parameter(torch.zeros(4, cfg.dim))
         self.blocks = nn.ModuleList(AttnBlock(cfg.dim, cfg.heads) for _ in range(cfg.layers))
@@ -91,13 +92,15 @@ class _Backbone(nn.Module):
         pooled = (tok * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)
         patches = self.patches(img, pooled if self.patches.films is not None else None)
         b, p = patches.shape[:2]
-        parts = [patches + self.type_emb[0], self.text(tok) + self.type_emb[1],
-                 self.proprio(proprio)[:, None] + self.type_emb[2],
-                 self.queries.expand(b, -1, -1) + self.type_emb[3]]
+        parts = [
+            patches + self.type_emb[0],
+            self.text(tok) + self.type_emb[1],
+            self.proprio(proprio)[:, None] + self.type_emb[2],
+            self.queries.expand(b, -1, -1) + self.type_emb[3],
+        ]
         x = torch.cat(parts, 1)
         free = torch.zeros(b, 1, dtype=torch.bool, device=x.device)
-        pad = torch.cat([free.expand(b, p), ~tmask, free,
-                         free.expand(b, self.queries.shape[1])], 1)
+        pad = torch.cat([free.expand(b, p), ~tmask, free, free.expand(b, self.queries.shape[1])], 1)
         maps = []
         for blk in self.blocks:
             x, w = blk(x, pad)
@@ -161,8 +164,9 @@ class BaseOFT(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.backbone = _Backbone(cfg, cfg.chunk, film=True)
-        self.head = nn.Sequential(nn.Linear(cfg.dim, cfg.dim), nn.GELU(),
-                                  nn.Linear(cfg.dim, ACTION_DIM))
+        self.head = nn.Sequential(
+            nn.Linear(cfg.dim, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, ACTION_DIM)
+        )
 
     def set_instructions(self, texts: list[str]) -> None:
         self.backbone.set_instructions(texts)

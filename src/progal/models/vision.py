@@ -101,7 +101,8 @@ class AttnBlock(nn.Module):
         self, x: torch.Tensor, pad: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.n1(x)
-        out, weights = self.attn(h, h, h, key_padding_mask=pad, need_weights=True,
-                                 average_attn_weights=True)
+        out, weights = self.attn(
+            h, h, h, key_padding_mask=pad, need_weights=True, average_attn_weights=True
+        )
         x = x + out
         return x + self.mlp(self.n2(x)), weights

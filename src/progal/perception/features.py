@@ -1,0 +1,40 @@
+"""The entity-node feature layout shared by the GSM (writer) and SACA's Embed_gnd (reader).
+
+An entity node (paper section 3, "Grounded State Module"; supplement "Entity Memory Update")
+holds appearance features, geometry and semantic descriptors and a confidence. As a vector:
+
+=====================  ====  ===============================================================
+slice                  size  content
+=====================  ====  ===============================================================
+category one-hot       5     the detector's label: block, mug, bottle, fruit, plate
+colour                 4     perceived colour probabilities (from the mask's mean RGB)
+mean RGB               3     appearance, in [0, 1]
+centroid               3     world-frame 3-D centre (m), bias-corrected (see lifting)
+extent                 3     world-frame axis-aligned size of the lifted points (m)
+confidence             1     detector confidence (with noise)
+=====================  ====  ===============================================================
+
+Size (small/large) is a descriptor derived from the extent, not a separate slot.
+"""
+
+from __future__ import annotations
+
+from progal.envs.vocabulary import CATEGORIES, COLOURS, RECEPTACLES
+
+ENTITY_CATEGORIES: tuple[str, ...] = CATEGORIES + RECEPTACLES
+SLICES: dict[str, slice] = {}
+_start = 0
+for _name, _size in (
+    ("category", len(ENTITY_CATEGORIES)),
+    ("colour", len(COLOURS)),
+    ("rgb", 3),
+    ("centroid", 3),
+    ("extent", 3),
+    ("confidence", 1),
+):
+    SLICES[_name] = slice(_start, _start + _size)
+    _start += _size
+ENTITY_FEATURE_DIM = _start
+# What the controller needs from the attended entity, passed through SACA's values verbatim.
+GEOMETRY_SLICES = ("category", "centroid", "extent")
+GEOMETRY_DIM = sum(SLICES[k].stop - SLICES[k].start for k in GEOMETRY_SLICES)

@@ -1,0 +1,51 @@
+"""Back-projection of depth pixels to world-frame 3-D with the NOMINAL calibration.
+
+SPEC section 3: the GSM lifts with the nominal intrinsics/extrinsics, never the perturbed
+ones, so a camera shift moves g_t (Prop. 2). Conventions (ManiSkill 3, FACTS.md): depth is
+int16 millimetres along the camera's optical axis; ``intrinsic_cv`` is the OpenCV K;
+``extrinsic_cv`` maps world to camera (OpenCV axes, 3x4 or 4x4). Pixel (u, v) has its centre at
+(u + 0.5, v + 0.5): without the offset a 25 mm sphere measured about 4 mm off.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def backproject(
+    depth_mm: np.ndarray, intrinsic: np.ndarray, extrinsic: np.ndarray, mask: np.ndarray | None
+) -> np.ndarray:
+    """World-frame points (M, 3) in metres of the pixels in ``mask`` with depth > 0."""
+    depth = np.asarray(depth_mm).reshape(depth_mm.shape[0], depth_mm.shape[1]).astype(np.float64)
+    sel = depth > 0 if mask is None else (np.asarray(mask, bool) & (depth > 0))
+    v, u = np.nonzero(sel)
+    z = depth[v, u] / 1000.0
+    fx, fy, cx, cy = intrinsic[0, 0], intrinsic[1, 1], intrinsic[0, 2], intrinsic[1, 2]
+    cam = np.stack([(u + 0.5 - cx) / fx * z, (v + 0.5 - cy) / fy * z, z], axis=1)
+    ext = np.eye(4)
+    ext[:3, :4] = np.asarray(extrinsic, np.float64)[:3, :4]
+    cam2world = np.linalg.inv(ext)
+    return cam @ cam2world[:3, :3].T + cam2world[:3, 3]
+
+
+def camera_position(extrinsic: np.ndarray) -> np.ndarray:
+    ext = np.eye(4)
+    ext[:3, :4] = np.asarray(extrinsic, np.float64)[:3, :4]
+    return np.linalg.inv(ext)[:3, 3]
+
+
+def corrected_centroid(points: np.ndarray, camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centroid and extent of an object from its visible surface points.
+
+    The visible surface's mean lies between the camera and the object's centre (FACTS.md:
+    12-29 mm, mostly in z). We push the mean away from the camera along the view ray by a
+    quarter of the object's depth (the centroid of a visible hemisphere of radius r lies r/2
+    in front of the centre), the depth estimated as the smaller horizontal extent of the
+    points (primitives are about as deep as they are wide): a first-order correction.
+    """
+    mean = points.mean(0)
+    extent = points.max(0) - points.min(0)
+    ray = mean - camera
+    ray /= np.linalg.norm(ray) + 1e-12
+    radius = 0.5 * float(min(extent[0], extent[1]))
+    return mean + 0.5 * radius * ray, extent

@@ -1,0 +1,168 @@
+"""Contracts of SACA, pi_fast, the GAC loss and checkpoints, over every registered variant."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from progal.envs.vocabulary import parse_template
+from progal.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from progal.models.configuration import VARIANTS, variant_config
+from progal.models.modeling import attention_entropy, gac_loss, make_policy, template_tokens
+from progal.perception.features import ENTITY_FEATURE_DIM
+
+
+def _batch(cfg, b: int = 3, n: int = 5, seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    mask = torch.ones(b, n, dtype=torch.bool)
+    mask[0, 3:] = False  # padding
+    templates = ["grasp_red_mug", "place_on_blue_plate", "grasp_block_left_of_green_mug"]
+    return {
+        "template_tokens": torch.stack([template_tokens(parse_template(t)) for t in templates[:b]]),
+        "instruction_emb": torch.randn(b, cfg.instruction_dim, generator=g),
+        "entity_feats": torch.randn(b, n, ENTITY_FEATURE_DIM, generator=g),
+        "entity_mask": mask,
+        "q": torch.randn(b, cfg.q_dim, generator=g),
+        "actions": torch.rand(b, cfg.chunk, cfg.action_dim, generator=g) * 2 - 1,
+        "positive": torch.tensor([1, -1, 4][:b]),
+    }
+
+
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_forward_shapes_and_backward(name: str) -> None:
+    torch.manual_seed(0)
+    cfg = variant_config(name)
+    policy = make_policy(cfg)
+    loss, info = policy(_batch(cfg))
+    loss.backward()
+    assert math.isfinite(info["loss"]) and set(info) >= {"l_action", "l_gac", "entropy"}
+    expected = info["l_action"] + cfg.gac_weight * info["l_gac"]
+    assert info["loss"] == pytest.approx(expected, rel=1e-5)
+    obs = {k: v[0] for k, v in _batch(cfg).items() if k not in ("actions", "positive")}
+    out = policy.select_action(obs)
+    assert out["action_chunk"].shape == (cfg.chunk, cfg.action_dim)
+    assert out["action_chunk"].abs().max() <= 1.0
+
+
+@pytest.mark.parametrize(
+    "name", [n for n in sorted(VARIANTS) if not VARIANTS[n]().fast_gets_language]
+)
+def test_pi_fast_cannot_see_language(name: str) -> None:
+    """Change L (and s_t) while holding g_t, q_t fixed: pi_fast's action is identical."""
+    torch.manual_seed(0)
+    cfg = variant_config(name)
+    policy = make_policy(cfg).eval()
+    b = _batch(cfg)
+    _, out, _ = policy.model(b)
+    fast = policy.model.pi_fast
+    a1 = fast(out.g, b["q"])
+    b2 = dict(b, instruction_emb=torch.randn_like(b["instruction_emb"]))
+    b2["template_tokens"] = b["template_tokens"].flip(0)
+    _, out2, _ = policy.model(b2)
+    assert torch.equal(fast(out.g, b2["q"]), a1)  # same g_t, q_t -> same action
+    assert not torch.allclose(out2.g, out.g)  # the instruction reaches g_t, only through SACA
+    with pytest.raises(ValueError):
+        fast(out.g, b["q"], language=b["instruction_emb"])
+    import inspect
+
+    assert list(inspect.signature(fast.forward).parameters) == ["g", "q", "obs", "language"]
+
+
+def test_lang_to_fast_does_see_language() -> None:
+    torch.manual_seed(0)
+    cfg = variant_config("lang_to_fast")
+    policy = make_policy(cfg).eval()
+    b = _batch(cfg)
+    _, out, _ = policy.model(b)
+    fast = policy.model.pi_fast
+    a1 = fast(out.g, b["q"], language=b["instruction_emb"])
+    a2 = fast(out.g, b["q"], language=torch.randn_like(b["instruction_emb"]))
+    assert not torch.allclose(a1, a2)
+
+
+def test_gac_equals_hand_computed_infonce() -> None:
+    q = torch.tensor([[1.0, 0.0]])
+    keys = torch.tensor([[[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]]])
+    mask = torch.ones(1, 3, dtype=torch.bool)
+    tau = 0.5  # the paper's 0.07 makes this case's loss ~1e-6, below float32 resolution
+    sims = torch.tensor([1.0, 0.0, -1.0]) / tau
+    expected = -(sims[0] - torch.logsumexp(sims, 0))
+    got = gac_loss(q, keys, mask, torch.tensor([0]), tau, marginal_negatives=False)
+    assert got.item() == pytest.approx(expected.item(), rel=1e-6)
+    # masking drops an entity from the denominator
+    mask[0, 2] = False
+    expected2 = -(sims[0] - torch.logsumexp(sims[:2], 0))
+    got2 = gac_loss(q, keys, mask, torch.tensor([0]), tau, marginal_negatives=False)
+    assert got2.item() == pytest.approx(expected2.item(), rel=1e-6)
+
+
+def test_gac_marginal_negatives_add_other_scenes() -> None:
+    q = torch.tensor([[1.0, 0.0], [0.0, 1.0]])
+    keys = torch.tensor([[[1.0, 0.0], [0.0, 1.0]], [[0.0, 1.0], [1.0, 1.0]]])
+    mask = torch.ones(2, 2, dtype=torch.bool)
+    tau = 0.5
+    all_k = torch.nn.functional.normalize(keys.reshape(4, 2), dim=-1)
+    s = q @ all_k.T / tau
+    expected = torch.stack([-(s[0, 0] - s[0].logsumexp(0)), -(s[1, 2] - s[1].logsumexp(0))]).mean()
+    got = gac_loss(q, keys, mask, torch.tensor([0, 0]), tau, marginal_negatives=True)
+    assert got.item() == pytest.approx(expected.item(), rel=1e-6)
+
+
+def test_attention_entropy_bounds() -> None:
+    torch.manual_seed(0)
+    for n in (1, 2, 5, 16):
+        a = torch.randn(100, n).softmax(-1)
+        h = attention_entropy(a)
+        assert (h >= -1e-6).all() and (h <= math.log(n) + 1e-6).all()
+    assert attention_entropy(torch.tensor([0.0, 1.0, 0.0])).item() == 0.0
+    assert attention_entropy(torch.full((4,), 0.25)).item() == pytest.approx(math.log(4))
+
+
+def test_saca_padding_gets_no_attention() -> None:
+    cfg = variant_config("progal")
+    policy = make_policy(cfg)
+    b = _batch(cfg)
+    _, out, _ = policy.model(b)
+    assert torch.all(out.attention[0, 3:] == 0)
+    assert torch.allclose(out.attention.sum(-1), torch.ones(3))
+    assert (out.entropy[0] <= math.log(3) + 1e-6).item()
+
+
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_checkpoint_round_trip(name: str, tmp_path) -> None:
+    torch.manual_seed(1)
+    cfg = variant_config(name)
+    policy = make_policy(cfg).eval()
+    b = _batch(cfg)
+    path = save_checkpoint(tmp_path / "ckpt.pt", policy, step=4)
+    loaded, meta = load_checkpoint(path)
+    assert meta["config"] == cfg.to_dict() and meta["step"] == 4 and "commit" in meta["git"]
+    with torch.no_grad():
+        assert torch.equal(policy.model(b)[0], loaded.model(b)[0])
+
+
+def test_checkpoint_errors(tmp_path) -> None:
+    with pytest.raises(CheckpointError, match="does not exist: retrain"):
+        load_checkpoint(tmp_path / "missing.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_checkpoint(bad)
+    policy = make_policy(variant_config("progal"))
+    path = save_checkpoint(tmp_path / "ok.pt", policy)
+    path.write_bytes(path.read_bytes()[:200])  # truncated
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_checkpoint(path)
+
+
+def test_config_errors_quote_the_value() -> None:
+    from progal.config import ConfigError
+
+    with pytest.raises(ConfigError, match="-1"):
+        variant_config("progal", d=-1)
+    with pytest.raises(ConfigError, match="'words'"):
+        variant_config("progal", query_from="words")
+    with pytest.raises(ConfigError, match="unknown variant"):
+        variant_config("nope")
