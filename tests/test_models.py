@@ -9,13 +9,22 @@ import torch
 
 from progal.envs.vocabulary import parse_template
 from progal.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from progal.models.configuration import VARIANTS, variant_config
+from progal.models.configuration import VARIANTS, MonolithicConfig, ProgalConfig, variant_config
 from progal.models.modeling import attention_entropy, gac_loss, make_policy, template_tokens
 from progal.perception.features import ENTITY_FEATURE_DIM
 
 
 def _batch(cfg, b: int = 3, n: int = 5, seed: int = 0) -> dict[str, torch.Tensor]:
+    """A small batch with the keys the variant's policy reads (SPEC section 4 inputs)."""
     g = torch.Generator().manual_seed(seed)
+    if isinstance(cfg, MonolithicConfig):
+        size = cfg.image_size
+        return {
+            "rgb": torch.randint(0, 256, (b, size, size, 3), generator=g, dtype=torch.uint8),
+            "proprio": torch.randn(b, cfg.proprio_dim, generator=g),
+            "instr_id": torch.tensor([0, 1, 0][:b]),
+            "actions": torch.rand(b, cfg.chunk, 7, generator=g) * 2 - 1,
+        }
     mask = torch.ones(b, n, dtype=torch.bool)
     mask[0, 3:] = False  # padding
     templates = ["grasp_red_mug", "place_on_blue_plate", "grasp_block_left_of_green_mug"]
@@ -30,24 +39,44 @@ def _batch(cfg, b: int = 3, n: int = 5, seed: int = 0) -> dict[str, torch.Tensor
     }
 
 
+def _make(name: str) -> torch.nn.Module:
+    policy = make_policy(variant_config(name))
+    if hasattr(policy, "set_instructions"):
+        policy.set_instructions(["pick up the red mug", "put the block on the blue plate"])
+    return policy
+
+
+def _outputs(policy: torch.nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    """The action prediction for a batch, whatever the policy class."""
+    if isinstance(policy.config, ProgalConfig):
+        return policy.model(batch)[0]
+    return policy.logits(batch) if hasattr(policy, "logits") else policy.predict(batch)
+
+
 @pytest.mark.parametrize("name", sorted(VARIANTS))
 def test_forward_shapes_and_backward(name: str) -> None:
     torch.manual_seed(0)
     cfg = variant_config(name)
-    policy = make_policy(cfg)
+    policy = _make(name)
     loss, info = policy(_batch(cfg))
     loss.backward()
-    assert math.isfinite(info["loss"]) and set(info) >= {"l_action", "l_gac", "entropy"}
-    expected = info["l_action"] + cfg.gac_weight * info["l_gac"]
-    assert info["loss"] == pytest.approx(expected, rel=1e-5)
+    assert math.isfinite(float(loss.detach()))
+    assert all(p.grad is not None for p in policy.parameters() if p.requires_grad)
+    if isinstance(cfg, ProgalConfig):
+        assert set(info) >= {"l_action", "l_gac", "entropy"}
+        expected = info["l_action"] + cfg.gac_weight * info["l_gac"]
+        assert info["loss"] == pytest.approx(expected, rel=1e-5)
     obs = {k: v[0] for k, v in _batch(cfg).items() if k not in ("actions", "positive")}
     out = policy.select_action(obs)
-    assert out["action_chunk"].shape == (cfg.chunk, cfg.action_dim)
+    assert out["action_chunk"].shape == (cfg.chunk, 7)
     assert out["action_chunk"].abs().max() <= 1.0
 
 
+PROGAL_VARIANTS = [n for n in sorted(VARIANTS) if isinstance(VARIANTS[n](), ProgalConfig)]
+
+
 @pytest.mark.parametrize(
-    "name", [n for n in sorted(VARIANTS) if not VARIANTS[n]().fast_gets_language]
+    "name", [n for n in PROGAL_VARIANTS if not VARIANTS[n]().fast_gets_language]
 )
 def test_pi_fast_cannot_see_language(name: str) -> None:
     """Change L (and s_t) while holding g_t, q_t fixed: pi_fast's action is identical."""
@@ -134,13 +163,15 @@ def test_saca_padding_gets_no_attention() -> None:
 def test_checkpoint_round_trip(name: str, tmp_path) -> None:
     torch.manual_seed(1)
     cfg = variant_config(name)
-    policy = make_policy(cfg).eval()
+    policy = _make(name).eval()
     b = _batch(cfg)
     path = save_checkpoint(tmp_path / "ckpt.pt", policy, step=4)
     loaded, meta = load_checkpoint(path)
     assert meta["config"] == cfg.to_dict() and meta["step"] == 4 and "commit" in meta["git"]
+    if hasattr(loaded, "set_instructions"):
+        loaded.set_instructions(["pick up the red mug", "put the block on the blue plate"])
     with torch.no_grad():
-        assert torch.equal(policy.model(b)[0], loaded.model(b)[0])
+        assert torch.equal(_outputs(policy, b), _outputs(loaded, b))
 
 
 def test_checkpoint_errors(tmp_path) -> None:

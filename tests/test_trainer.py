@@ -9,7 +9,8 @@ import torch
 from torch import nn
 
 from progal.config import TrainConfig
-from progal.training.trainer import CheckpointError, load_checkpoint, train
+from progal.models.checkpoint import CheckpointError
+from progal.training.trainer import load_train_state, train
 
 
 class Regressor(nn.Module):
@@ -71,11 +72,11 @@ def test_resume_equals_an_unbroken_run(tmp_path) -> None:
 
 def test_missing_and_corrupt_checkpoints_say_what_to_do(tmp_path) -> None:
     with pytest.raises(CheckpointError, match="train it first"):
-        load_checkpoint(tmp_path / "none.pt")
+        load_train_state(tmp_path / "none.pt")
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="delete it and retrain"):
-        load_checkpoint(bad)
+        load_train_state(bad)
 
 
 def test_resume_refuses_another_config(tmp_path) -> None:

@@ -21,35 +21,16 @@ Batches (the same keys for every image policy): ``rgb`` (B, H, W, 3) uint8, ``pr
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from progal.models.configuration import MonolithicConfig
 from progal.models.vision import AttnBlock, PatchEncoder, instruction_tokens
 from progal.planning.encoder import EMBED_DIM
 
 ACTION_DIM = 7
 N_BINS = 256
-
-
-@dataclass(frozen=True)
-class MonolithicConfig:
-    """Sizes of a monolithic image policy (one config for both baselines)."""
-
-    image_size: int = 128
-    proprio_dim: int = 18
-    dim: int = 128
-    heads: int = 4
-    layers: int = 3
-    chunk: int = 8
-
-    def __post_init__(self) -> None:
-        if self.dim % self.heads:
-            raise ValueError(f"dim={self.dim} is not divisible by heads={self.heads}")
-        if self.chunk < 1:
-            raise ValueError(f"chunk={self.chunk} must be >= 1")
 
 
 def to_bins(actions: torch.Tensor) -> torch.Tensor:
@@ -113,7 +94,7 @@ class BaseVLA(nn.Module):
 
     def __init__(self, cfg: MonolithicConfig) -> None:
         super().__init__()
-        self.cfg = cfg
+        self.config = self.cfg = cfg
         self.backbone = _Backbone(cfg, ACTION_DIM, film=False)
         self.head = nn.Linear(cfg.dim, N_BINS)
 
@@ -131,9 +112,13 @@ class BaseVLA(nn.Module):
         return loss, {"action_ce": loss.detach()}
 
     @torch.no_grad()
-    def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Greedy action tokens -> (B, 1, 7) continuous actions (one step, as OpenVLA)."""
-        return from_bins(self.logits(batch).argmax(-1))[:, None]
+    def select_action(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """One observation (no batch axis) -> greedy action tokens as a (1, 7) chunk, and the
+        action-token entropy (its ambiguity score). One step per call, as OpenVLA."""
+        logits = self.logits({k: v.unsqueeze(0) for k, v in obs.items()})[0]
+        logp = logits.log_softmax(-1)
+        entropy = -(logp.exp() * logp).sum(-1).mean()
+        return {"action_chunk": from_bins(logits.argmax(-1))[None], "entropy": entropy}
 
     @torch.no_grad()
     def ambiguity_score(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -162,7 +147,7 @@ class BaseOFT(nn.Module):
 
     def __init__(self, cfg: MonolithicConfig) -> None:
         super().__init__()
-        self.cfg = cfg
+        self.config = self.cfg = cfg
         self.backbone = _Backbone(cfg, cfg.chunk, film=True)
         self.head = nn.Sequential(
             nn.Linear(cfg.dim, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, ACTION_DIM)
@@ -181,5 +166,6 @@ class BaseOFT(nn.Module):
         return loss, {"action_l1": loss.detach()}
 
     @torch.no_grad()
-    def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        return self.predict(batch)
+    def select_action(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """One observation (no batch axis) -> a (chunk, 7) action chunk."""
+        return {"action_chunk": self.predict({k: v.unsqueeze(0) for k, v in obs.items()})[0]}

@@ -13,8 +13,8 @@ from pathlib import Path
 import torch
 
 from progal.config import git_commit
-from progal.models.configuration import ProgalConfig
-from progal.models.modeling import ProgalPolicy, make_policy
+from progal.models.configuration import config_from_dict
+from progal.models.modeling import make_policy
 from progal.utils.io import atomic_save
 
 FORMAT = 1
@@ -24,7 +24,7 @@ class CheckpointError(RuntimeError):
     """A checkpoint is missing or unusable; the message says how to remake it."""
 
 
-def save_checkpoint(path: str | Path, policy: ProgalPolicy, **extra: object) -> Path:
+def save_checkpoint(path: str | Path, policy: torch.nn.Module, **extra: object) -> Path:
     payload = {
         "format": FORMAT,
         "config": policy.config.to_dict(),
@@ -35,7 +35,7 @@ def save_checkpoint(path: str | Path, policy: ProgalPolicy, **extra: object) -> 
     return atomic_save(path, lambda tmp: torch.save(payload, tmp))
 
 
-def load_checkpoint(path: str | Path) -> tuple[ProgalPolicy, dict]:
+def load_checkpoint(path: str | Path) -> tuple[torch.nn.Module, dict]:
     """Return the policy (eval mode) and the checkpoint's metadata (config, git, extras)."""
     path = Path(path)
     redo = "retrain it (the training stage writes it) or point at another checkpoint"
@@ -48,7 +48,7 @@ def load_checkpoint(path: str | Path) -> tuple[ProgalPolicy, dict]:
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {path} has no format {FORMAT} header: {redo}.")
     try:
-        policy = make_policy(ProgalConfig(**payload["config"]))
+        policy = make_policy(config_from_dict(payload["config"]))
         policy.load_state_dict(payload["state_dict"])
     except (TypeError, RuntimeError, ValueError) as err:
         msg = f"checkpoint {path} does not match its config ({err}): {redo}."

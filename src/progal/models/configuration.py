@@ -69,15 +69,68 @@ class ProgalConfig:
         return dataclasses.asdict(self)
 
 
-VARIANTS: dict[str, Callable[[], ProgalConfig]] = {
+@dataclass(frozen=True)
+class MonolithicConfig:
+    """Sizes of a monolithic image policy: the Base VLA and Base OFT baselines.
+
+    One network reads patch tokens, instruction tokens and proprio (no grounding step);
+    ``policy`` picks the head: ``base_vla`` (7 x 256 bins, cross-entropy, one step) or
+    ``base_oft`` (a continuous chunk of ``chunk`` actions, L1, FiLM).
+    """
+
+    name: str = "base_vla"
+    policy: str = "base_vla"
+    image_size: int = 128
+    proprio_dim: int = 9
+    dim: int = 128
+    heads: int = 4
+    layers: int = 3
+    chunk: int = 8
+
+    def __post_init__(self) -> None:
+        if self.policy not in ("base_vla", "base_oft"):
+            raise ConfigError(f"MonolithicConfig.policy={self.policy!r}: base_vla or base_oft")
+        if self.dim % self.heads:
+            raise ConfigError(f"MonolithicConfig.dim={self.dim} is not divisible by heads")
+        if self.image_size % 16:
+            raise ConfigError(
+                f"MonolithicConfig.image_size={self.image_size} must be a multiple of 16"
+            )
+        if self.chunk < 1:
+            raise ConfigError(f"MonolithicConfig.chunk={self.chunk!r} must be >= 1")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+VariantConfig = ProgalConfig | MonolithicConfig
+
+#: The config class of each policy name, for rebuilding a checkpoint from its stored config.
+CONFIG_CLASSES: dict[str, type] = {
+    "progal": ProgalConfig,
+    "base_vla": MonolithicConfig,
+    "base_oft": MonolithicConfig,
+}
+
+
+def config_from_dict(data: dict[str, Any]) -> VariantConfig:
+    policy = data.get("policy", "progal")
+    if policy not in CONFIG_CLASSES:
+        raise ConfigError(f"unknown policy {policy!r}: choose one of {', '.join(CONFIG_CLASSES)}")
+    return CONFIG_CLASSES[policy](**data)
+
+
+VARIANTS: dict[str, Callable[[], VariantConfig]] = {
     "progal": lambda: ProgalConfig(),
     "no_gac": lambda: ProgalConfig(name="no_gac", gac_weight=0.0),
     "no_slow": lambda: ProgalConfig(name="no_slow", query_from="instruction"),
     "lang_to_fast": lambda: ProgalConfig(name="lang_to_fast", fast_gets_language=True),
+    "base_vla": lambda: MonolithicConfig(name="base_vla", policy="base_vla", chunk=1),
+    "base_oft": lambda: MonolithicConfig(name="base_oft", policy="base_oft"),
 }
 
 
-def variant_config(name: str, **overrides: Any) -> ProgalConfig:
+def variant_config(name: str, **overrides: Any) -> VariantConfig:
     """The config of variant ``name`` with ``overrides`` applied (validated again)."""
     if name not in VARIANTS:
         raise ConfigError(f"unknown variant {name!r}: choose one of {', '.join(VARIANTS)}")

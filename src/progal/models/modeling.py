@@ -35,7 +35,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from progal.envs.vocabulary import ACTIONS, COLOURS, RELATIONS, SIZES, SubGoal
-from progal.models.configuration import ProgalConfig
+from progal.models.configuration import ProgalConfig, VariantConfig
 from progal.perception.features import (
     ENTITY_CATEGORIES,
     GEOMETRY_DIM,
@@ -281,10 +281,16 @@ class ProgalPolicy(nn.Module):
         return {"action_chunk": pred[0], "entropy": out.entropy[0], "attention": out.attention[0]}
 
 
-POLICIES: dict[str, type[ProgalPolicy]] = {"progal": ProgalPolicy}
+def _policies() -> dict[str, type[nn.Module]]:
+    from progal.models.baselines import BaseOFT, BaseVLA
+
+    return {"progal": ProgalPolicy, "base_vla": BaseVLA, "base_oft": BaseOFT}
 
 
-def make_policy(cfg: ProgalConfig) -> ProgalPolicy:
+POLICIES: dict[str, type[nn.Module]] = _policies()
+
+
+def make_policy(cfg: VariantConfig) -> nn.Module:
     if cfg.policy not in POLICIES:
         from progal.config import ConfigError
 

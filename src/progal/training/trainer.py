@@ -6,8 +6,8 @@ their own imitation losses. The loop knows nothing of the variant, so every mode
 same budget: the same demos, the same number of gradient steps and batch size (SPEC section 4,
 "a fair baseline").
 
-Resume: a checkpoint (model, optimiser, scheduler, step, RNG states) is written atomically
-every ``checkpoint_every`` steps and at the end; rerunning the same command continues from it.
+Resume: a training state (model, optimiser, scheduler, step) is written atomically every
+``checkpoint_every`` steps and at the end; rerunning the same command continues from it.
 Determinism: one seed fixes initialisation and batch order; the CPU path uses deterministic
 algorithms, so the same seed and config give the same weights.
 """
@@ -26,13 +26,10 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from progal.config import TrainConfig
+from progal.models.checkpoint import CheckpointError
 from progal.utils.io import atomic_save
 
 Batch = Mapping[str, torch.Tensor]
-
-
-class CheckpointError(RuntimeError):
-    """A checkpoint is missing, unreadable, or belongs to another configuration."""
 
 
 def seed_everything(seed: int) -> None:
@@ -78,8 +75,11 @@ class TrainResult:
     resumed_from: int
 
 
-def load_checkpoint(path: str | Path) -> dict[str, Any]:
-    """Load a checkpoint dict, with an error that says what to do when it is bad."""
+def load_train_state(path: str | Path) -> dict[str, Any]:
+    """Load a resumable training state, with an error that says what to do when it is bad.
+
+    (The finished policy is saved apart by :func:`progal.models.checkpoint.save_checkpoint`.)
+    """
     path = Path(path)
     if not path.exists():
         raise CheckpointError(
@@ -118,7 +118,7 @@ def train(
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_lambda(cfg))
     start = 0
     if ckpt_path.exists():
-        ckpt = load_checkpoint(ckpt_path)
+        ckpt = load_train_state(ckpt_path)
         if ckpt["config"] != meta.get("config"):
             raise CheckpointError(
                 f"{ckpt_path} was trained with another config; move it away to retrain"
