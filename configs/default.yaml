@@ -5,6 +5,6 @@ seeds: [0, 1, 2]
 cores: 2
 device: cpu
 render: {resolution: 128}
-demos: {episodes_per_suite: 100}
+demos: {episodes_per_suite: 200, workers: 2}
 train: {steps: 3000, batch_size: 256}
 eval: {episodes_per_cell: 10}

@@ -6,6 +6,6 @@ seeds: [0, 1, 2, 3, 4]
 cores: 16
 device: auto
 render: {resolution: 128}
-demos: {episodes_per_suite: 500}
+demos: {episodes_per_suite: 500, workers: 8}
 train: {steps: 30000, batch_size: 256}
 eval: {episodes_per_cell: 50}

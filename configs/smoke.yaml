@@ -6,6 +6,6 @@ seeds: [0]
 cores: 2
 device: cpu
 render: {resolution: 64}
-demos: {episodes_per_suite: 2}
+demos: {episodes_per_suite: 2, workers: 1}
 train: {steps: 4, batch_size: 16}
 eval: {episodes_per_cell: 1}

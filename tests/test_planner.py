@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from progal.planning.heldout import heldout_accuracy, heldout_instructions
-from progal.planning.planner import default_planner, instruction_embedding
+from progal.planning.colours import colour_of
+from progal.planning.heldout import SETS, eval_instructions, planner_accuracy
+from progal.planning.planner import Planner, default_planner, instruction_embedding
 
 CASES = {
     "pick up the red block": ["grasp_red_block"],
@@ -50,13 +51,74 @@ def test_structural_errors_are_reported() -> None:
     assert not default_planner().plan("").ok
 
 
-def test_heldout_set_is_seeded_and_scored() -> None:
-    a, b = heldout_instructions(3, seed=1), heldout_instructions(3, seed=1)
-    assert a == b and len(a) == 12
-    rows = heldout_accuracy(default_planner().plan, n_per_form=3, seed=1)
-    assert rows[-1]["form"] == "all" and rows[-1]["n"] == 12
+def test_eval_sets_are_seeded_and_scored() -> None:
+    a, b = eval_instructions(2, seed=1), eval_instructions(2, seed=1)
+    assert a == b and len(a) == 2 * 4 * len(SETS)
+    rows = planner_accuracy(default_planner().plan, n_per_form=2, seed=1)
+    assert {(r["set"], r["form"]) for r in rows} >= {(s, "all") for s in SETS}
     for r in rows:
         assert r["accuracy"] + r["unresolved"] + r["wrong"] == pytest.approx(1.0)
+
+
+def test_accuracy_on_generated_wordings() -> None:
+    """Training wording must be exact; held-out and rewritten wording >= 95% (the issue)."""
+    rows = {(r["set"], r["form"]): r for r in planner_accuracy(default_planner().plan, 5)}
+    assert rows[("train", "all")]["accuracy"] == 1.0
+    for s in SETS:
+        assert rows[(s, "all")]["accuracy"] >= 0.95, rows[(s, "all")]
+
+
+@pytest.mark.parametrize(
+    ("word", "colour"),
+    [("crimson", "red"), ("scarlet", "red"), ("navy", "blue"), ("azure", "blue"),
+     ("emerald", "green"), ("lime", "green"), ("golden", "yellow"), ("amber", "yellow"),
+     ("navy blue", "blue"), ("reddish", "red"), ("orange", None), ("purple", None),
+     ("cyan", None), ("white", None), ("grey", None), ("black", None), ("spoon", None)],
+)  # fmt: skip
+def test_colour_knowledge(word: str, colour: str | None) -> None:
+    reading = colour_of(word)
+    assert reading.colour == colour, reading
+    if colour is None and word != "spoon":
+        assert reading.entry is not None and reading.reason
+
+
+@pytest.mark.parametrize(
+    ("text", "template"),
+    [("pick up the block on the right side of the mug", "grasp_block_right_of_mug"),
+     ("pick up the block on the left side of the mug", "grasp_block_left_of_mug"),
+     ("pick up the cup closer to the robot than the bottle", "grasp_mug_in_front_of_bottle"),
+     ("pick up the cup farther from the robot than the bottle", "grasp_mug_behind_bottle"),
+     ("pick up the ball in back of the cube", "grasp_fruit_behind_block"),
+     ("pick up the ball just in front of the cube", "grasp_fruit_in_front_of_block"),
+     ("pick up the ball to the right of the navy blue mug", "grasp_fruit_right_of_blue_mug")],
+)  # fmt: skip
+def test_relation_keywords(text: str, template: str) -> None:
+    result = default_planner().plan(text)
+    assert result.templates == [template], result.to_json()
+
+
+def test_framing_and_context_sentences_are_ignored_not_read() -> None:
+    text = "It might rain later. Find the red cube. Finally, put the red cube on the blue plate."
+    result = default_planner().plan(text)
+    assert result.templates == ["grasp_red_block", "place_on_blue_plate"]
+    assert "Find the red cube" in result.ignored
+    # a failed sentence with a training verb is a failed command, never dropped
+    bad = default_planner().plan("Pick up the red cube. Put it on the purple plate.")
+    assert not bad.ok and bad.unresolved == ("purple",)
+
+
+def test_spoon_is_a_known_limitation_of_the_encoder() -> None:
+    """MiniLM scores spoon->mug above brick->block (module docstring): we state it, not hide it."""
+    p = default_planner()
+    assert p.ranked("spoon", "category")[0][1] > p.ranked("brick", "category")[0][1]
+
+
+def test_planner_config_is_validated() -> None:
+    from progal.config import ConfigError
+    from progal.planning.planner import PlannerConfig
+
+    with pytest.raises(ConfigError, match="thresholds"):
+        Planner(PlannerConfig(thresholds={"verb": 0.7}))
 
 
 def test_instruction_embedding_for_no_slow() -> None:

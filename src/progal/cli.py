@@ -17,8 +17,11 @@ from dataclasses import dataclass
 COMMAND_MODULES = [
     "progal.doctor",
     "progal.workflow.commands",
+    "progal.envs.commands",
     "progal.planning.commands",
+    "progal.training.commands",
     "progal.envs.perturbation_commands",
+    "progal.perception.commands",
 ]
 
 

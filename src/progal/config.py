@@ -39,6 +39,18 @@ class RenderConfig:
 @dataclass(frozen=True)
 class DemoConfig:
     episodes_per_suite: int = 4
+    workers: int = 1
+    noise_fraction: float = 0.5
+    noise_std: float = 0.06
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.noise_fraction <= 1.0:
+            raise ConfigError(f"demos.noise_fraction={self.noise_fraction!r} is not in [0, 1]")
+        if self.noise_fraction > 0 and self.noise_std == 0:
+            raise ConfigError(
+                f"demos.noise_fraction={self.noise_fraction!r} with noise_std=0: "
+                "set noise_fraction to 0 or noise_std > 0"
+            )
 
 
 @dataclass(frozen=True)
@@ -47,7 +59,7 @@ class TrainConfig:
 
     steps: int = 10
     batch_size: int = 32
-    lr: float = 3e-4
+    lr: float = 1e-3
     weight_decay: float = 1e-4
     warmup_steps: int = 100
     grad_clip: float = 1.0

@@ -140,15 +140,33 @@ class FastPolicy(nn.Module):
     """pi_fast: (g_t, q_t [, obs features] [, L embedding for lang_to_fast]) -> (B, K, 7).
 
     There is no argument for s_t; ``language`` exists only for the ``lang_to_fast`` ablation
-    and is rejected when ``fast_gets_language`` is off.
+    and is rejected when ``fast_gets_language`` is off. Besides h(g_t) and q_t it reads the
+    attended geometry relative to the gripper, (centroid(g_t) - TCP) and the extent, in
+    decimetres: a fixed function of (g_t, q_t), so the bottleneck is unchanged, that spares an
+    MLP from learning a subtraction of two ~5 cm-scale inputs (BC converges much faster).
     """
+
+    GEO_SCALE = 10.0
+
+    def geometry(self, g: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(centroid(g) - TCP position, extent(g)) scaled to decimetres."""
+        base = self.cfg.d
+        offsets = {}
+        for name in GEOMETRY_SLICES:
+            width = SLICES[name].stop - SLICES[name].start
+            offsets[name] = slice(base, base + width)
+            base += width
+        centroid, extent = g[:, offsets["centroid"]], g[:, offsets["extent"]]
+        return (centroid - q[:, :3]) * self.GEO_SCALE, extent * self.GEO_SCALE
 
     def __init__(self, cfg: ProgalConfig) -> None:
         super().__init__()
         self.cfg = cfg
         self.h = nn.Sequential(nn.Linear(cfg.d + GEOMETRY_DIM, cfg.hidden), nn.GELU())
         extra = cfg.obs_dim + (cfg.instruction_dim if cfg.fast_gets_language else 0)
-        self.head = mlp(cfg.hidden + cfg.q_dim + extra, cfg.hidden, cfg.chunk * cfg.action_dim)
+        self.head = mlp(
+            cfg.hidden + cfg.q_dim + 6 + extra, cfg.hidden, cfg.chunk * cfg.action_dim
+        )
 
     def forward(
         self,
@@ -157,7 +175,7 @@ class FastPolicy(nn.Module):
         obs: torch.Tensor | None = None,
         language: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        parts = [self.h(g), q]
+        parts = [self.h(g), q, *self.geometry(g, q)]
         if self.cfg.use_obs_features != (obs is not None):
             raise ValueError(f"use_obs_features={self.cfg.use_obs_features} but obs is {obs!r}")
         if self.cfg.fast_gets_language != (language is not None):

@@ -7,7 +7,7 @@ holds appearance features, geometry and semantic descriptors and a confidence. A
 slice                  size  content
 =====================  ====  ===============================================================
 category one-hot       5     the detector's label: block, mug, bottle, fruit, plate
-colour                 4     perceived colour probabilities (from the mask's mean RGB)
+colour                 4     perceived colour probabilities (mask hue, perception.attributes)
 mean RGB               3     appearance, in [0, 1]
 centroid               3     world-frame 3-D centre (m), bias-corrected (see lifting)
 extent                 3     world-frame axis-aligned size of the lifted points (m)

@@ -34,18 +34,27 @@ def camera_position(extrinsic: np.ndarray) -> np.ndarray:
     return np.linalg.inv(ext)[:3, 3]
 
 
-def corrected_centroid(points: np.ndarray, camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+# Visible-surface bias factor: the mean of the visible points lies SURFACE_BIAS x (half the
+# smallest extent) in front of the centre along the view ray. A visible hemisphere's
+# projected-area-weighted mean lies 2/3 r in front; a face-on cube face r; flat plates show
+# their top face. Fitted by least squares (0.9) on 57 objects and plates of object-suite
+# seeds 1000-1011, disjoint from the evaluation seeds of ``progal gsm-error`` (0, 1, ...).
+SURFACE_BIAS = 0.9
+
+
+def corrected_centroid(
+    points: np.ndarray, camera: np.ndarray, bias: float = SURFACE_BIAS
+) -> tuple[np.ndarray, np.ndarray]:
     """Centroid and extent of an object from its visible surface points.
 
     The visible surface's mean lies between the camera and the object's centre (FACTS.md:
-    12-29 mm, mostly in z). We push the mean away from the camera along the view ray by a
-    quarter of the object's depth (the centroid of a visible hemisphere of radius r lies r/2
-    in front of the centre), the depth estimated as the smaller horizontal extent of the
-    points (primitives are about as deep as they are wide): a first-order correction.
+    12-29 mm, mostly in z). We push the mean away from the camera along the view ray by
+    ``bias`` x half the smallest extent of the points (the object's depth along the ray,
+    estimated from its thinnest side: primitives are about as deep as their narrowest
+    dimension, a plate as its thickness): a first-order correction (module constant doc).
     """
     mean = points.mean(0)
     extent = points.max(0) - points.min(0)
     ray = mean - camera
     ray /= np.linalg.norm(ray) + 1e-12
-    radius = 0.5 * float(min(extent[0], extent[1]))
-    return mean + 0.5 * radius * ray, extent
+    return mean + bias * 0.5 * float(extent.min()) * ray, extent

@@ -5,7 +5,8 @@ step they were last seen. ``update`` follows the supplement: append while |M| < 
 full, drop the oldest entries (FIFO) and insert the new ones. We add what the main text asks
 of the GSM ("short-term temporal consistency"): a detection associated with a remembered node
 (same category, centroid within ``assoc_radius``) updates that node in place, its geometry
-smoothed by an EMA, instead of adding a duplicate. ``retrieve`` returns the remembered nodes
+smoothed by an EMA (colour probabilities, mean RGB, centroid and extent), instead of adding
+a duplicate. ``retrieve`` returns the remembered nodes
 not detected now (occluded ones), so E_t = Concat(G_t, Retrieve(M_{t-1}, O_t)) (eq. 4).
 """
 
@@ -17,6 +18,8 @@ import numpy as np
 
 from progal.config import ConfigError
 from progal.perception.features import SLICES
+
+SMOOTHED = ("colour", "rgb", "centroid", "extent")
 
 
 @dataclass
@@ -65,7 +68,7 @@ class EntityMemory:
                 self.nodes.append(node)
             else:
                 new = feats.copy()
-                for key in ("centroid", "extent"):
+                for key in SMOOTHED:
                     s = SLICES[key]
                     new[s] = self.ema * feats[s] + (1 - self.ema) * node.feats[s]
                 node.feats, node.last_seen = new, step
@@ -77,3 +80,7 @@ class EntityMemory:
         """Remembered nodes not detected in the current frame (occluded or missed)."""
         seen = {n.track for n in current}
         return [n for n in self.nodes if n.track not in seen]
+
+    def forget(self, tracks: set[int]) -> None:
+        """Drop the nodes with these track ids (entities seen to have left their place)."""
+        self.nodes = [n for n in self.nodes if n.track not in tracks]

@@ -1,4 +1,4 @@
-"""``progal plan``: run pi_slow on an instruction, or measure its held-out accuracy."""
+"""``progal plan``: run pi_slow on an instruction, or measure its accuracy on unseen wording."""
 
 from __future__ import annotations
 
@@ -15,20 +15,20 @@ def _configure(p: argparse.ArgumentParser) -> None:
         "--heldout",
         type=int,
         metavar="N",
-        help="instead: accuracy on N generated held-out instructions per form",
+        help="instead: accuracy on N episodes per suite, worded with training words, held-out "
+        "words and the Language perturbation's rewrites",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the held-out set")
-    p.add_argument("--no-glosses", action="store_true", help="lexicon of training words only")
+    p.add_argument("--seed", type=int, default=0, help="seed of the evaluation episodes")
 
 
 @command("plan", "pi_slow: instruction -> symbolic sub-goal templates", _configure, table=True)
 def plan(args: argparse.Namespace) -> int:
-    from progal.planning.heldout import heldout_accuracy
-    from progal.planning.planner import Planner, PlannerConfig
+    from progal.planning.heldout import planner_accuracy
+    from progal.planning.planner import default_planner
 
-    planner = Planner(PlannerConfig(use_glosses=not args.no_glosses))
+    planner = default_planner()
     if args.heldout:
-        print_table(heldout_accuracy(planner.plan, args.heldout, args.seed), as_json=args.json)
+        print_table(planner_accuracy(planner.plan, args.heldout, args.seed), as_json=args.json)
         return 0
     if not args.instruction:
         print("progal plan: give an instruction or --heldout N")

@@ -1,120 +1,89 @@
-"""Held-out instructions for pi_slow's accuracy (SPEC section 3, Language dimension).
+"""pi_slow's accuracy on instructions it has not seen (SPEC section 3, Language dimension).
 
-A small grammar over :mod:`progal.envs.vocabulary` writes instructions in the four forms the
-suites use (simple attributes, spatial relation, relational pick-and-place, two chained
-pick-and-places for Long) with every word slot filled from the ``HELD_OUT_*`` tables, so each
-instruction carries several words the lexicon has never seen. The expected sub-goals are built
-from the same draws, so accuracy is exact match of the template list.
+The instructions are those of the real episodes: :func:`progal.envs.episode.sample_episode`
+draws an episode of each suite, and helper A's generator
+(:func:`progal.envs.instructions.realise_instruction`) words its sub-goals. Per suite (shown
+as its instruction form: ``object`` -> simple, ``spatial``, ``goal`` -> relational, ``long``)
+the evaluation sets are:
+
+- ``train``: the episode's own instruction (training lexicon); should be 100%.
+- ``heldout``: the same sub-goals worded with :data:`~progal.envs.instructions.HELD_OUT_LEXICON`,
+  so every verb, colour, size, category and relation word is a held-out synonym.
+- ``paraphrase``, ``distraction``, ``reasoning``: helper B's Language-perturbation rewrites
+  (:func:`progal.envs.language.rewrite`) of the training instruction, levels 1-5 in turn.
+
+Accuracy is exact match of the template list with the episode's sub-goals; an unresolved
+result (an explicit refusal) and a wrong one (a silent error) both count against it and are
+reported separately.
 """
 
 from __future__ import annotations
 
-import random
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from progal.envs import vocabulary as V
-from progal.envs.vocabulary import SubGoal
+import numpy as np
 
-FORMS = ("simple", "spatial", "relational", "long")
+from progal.envs.episode import sample_episode
+from progal.envs.instructions import HELD_OUT_LEXICON, realise_instruction
+from progal.envs.language import REWRITE_KINDS, rewrite
+
+FORMS: dict[str, str] = {
+    "object": "simple",
+    "spatial": "spatial",
+    "goal": "relational",
+    "long": "long",
+}
+SETS: tuple[str, ...] = ("train", "heldout", *REWRITE_KINDS)
 
 
 @dataclass(frozen=True)
-class HeldOutInstruction:
+class EvalInstruction:
+    set: str
     form: str
     text: str
-    subgoals: tuple[SubGoal, ...]
-
-    @property
-    def templates(self) -> list[str]:
-        return [g.template for g in self.subgoals]
+    templates: tuple[str, ...]
 
 
-def _np(rng: random.Random, goal: SubGoal) -> str:
-    words = []
-    if goal.size:
-        words.append(rng.choice(V.HELD_OUT_SIZE_WORDS[goal.size]))
-    if goal.colour:
-        words.append(rng.choice(V.HELD_OUT_COLOUR_WORDS[goal.colour]))
-    if goal.category == "plate":
-        words.append("plate")  # no held-out synonym for the receptacle in the vocabulary
-    else:
-        words.append(rng.choice(V.HELD_OUT_CATEGORY_WORDS[goal.category]))
-    text = "the " + " ".join(words)
-    if goal.relation and goal.ref:
-        text += f" {rng.choice(V.HELD_OUT_RELATION_WORDS[goal.relation])} {_np(rng, goal.ref)}"
-    return text
-
-
-def _object(rng: random.Random, relation: bool = False) -> SubGoal:
-    ref = _object(rng) if relation else None
-    return SubGoal(
-        "grasp",
-        rng.choice(V.CATEGORIES),
-        rng.choice((None, *V.COLOURS)),
-        rng.choice((None, None, *V.SIZES)),
-        rng.choice(V.RELATIONS) if relation else None,
-        ref,
-    )
-
-
-def _plate(rng: random.Random) -> SubGoal:
-    return SubGoal("place_on", "plate", rng.choice(V.COLOURS))
-
-
-def _place(rng: random.Random, obj: SubGoal) -> tuple[str, tuple[SubGoal, ...]]:
-    plate = _plate(rng)
-    verb = rng.choice(V.HELD_OUT_PLACE_VERBS)
-    return f"{verb} {_np(rng, obj)} on {_np(rng, plate)}", (obj, plate)
-
-
-def _make(form: str, rng: random.Random) -> tuple[str, tuple[SubGoal, ...]]:
-    if form == "simple":
-        obj = _object(rng)
-        return f"{rng.choice(V.HELD_OUT_GRASP_VERBS)} {_np(rng, obj)}", (obj,)
-    if form == "spatial":
-        obj = _object(rng, relation=True)
-        return f"{rng.choice(V.HELD_OUT_GRASP_VERBS)} {_np(rng, obj)}", (obj,)
-    if form == "relational":
-        return _place(rng, _object(rng))
-    (t1, g1), (t2, g2) = _place(rng, _object(rng)), _place(rng, _object(rng))
-    return f"{t1} {rng.choice(('and then', 'then', 'and after that'))} {t2}", g1 + g2
-
-
-def heldout_instructions(n_per_form: int, seed: int = 0) -> list[HeldOutInstruction]:
-    """``n_per_form`` instructions of each form, the same for the same seed."""
-    rng = random.Random(seed)
+def eval_instructions(n_per_form: int, seed: int = 0) -> list[EvalInstruction]:
+    """``n_per_form`` episodes per suite, each worded in every set; same seed -> same list."""
     out = []
-    for form in FORMS:
-        for _ in range(n_per_form):
-            text, goals = _make(form, rng)
-            out.append(HeldOutInstruction(form, text, goals))
+    for k, (suite, form) in enumerate(FORMS.items()):
+        for i in range(n_per_form):
+            spec = sample_episode(suite, seed * 100_000 + i)
+            rng = np.random.default_rng([seed, k, i])
+            texts = {
+                "train": spec.instruction,
+                "heldout": realise_instruction(
+                    spec.subgoals, spec.instruction_type, rng, HELD_OUT_LEXICON
+                ),
+            }
+            for kind in REWRITE_KINDS:
+                texts[kind] = rewrite(spec.instruction, kind, 1 + i % 5, rng)
+            out += [EvalInstruction(s, form, texts[s], spec.templates) for s in SETS]
     return out
 
 
-def heldout_accuracy(
+def planner_accuracy(
     plan: Callable[[str], object], n_per_form: int = 50, seed: int = 0
 ) -> list[dict]:
-    """Rows per form and overall: exact-match accuracy, unresolved rate, wrong-template rate.
+    """Rows per (set, form) and per set over all forms: accuracy, unresolved, wrong rates.
 
-    ``plan`` is :meth:`progal.planning.planner.Planner.plan`. An unresolved result is an
-    explicit refusal, a wrong one a silent error; both count against accuracy.
+    ``plan`` is :meth:`progal.planning.planner.Planner.plan`.
     """
-    items = heldout_instructions(n_per_form, seed)
-    tallies: dict[str, list[int]] = {f: [0, 0, 0, 0] for f in (*FORMS, "all")}
-    for item in items:
+    tallies: dict[tuple[str, str], list[int]] = {}
+    for item in eval_instructions(n_per_form, seed):
         result = plan(item.text)
-        outcome = 0 if result.ok and result.templates == item.templates else (2 if result.ok else 1)
-        for key in (item.form, "all"):
-            tallies[key][outcome] += 1
-            tallies[key][3] += 1
-    return [
-        {
-            "form": form,
-            "n": n,
-            "accuracy": correct / n,
-            "unresolved": unresolved / n,
-            "wrong": wrong / n,
-        }
-        for form, (correct, unresolved, wrong, n) in tallies.items()
-    ]
+        good = result.ok and tuple(result.templates) == item.templates
+        outcome = 0 if good else (2 if result.ok else 1)
+        for key in ((item.set, item.form), (item.set, "all")):
+            t = tallies.setdefault(key, [0, 0, 0, 0])
+            t[outcome] += 1
+            t[3] += 1
+    rows = []
+    for s in SETS:
+        for form in (*FORMS.values(), "all"):
+            correct, unresolved, wrong, n = tallies[(s, form)]
+            rows.append({"set": s, "form": form, "n": n, "accuracy": correct / n,
+                         "unresolved": unresolved / n, "wrong": wrong / n})  # fmt: skip
+    return rows

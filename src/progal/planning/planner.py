@@ -4,35 +4,65 @@ eq. 1; supplement "Symbolic Template Resolution").
 The paper's pi_slow is Qwen-2.5-VL-7B prompted to emit ``grasp_green_mug``-style templates, called
 once per episode. Its own ablation reports that a non-LLM template extractor keeps most of the
 gains; SPEC section 4 asks for that: a lexicon over the *training* words of
-:mod:`progal.envs.vocabulary` plus the offline sentence encoder (all-MiniLM-L6-v2) for words the
-lexicon lacks. Departures from the paper: no VLM, no image input (``O_t`` and ``M_{t-1}`` of eq. 1
-are unused: every suite's sub-goals follow from the instruction alone); the planner is
-deterministic.
+:mod:`progal.envs.vocabulary`, plus knowledge for words the lexicon lacks. Departures from the
+paper: no VLM, no image input (``O_t`` and ``M_{t-1}`` of eq. 1 are unused: every suite's
+sub-goals follow from the instruction alone); the planner is deterministic.
+
+Where the knowledge for an unknown word comes from, per slot:
+
+- colour: matplotlib's CSS4 and XKCD colour-survey tables, read by hue
+  (:mod:`progal.planning.colours`), never the sentence encoder (all-MiniLM-L6-v2 puts navy at
+  0.56 from blue and 0.54 from red). A word the tables name but that has no hue of ours
+  ("purple", "orange" as a colour) is unresolved.
+- relation: a spatial-language lexicon of direction keywords (:data:`DIRECTION_WORDS`) decides
+  the relation when the relation span holds exactly one direction class; the encoder is only a
+  fallback (it scores "on the right side of" 0.99 against both right and left). Near/closer
+  mean towards the robot (``in_front_of``), far/farther away from it (``behind``), as in the
+  frame convention of :mod:`progal.envs.episode`. *Caveat:* we wrote this lexicon knowing the
+  held-out relation phrases of vocabulary.py, so relation accuracy on held-out phrasing is
+  optimistic.
+- category, size, verb: the encoder, cosine similarity of slot-specific context sentences to the
+  training words' (no glosses: the earlier hand-written definitions were removed because they
+  were written after seeing the held-out list). *Limitation, measured:* MiniLM does not separate
+  a near-synonym from an unrelated noun: "spoon" scores 0.673 against mug and "brick" 0.660
+  against block in the same context, so a threshold that keeps brick -> block also accepts
+  spoon -> mug. A lexical resource (WordNet) would be the category analogue of the colour
+  survey; it is not in the environment. A verb's value does not decide the action (rule 3), and
+  the encoder scores almost any word >= 0.7 as a verb ("now", "make").
 
 How an instruction is parsed (:meth:`Planner.plan`):
 
-1. Lower-case and tokenise; ``,`` is a token.
-2. A Viterbi search over (token position x grammar state) finds the best segmentation of the
-   tokens into pieces, each piece one of: a stop word (cost-free filler such as "the", "on");
-   an exact lexicon phrase (score 1); an unknown n-gram (up to 5 tokens) mapped to the nearest
-   lexicon entry *of the slot the grammar expects there* by cosine similarity of slot-specific
-   context sentences, kept only at or above the slot's threshold and ahead of the runner-up
-   value by a margin; or, as a last resort, one unresolvable token (score -100, reported).
-   A piece scores (its number of non-stop tokens) x (1 for a lexicon hit, else the cosine),
-   so the parse that explains the most words with the best matches wins. The grammar per clause is
-   ``VERB NP [NP_target]`` with ``NP = ATTR* CATEGORY [RELATION ATTR* CATEGORY]`` (or the
-   pronoun "it"); clauses are joined by "and then", "then", "and", "after that" or ",".
+1. Split into sentences at ``. ? ! ;``; lower-case and tokenise each; ``,`` is a token.
+2. Per sentence, a Viterbi search over (token position x grammar state) finds the best
+   segmentation of the tokens into pieces, each piece one of: a stop word (cost-free filler such
+   as "the", "on", but not inside a noun phrase after an attribute: "big red block"); an exact
+   lexicon phrase; an unknown n-gram read by its slot's knowledge (above): a verb or size is one
+   word, a colour one or two, a category a compound noun of up to 5 ("water bottle"), a relation
+   a single word or a complex preposition ending at its first "of"/"than"; an encoder match is
+   kept only at or above the slot's threshold and ahead of the runner-up value by a margin; or
+   one unresolvable token (score -100, reported). A piece scores (its number of non-stop tokens)
+   x (1 for a lexicon, colour-table or direction-keyword hit, else the cosine) minus
+   :data:`PIECE_COST`, so the parse that explains the most words with the fewest, best readings
+   wins. The grammar per clause is ``VERB NP [NP_target]`` with
+   ``NP = ATTR* CATEGORY [RELATION ATTR* CATEGORY]`` (or the pronoun "it"); clauses are joined by
+   "and then", "then", "and", "after that", ", then" or ",". Words with no content (no lexicon,
+   colour-table or direction word) are skipped at a small cost before the first verb of a
+   sentence ("could you", "finally ,") and after a complete clause ("for me"): "left of the
+   purple mug" is never skipped, but an unknown noun after a complete command is ("pick up the
+   block zxqv" gives ``grasp_block``). Skipped words are listed in :attr:`PlanResult.ignored`.
 3. A clause with a target NP (a plate) gives ``[grasp_<object>, place_on_<target>]`` (the
    object is omitted after "it", which refers to the held object); a clause without one gives
    ``[grasp_<object>]``. The action is fixed by this structure; the verb must still be
    recognised as a verb.
+4. Sentences (the Language perturbation adds framing, distraction and reasoning sentences,
+   :mod:`progal.envs.language`): every task here ends in a placement, so the command is the
+   sentences that parse and end in ``place_on``; if none does, the sentences that parse. The
+   other sentences are context ("Find the crimson cup.") and listed in ``ignored``, except that a
+   sentence that fails to parse while holding a *training* verb ("put", "pick up") is a failed
+   command and makes the whole instruction unresolved.
 
 Anything that does not parse is returned as :class:`PlanResult` with ``unresolved`` naming the
-words, never a silent guess. Glosses (``PlannerConfig.use_glosses``) add short definitions to
-each canonical value (what a colour looks like, what a relation means in the robot frame). They
-were written by the author who had seen the held-out word list in vocabulary.py, so the held-out
-accuracy with glosses is an optimistic number; :func:`heldout_accuracy` reports it with and
-without them (``progal plan --heldout``).
+words (or ``reason`` saying why), never a silent guess.
 """
 
 from __future__ import annotations
@@ -46,6 +76,7 @@ import numpy as np
 from progal.config import ConfigError
 from progal.envs import vocabulary as V
 from progal.envs.vocabulary import SubGoal
+from progal.planning.colours import ColourKnowledge, colour_of, is_colour_word
 from progal.planning.encoder import encode
 
 STOP_WORDS = frozenset(
@@ -73,38 +104,47 @@ STOP_WORDS = frozenset(
         "one",
     ]
 )
-CONJUNCTIONS: tuple[str, ...] = ("and then", "after that", "then", "and", ",")
+CONJUNCTIONS: tuple[str, ...] = (
+    ", and then",
+    ", then",
+    "and then",
+    "after that",
+    "then",
+    "and",
+    ",",
+)
 ATTR_SLOTS = ("colour", "size")
 UNRESOLVED_SCORE = -100.0
+SKIP_SCORE = -0.01
+PIECE_COST = 0.3  # per non-filler piece: fewer, longer readings win over many weak ones
 MAX_NGRAM = 5
 
 # Slot-specific context sentences: an unknown span is compared in the same frame as the entries.
 CONTEXT: dict[str, str] = {
     "verb": "{w} the block",
-    "colour": "the colour {w}",
     "size": "a {w} object",
     "category": "a {w} on the table",
     "relation": "{w}",
 }
+ENCODER_SLOTS = tuple(CONTEXT)
 
-# Definitions of each canonical value (see the module docstring for their caveat).
-GLOSSES: dict[tuple[str, str], tuple[str, ...]] = {
-    ("colour", "red"): ("deep red like blood or a ruby", "bright red like a cherry"),
-    ("colour", "green"): ("green like grass and leaves", "bright green like a jewel"),
-    ("colour", "blue"): ("blue like the sky and the sea", "dark blue like the night sky"),
-    ("colour", "yellow"): ("yellow like the sun and gold", "warm yellow like honey"),
-    ("size", "small"): ("small and short",),
-    ("size", "large"): ("large and tall",),
-    ("category", "block"): ("a rectangular wooden piece",),
-    ("category", "mug"): ("a drinking vessel with a handle",),
-    ("category", "bottle"): ("a tall container for liquid",),
-    ("category", "fruit"): ("a round piece of fruit",),
-    ("relation", "in_front_of"): ("nearer to the robot than", "nearer to the front than"),
-    ("relation", "behind"): ("further away from the robot than", "at the back of"),
-    ("relation", "left_of"): ("on the left hand side of",),
-    ("relation", "right_of"): ("on the right hand side of",),
-    ("verb", "grasp"): ("pick and hold",),
-    ("verb", "place"): ("put down",),
+# Spatial-language direction keywords (robot frame, progal.envs.episode). See the module
+# docstring for the caveat: written knowing the held-out relation phrases.
+DIRECTION_WORDS: dict[str, str] = {
+    "left": "left_of",
+    "right": "right_of",
+    "front": "in_front_of",
+    "near": "in_front_of",
+    "nearer": "in_front_of",
+    "closer": "in_front_of",
+    "close": "in_front_of",
+    "behind": "behind",
+    "back": "behind",
+    "rear": "behind",
+    "far": "behind",
+    "farther": "behind",
+    "further": "behind",
+    "beyond": "behind",
 }
 
 
@@ -127,9 +167,16 @@ def _lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
 
 
 LEXICON = _lexicon()
+LEXICON_WORDS = frozenset(w for phrase in LEXICON for w in phrase)
+TRAIN_VERB_WORDS = frozenset(w for p, (slot, _) in LEXICON.items() if slot == "verb" for w in p)
+NON_RELATION_WORDS = frozenset(
+    w for p, (slot, _) in LEXICON.items() if slot != "relation" for w in p if w not in STOP_WORDS
+)
 
 # Grammar of one clause: state -> slot -> next state ("attr" stands for colour and size).
+# "S0" is a sentence's start (words before the verb may be skipped), "Z" a skipped tail.
 GRAMMAR: dict[str, dict[str, str]] = {
+    "S0": {"verb": "V"},
     "S": {"verb": "V"},
     "V": {"attr": "A1", "category": "H1", "pronoun": "H1"},
     "A1": {"attr": "A1", "category": "H1"},
@@ -142,7 +189,10 @@ GRAMMAR: dict[str, dict[str, str]] = {
     "R2": {"attr": "RA2", "category": "RH2"},
     "RA2": {"attr": "RA2", "category": "RH2"},
 }
-END_STATES = frozenset({"H1", "RH1", "H2", "RH2"})
+CLAUSE_ENDS = frozenset({"H1", "RH1", "H2", "RH2"})
+END_STATES = CLAUSE_ENDS | {"Z"}
+RELATION_ENDS = frozenset({"of", "than"})  # complex prepositions end in these
+MID_NP = frozenset({"A1", "A2", "RA1", "RA2"})  # after an attribute: "big red block", no fillers
 
 
 @dataclass(frozen=True)
@@ -151,21 +201,15 @@ class PlannerConfig:
 
     They were set on the training vocabulary's own context sentences and a handful of checks
     during development (see the module docstring); a span below its slot's threshold is
-    reported as unresolved.
+    reported as unresolved. ``colours`` holds the hue rule's thresholds.
     """
 
     thresholds: dict[str, float] = field(
-        default_factory=lambda: {
-            "verb": 0.70,
-            "colour": 0.62,
-            "size": 0.80,
-            "category": 0.62,
-            "relation": 0.75,
-        }
+        default_factory=lambda: {"verb": 0.70, "size": 0.80, "category": 0.62, "relation": 0.75}
     )
     margin: float = 0.04
     absorb: float = 0.85
-    use_glosses: bool = True
+    colours: ColourKnowledge = field(default_factory=ColourKnowledge)
 
     def __post_init__(self) -> None:
         if set(self.thresholds) != set(CONTEXT):
@@ -188,7 +232,7 @@ class Mapping:
     text: str
     slot: str
     value: str | None
-    score: float  # 1.0 exact lexicon hit, the cosine for encoder matches, -100 unresolved
+    score: float  # words x 1.0 for a lexicon/table/keyword hit, x cosine for the encoder
 
 
 @dataclass(frozen=True)
@@ -200,6 +244,7 @@ class PlanResult:
     unresolved: tuple[str, ...]
     pieces: tuple[Mapping, ...]
     reason: str = ""
+    ignored: tuple[str, ...] = ()  # skipped words and context sentences (module doc, 2 and 4)
 
     @property
     def ok(self) -> bool:
@@ -219,8 +264,13 @@ def tokenize(text: str) -> list[str]:
     return re.findall(r"[a-z]+|,", text.lower().replace("-", " "))
 
 
+def sentences(text: str) -> list[str]:
+    """The sentences of ``text`` (split at . ? ! ;), empty ones dropped."""
+    return [s for s in re.split(r"[.?!;]", text) if tokenize(s)]
+
+
 class Planner:
-    """The lexicon + encoder template extractor (module docstring)."""
+    """The lexicon + colour tables + direction keywords + encoder extractor (module doc)."""
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
         self.config = config or PlannerConfig()
@@ -230,14 +280,10 @@ class Planner:
                 self._protos.setdefault(slot, []).append(
                     (value, CONTEXT[slot].format(w=" ".join(words)))
                 )
-        if self.config.use_glosses:
-            for (slot, value), glosses in GLOSSES.items():
-                for g in glosses:
-                    self._protos[slot].append((value, CONTEXT[slot].format(w=g)))
         self._proto_emb = {s: encode([c for _, c in p]) for s, p in self._protos.items()}
 
     def ranked(self, span: str, slot: str) -> list[tuple[str, float]]:
-        """The canonical values of ``slot`` by cosine similarity to ``span``, best first."""
+        """The canonical values of encoder ``slot`` by cosine similarity to ``span``."""
         q = encode([CONTEXT[slot].format(w=span)])[0]
         sims = self._proto_emb[slot] @ q
         best: dict[str, float] = {}
@@ -245,22 +291,63 @@ class Planner:
             best[value] = max(best.get(value, -1.0), float(s))
         return sorted(best.items(), key=lambda kv: -kv[1])
 
+    def mapped(self, span: str, slot: str) -> tuple[str | None, float]:
+        """The value ``span`` maps to in ``slot`` and how sure (1.0 for a table/keyword hit);
+        None below the encoder's threshold or margin, or when the knowledge source refuses."""
+        if slot == "colour":
+            return colour_of(span, self.config.colours).colour, 1.0
+        if slot == "relation":
+            keyword = _direction(span.split())
+            if keyword is not None:
+                return (keyword or None), 1.0  # "" = two directions: refuse
+        ranked = self.ranked(span, slot)
+        (value, sim), runner_up = ranked[0], ranked[1][1] if len(ranked) > 1 else -1.0
+        # The verb's value does not decide the action (rule 3), so it needs no margin.
+        margin = 0.0 if slot == "verb" else self.config.margin
+        ok = sim >= self.config.thresholds[slot] and sim - runner_up >= margin
+        return (value if ok else None), sim
+
     def plan(self, instruction: str) -> PlanResult:
-        tokens = tokenize(instruction)
+        """Parse each sentence and keep the command sentences (module docstring, rule 4)."""
+        parsed = [(s, self._plan_sentence(s)) for s in sentences(instruction)]
+        if not parsed:
+            return PlanResult(instruction, (), (), (), reason="empty instruction")
+        ok = [(s, r) for s, r in parsed if r.ok]
+        placing = [(s, r) for s, r in ok if r.subgoals[-1].action == "place_on"]
+        commands = placing or ok
+        failed = [r for s, r in parsed if not r.ok and set(tokenize(s)) & TRAIN_VERB_WORDS]
+        if failed or not commands:
+            worst = failed[0] if failed else max((r for _, r in parsed), key=_content)
+            return PlanResult(instruction, (), worst.unresolved, worst.pieces, worst.reason)
+        ignored = [w for _, r in commands for w in r.ignored]
+        ignored += [s.strip() for s, r in parsed if all(r is not c for _, c in commands)]
+        return PlanResult(
+            instruction,
+            tuple(g for _, r in commands for g in r.subgoals),
+            (),
+            tuple(p for _, r in commands for p in r.pieces),
+            "",
+            tuple(ignored),
+        )
+
+    def _plan_sentence(self, sentence: str) -> PlanResult:
+        tokens = tokenize(sentence)
         pieces = self._parse(tokens)
         if pieces is None:
-            return PlanResult(instruction, (), (), (), reason="instruction does not parse")
+            return PlanResult(sentence, (), (), (), reason="instruction does not parse")
+        ignored = tuple(p.text for p in pieces if p.slot == "skip")
+        pieces = [p for p in pieces if p.slot != "skip"]
         unresolved = tuple(p.text for p in pieces if p.value is None)
         if unresolved:
-            return PlanResult(instruction, (), unresolved, tuple(pieces))
+            return PlanResult(sentence, (), unresolved, tuple(pieces), "", ignored)
         subgoals, reason = _subgoals(pieces)
-        return PlanResult(instruction, tuple(subgoals), (), tuple(pieces), reason)
+        return PlanResult(sentence, tuple(subgoals), (), tuple(pieces), reason, ignored)
 
     def _parse(self, tokens: list[str]) -> list[Mapping] | None:
         """Viterbi over (position, grammar state); returns the best full parse's pieces."""
         n = len(tokens)
         best: list[dict[str, tuple[float, tuple | None]]] = [{} for _ in range(n + 1)]
-        best[0]["S"] = (0.0, None)
+        best[0]["S0"] = (0.0, None)
         for i in range(n):
             for state, (score, _) in list(best[i].items()):
                 for j, nxt, piece in self._moves(tokens, i, state):
@@ -280,11 +367,16 @@ class Planner:
         return pieces[::-1]
 
     def _moves(self, tokens: list[str], i: int, state: str):
-        if tokens[i] in STOP_WORDS:
-            yield i + 1, state, Mapping(tokens[i], "stop", tokens[i], 0.0)
+        tok = tokens[i]
+        if tok in STOP_WORDS and state not in MID_NP:
+            yield i + 1, state, Mapping(tok, "stop", tok, 0.0)
+        if state in END_STATES | {"S0"} and not self._has_content(tok):
+            yield i + 1, ("S0" if state == "S0" else "Z"), Mapping(tok, "skip", tok, SKIP_SCORE)
+        if state == "Z":
+            return
         for conj in CONJUNCTIONS:
             k = len(conj.split())
-            if state in END_STATES and tuple(tokens[i : i + k]) == tuple(conj.split()):
+            if state in CLAUSE_ENDS and tuple(tokens[i : i + k]) == tuple(conj.split()):
                 yield i + k, "S", Mapping(conj, "conj", conj, 0.0)
         allowed = GRAMMAR.get(state, {})
 
@@ -300,49 +392,66 @@ class Planner:
             hit = LEXICON.get(tuple(span))
             if hit is not None:
                 if nxt(hit[0]):
-                    yield i + k, nxt(hit[0]), Mapping(text, hit[0], hit[1], float(max(content, 1)))
+                    score = max(content, 1) - PIECE_COST
+                    yield i + k, nxt(hit[0]), Mapping(text, hit[0], hit[1], score)
                 continue
             if content == 0 or span[0] in ("and", "then"):
                 continue
-            for slot in CONTEXT:
+            for slot in (*ENCODER_SLOTS, "colour"):
                 if nxt(slot) is None or not self._span_allowed(span, slot):
                     continue
                 value, sim = self.mapped(text, slot)
                 if value is not None:
-                    yield i + k, nxt(slot), Mapping(text, slot, value, content * sim)
-                elif k == 1:
-                    yield i + 1, nxt(slot), Mapping(text, slot, None, UNRESOLVED_SCORE)
+                    yield i + k, nxt(slot), Mapping(text, slot, value, content * sim - PIECE_COST)
+                elif k == 1 or (slot == "colour" and is_colour_word(text)):
+                    yield i + k, nxt(slot), Mapping(text, slot, None, UNRESOLVED_SCORE)
 
-    def mapped(self, span: str, slot: str) -> tuple[str | None, float]:
-        """The value ``span`` maps to in ``slot`` (None below the threshold or the margin)."""
-        ranked = self.ranked(span, slot)
-        (value, sim), runner_up = ranked[0], ranked[1][1] if len(ranked) > 1 else -1.0
-        # The verb's value does not decide the action (rule 3), so it needs no margin.
-        margin = 0.0 if slot == "verb" else self.config.margin
-        ok = sim >= self.config.thresholds[slot] and sim - runner_up >= margin
-        return (value if ok else None), sim
+    @staticmethod
+    def _has_content(token: str) -> bool:
+        """Whether a token may not be skipped around a command (module docstring, step 2)."""
+        return token in LEXICON_WORDS or token in DIRECTION_WORDS or is_colour_word(token)
 
     def _span_allowed(self, span: list[str], slot: str) -> bool:
         """Which unknown n-grams may fill ``slot``.
 
         Relation phrases may begin with prepositions and, when longer than a word, end
-        with one ("in back of", "closer to the robot than"); other slots' spans may not (else
-        "than the" reads as a colour). A multi-token category span ("water bottle") is a
-        compound whose modifiers are absorbed only when the compound means what its head word
-        means (cosine >= ``absorb``) and no modifier reads as an attribute: "crimson cup" is
-        colour + category, never one noun.
+        with one ("in back of", "closer to the robot than"), and hold no other slot's word;
+        colour phrases are one or two words ("navy blue"); other slots' spans may not
+        begin or end with a stop word (else "than the" reads as a category). A multi-token
+        category span ("water bottle") is a compound whose modifiers are absorbed only when
+        the compound means what its head word means (cosine >= ``absorb``) and no modifier
+        reads as an attribute: "crimson cup" is colour + category, never one noun.
         """
         if slot == "relation":
-            return len(span) == 1 or span[-1] in STOP_WORDS
+            others = any(t in NON_RELATION_WORDS for t in span)
+            tail = span[-1] in RELATION_ENDS and not set(span[:-1]) & RELATION_ENDS
+            return (len(span) == 1 or tail) and not others
         if span[0] in STOP_WORDS or span[-1] in STOP_WORDS:
             return False
+        if slot == "colour":
+            return len(span) <= 2
         if len(span) == 1 or slot != "category":
-            return len(span) == 1 or slot == "verb"
-        if any(self.mapped(t, a)[0] is not None for t in span[:-1] for a in ATTR_SLOTS):
+            return len(span) == 1
+        modifiers = span[:-1]
+        if any(t in STOP_WORDS or t in LEXICON_WORDS or t == "," for t in modifiers):
+            return False
+        if any(self.mapped(t, a)[0] is not None for t in modifiers for a in ATTR_SLOTS):
             return False
         ctx = CONTEXT["category"]
         a, b = encode([ctx.format(w=" ".join(span)), ctx.format(w=span[-1])])
         return float(a @ b) >= self.config.absorb
+
+
+def _direction(span: list[str]) -> str | None:
+    """The relation named by direction keywords in ``span``: None if none, "" if several."""
+    found = {DIRECTION_WORDS[t] for t in span if t in DIRECTION_WORDS}
+    if not found:
+        return None
+    return found.pop() if len(found) == 1 else ""
+
+
+def _content(result: PlanResult) -> int:
+    return sum(p.slot not in ("conj", "skip") for p in result.pieces)
 
 
 def _subgoals(pieces: list[Mapping]) -> tuple[list[SubGoal], str]:

@@ -15,6 +15,7 @@ algorithms, so the same seed and config give the same weights.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
@@ -152,6 +153,7 @@ def train(
         disable=not progress,
         desc=meta.get("name", "train"),
         dynamic_ncols=True,
+        mininterval=0.2 if sys.stderr.isatty() else 30.0,  # a log file gets a line per 30 s
     )
     for step in bar:
         if stop_at is not None and step >= stop_at:

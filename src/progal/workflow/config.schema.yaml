@@ -44,7 +44,26 @@ properties:
         type: integer
         minimum: 1
         default: 4
-        description: Scripted-expert demonstrations recorded per suite.
+        description: >
+          Seeds tried per suite by the scripted expert; its failures (under 5%) are skipped,
+          so slightly fewer demonstrations are stored.
+      workers:
+        type: integer
+        minimum: 1
+        default: 1
+        description: Worker processes recording demonstrations (one env each).
+      noise_fraction:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.5
+        description: Fraction of episodes executed with DART noise (the clean action is the label).
+      noise_std:
+        type: number
+        minimum: 0
+        maximum: 0.3
+        default: 0.06
+        description: "Std of the DART noise on the position actions (FACTS.md: 0.05-0.08)."
   train:
     type: object
     additionalProperties: false
@@ -61,7 +80,7 @@ properties:
       lr:
         type: number
         exclusiveMinimum: 0
-        default: 0.0003
+        default: 0.001
         description: AdamW peak learning rate (the paper's 2e-5 is for a 7B backbone).
       weight_decay:
         type: number

@@ -1,0 +1,125 @@
+"""Agents: a trained policy plus what it needs at test time, for :mod:`progal.evaluation.rollout`.
+
+- :class:`ProgalAgent` is the paper's pipeline (section 3): pi_slow is called once per episode
+  on the instruction (supplement: "once per episode, or when grounding fails"); at every new
+  frame the GSM updates E_t from the rendered RGB-D-segmentation with the NOMINAL calibration;
+  the active sub-goal s_t is the number of gripper events in the agent's own commands so far
+  (the same rule that segments the demonstrations into sub-goals, so training and test agree);
+  SACA binds s_t to E_t; pi_fast acts on (g_t, q_t) only. An instruction pi_slow cannot map
+  is not guessed: the agent abstains with [CLARIFY].
+- :class:`MonolithicAgent` feeds the Base VLA / Base OFT the image, the instruction tokens and
+  q_t, and nothing else.
+
+q_t has one layout for every model: TCP position (3), TCP quaternion wxyz (4), the two finger
+joints (2), from ``obs["extra"]["tcp_pose"]`` and ``obs["agent"]["qpos"]`` (the perturbation
+hooks have already acted on them: joint drift and jitter move both).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from progal.evaluation.rollout import AgentStep
+from progal.models.configuration import MonolithicConfig, ProgalConfig
+
+
+def proprio(obs: dict[str, Any]) -> np.ndarray:
+    """q_t in the training layout (module docstring), from one (batched, size 1) observation."""
+    tcp = np.asarray(obs["extra"]["tcp_pose"]).reshape(-1)[:7]
+    qpos = np.asarray(obs["agent"]["qpos"]).reshape(-1)
+    return np.concatenate([tcp, qpos[-2:]]).astype(np.float32)
+
+
+class ProgalAgent:
+    """pi_slow -> GSM -> SACA -> pi_fast, the full model and its ablations."""
+
+    def __init__(self, policy: torch.nn.Module, name: str, recalibrated: bool = False) -> None:
+        from progal.planning.planner import default_planner
+
+        if not isinstance(policy.config, ProgalConfig):
+            raise TypeError(f"{name}: not a ProGAL policy ({type(policy.config).__name__})")
+        self.policy = policy.eval()
+        self.name = name
+        self.recalibrated = recalibrated
+        self.planner = default_planner()
+        self.gsm = None
+
+    def reset(self, env: Any) -> None:
+        from progal.models.modeling import template_tokens
+        from progal.perception.detector import DetectorNoise, SimDetector, labels_from_env
+        from progal.perception.gsm import GroundedStateModule
+        from progal.planning.planner import instruction_embedding
+
+        u = env.unwrapped
+        self.env = env
+        self.calib = u.policy_camera_params(recalibrated=self.recalibrated)
+        self.gsm = GroundedStateModule(SimDetector(labels_from_env(env), DetectorNoise()))
+        self.gsm.reset(int(u._episode_seed[0]) if hasattr(u, "_episode_seed") else 0)
+        self.plan = self.planner.plan(u.instruction)
+        self.tokens = [template_tokens(g) for g in self.plan.subgoals] if self.plan.ok else []
+        self.instruction_emb = torch.from_numpy(
+            np.asarray(instruction_embedding(u.instruction), np.float32)
+        )
+        self.events = 0
+        self.closed = False  # the gripper starts open, as in perception.alignment.gripper_events
+
+    def _observe_gripper(self, actions: np.ndarray) -> None:
+        for g in actions[:, 6]:
+            if (g < 0) != self.closed:
+                self.events += 1
+                self.closed = bool(g < 0)
+
+    def act(self, obs: dict[str, Any]) -> AgentStep:
+        from progal.perception.dataset import MAX_ENTITIES
+        from progal.perception.detector import Frame
+
+        if not self.plan.ok:
+            return AgentStep(np.zeros((0, 7), np.float32), clarify=True)
+        state = self.gsm.update(Frame.from_obs(obs), self.calib)
+        feats, mask = state.padded(MAX_ENTITIES)
+        k = min(self.events, len(self.tokens) - 1)
+        out = self.policy.select_action({
+            "template_tokens": self.tokens[k],
+            "instruction_emb": self.instruction_emb,
+            "entity_feats": torch.from_numpy(feats),
+            "entity_mask": torch.from_numpy(mask),
+            "q": torch.from_numpy(proprio(obs)),
+        })  # fmt: skip
+        actions = out["action_chunk"].numpy()
+        self._observe_gripper(actions)
+        return AgentStep(actions, entropy=float(out["entropy"]))
+
+
+class MonolithicAgent:
+    """Base VLA / Base OFT: image + instruction tokens + q_t -> actions."""
+
+    def __init__(self, policy: torch.nn.Module, name: str) -> None:
+        if not isinstance(policy.config, MonolithicConfig):
+            raise TypeError(f"{name}: not a monolithic policy")
+        self.policy = policy.eval()
+        self.name = name
+
+    def reset(self, env: Any) -> None:
+        self.policy.set_instructions([env.unwrapped.instruction])
+
+    def act(self, obs: dict[str, Any]) -> AgentStep:
+        rgb = torch.as_tensor(np.asarray(obs["sensor_data"]["base_camera"]["rgb"])[0])
+        out = self.policy.select_action({
+            "rgb": rgb,
+            "proprio": torch.from_numpy(proprio(obs)),
+            "instr_id": torch.tensor(0),
+        })  # fmt: skip
+        entropy = out.get("entropy")
+        return AgentStep(
+            out["action_chunk"].numpy(), entropy=float(entropy) if entropy is not None else None
+        )
+
+
+def make_agent(policy: torch.nn.Module, name: str, recalibrated: bool = False):
+    """The agent class a policy's config calls for."""
+    if isinstance(policy.config, ProgalConfig):
+        return ProgalAgent(policy, name, recalibrated)
+    return MonolithicAgent(policy, name)

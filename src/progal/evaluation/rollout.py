@@ -1,0 +1,142 @@
+"""Closed-loop rollouts of any policy in the ManiSkill suites (SPEC sections 2, 3, 6).
+
+An :class:`Agent` wraps a trained policy for one episode at a time: ``reset(env)`` reads what
+a deployed robot would have (the instruction ``env.unwrapped.instruction`` and the *nominal*
+camera calibration ``env.unwrapped.policy_camera_params()``), ``act(obs)`` maps one image
+observation to a chunk of actions. The loop renders only when the agent needs a new frame
+(the env runs in state mode and ``env.unwrapped.observe()`` renders on demand, pixel-identical
+to an image-mode env; FACTS.md), executes the chunk open-loop, and stops at success or at the
+suite's step limit. The outcome label (success / grounding / grasp / planning fail) is the
+env's own (``env.unwrapped.outcome()``).
+
+Evaluation seeds start at :data:`EVAL_SEED_BASE`, disjoint from the demonstration seeds, so no
+evaluation scene was seen in training (the Goal suite's layouts included).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from tqdm.auto import tqdm
+
+EVAL_SEED_BASE = 1_000_000
+
+
+@dataclass
+class AgentStep:
+    """What an agent decides on one frame."""
+
+    actions: np.ndarray  # (K, 7) in the controller's [-1, 1]
+    entropy: float | None = None  # the ambiguity score on this frame (SACA H_t, or token entropy)
+    clarify: bool = False  # abstain with [CLARIFY] instead of acting
+
+
+class Agent(Protocol):
+    name: str
+
+    def reset(self, env: Any) -> None: ...
+
+    def act(self, obs: dict[str, Any]) -> AgentStep: ...
+
+
+@dataclass
+class EpisodeResult:
+    suite: str
+    seed: int
+    perturbation: str | None
+    success: bool
+    outcome: str
+    steps: int
+    clarified: bool
+    first_entropy: float | None
+    instruction: str
+    instruction_type: str
+    frames: int
+    wall_s: float
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def make_eval_env(suite: str, resolution: int, perturbation: Any = None, render: str = "cpu"):
+    """A state-mode env that renders on demand (``observe``), with an optional perturbation."""
+    import gymnasium as gym
+
+    import progal.envs.tasks  # noqa: F401  (registers the suites)
+    from progal.envs.tasks import env_id
+    from progal.utils.render import setup_render_env
+
+    setup_render_env()
+    return gym.make(
+        env_id(suite),
+        obs_mode="state_dict",
+        render_backend=render,
+        camera_resolution=resolution,
+        perturbation=perturbation,
+    )
+
+
+def run_episode(env: Any, agent: Agent, seed: int, options: dict | None = None) -> EpisodeResult:
+    """One closed-loop episode; the agent sees only rendered observations and q_t."""
+    u = env.unwrapped
+    t0 = time.perf_counter()
+    env.reset(seed=seed, options=options or {})
+    agent.reset(env)
+    limit = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else 200
+    steps, frames, clarified, first_entropy = 0, 0, False, None
+    done = False
+    while steps < limit and not done:
+        decision = agent.act(u.observe())
+        frames += 1
+        if first_entropy is None and decision.entropy is not None:
+            first_entropy = float(decision.entropy)
+        if decision.clarify:
+            clarified = True
+            break
+        for action in np.asarray(decision.actions, dtype=np.float32):
+            _, _, terminated, truncated, info = env.step(action)
+            steps += 1
+            if bool(terminated) or bool(truncated) or steps >= limit:
+                done = True
+                break
+    info = u.get_info()
+    return EpisodeResult(
+        suite=u.SUITE,
+        seed=int(seed),
+        perturbation=getattr(u.hooks, "name", None) if u.hooks else None,
+        success=bool(info["success"]) and not clarified,
+        outcome="clarify" if clarified else u.outcome(),
+        steps=steps,
+        clarified=clarified,
+        first_entropy=first_entropy,
+        instruction=u.instruction,
+        instruction_type=u.episode.instruction_type,
+        frames=frames,
+        wall_s=time.perf_counter() - t0,
+    )
+
+
+def evaluate(
+    agent: Agent,
+    suite: str,
+    episodes: int,
+    *,
+    seed: int = 0,
+    resolution: int = 128,
+    perturbation: Any = None,
+    progress: bool = True,
+) -> list[EpisodeResult]:
+    """``episodes`` rollouts on seeds ``EVAL_SEED_BASE + 10_000 * seed + i``."""
+    env = make_eval_env(suite, resolution, perturbation)
+    results = []
+    try:
+        seeds = [EVAL_SEED_BASE + 10_000 * seed + i for i in range(episodes)]
+        for s in tqdm(seeds, desc=f"{agent.name} {suite}", disable=not progress, leave=False):
+            results.append(run_episode(env, agent, s))
+    finally:
+        env.close()
+    return results

@@ -1,0 +1,124 @@
+"""CLI: ``progal gsm-error`` (GSM centroid error and attribute accuracy on nominal scenes) and
+``progal alignment-accuracy`` (alignment pairs against the demos' stored targets)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+
+from progal.cli import command
+from progal.utils.tables import print_table
+
+
+def measure_gsm(suites: list[str], episodes: int, frames: int, seed_offset: int = 0) -> dict:
+    """Per category: 3-D centroid error (mm) of the GSM's visible entities against the true
+    poses, perceived-colour and perceived-size accuracy, on nominal episodes of each suite.
+
+    Frames: the first observation and then ``frames - 1`` more after expert steps (scripted
+    expert, so the arm moves into view). Only entities detected in the frame are scored.
+    """
+    import gymnasium as gym
+
+    from progal.envs.expert import ScriptedExpert
+    from progal.envs.tasks import env_id
+    from progal.perception.detector import Frame, SimDetector, labels_from_env
+    from progal.perception.features import SLICES
+    from progal.perception.gsm import GroundedStateModule, entity_colour, entity_size
+    from progal.utils.render import setup_render_env
+
+    setup_render_env()
+    err: dict[str, list[float]] = defaultdict(list)
+    colour_ok: dict[str, list[bool]] = defaultdict(list)
+    size_ok: dict[str, list[bool]] = defaultdict(list)
+    ms: list[float] = []
+    for suite in suites:
+        env = gym.make(env_id(suite), obs_mode="rgb+depth+segmentation", render_backend="cpu")
+        u = env.unwrapped
+        for seed in range(seed_offset, seed_offset + episodes):
+            obs, _ = env.reset(seed=seed)
+            gsm = GroundedStateModule(SimDetector(labels_from_env(env)))
+            gsm.reset(seed)
+            truth = {e.segmentation_id: e for e in u.entities()}
+            expert = ScriptedExpert(env)
+            for f in range(frames):
+                if f:
+                    obs, *_ = env.step(expert.act())
+                frame = Frame.from_obs(obs)
+                t0 = time.perf_counter()
+                state = gsm.update(frame, u.policy_camera_params())
+                ms.append(1000 * (time.perf_counter() - t0))
+                priv = u.privileged_state()
+                for feats, mask in zip(state.feats, state.masks, strict=True):
+                    if mask is None:
+                        continue
+                    ids, counts = np.unique(frame.segmentation[mask], return_counts=True)
+                    e = truth[int(ids[np.argmax(counts)])]
+                    poses = priv["object_poses"] if e.role == "object" else priv["receptacle_poses"]
+                    d = feats[SLICES["centroid"]] - poses[e.index][:3]
+                    err[e.spec.category].append(1000 * float(np.linalg.norm(d)))
+                    colour_ok[e.spec.category].append(entity_colour(feats) == e.spec.colour)
+                    size_ok[e.spec.category].append(entity_size(feats) == e.spec.size)
+        env.close()
+    return {"error_mm": err, "colour_ok": colour_ok, "size_ok": size_ok, "gsm_ms": ms}
+
+
+def _rows(m: dict[str, Any]) -> list[dict]:
+    cats = sorted(m["error_mm"])
+    rows = []
+    for cat in [*cats, "all"]:
+        pick = cats if cat == "all" else [cat]
+        e = np.concatenate([m["error_mm"][c] for c in pick])
+        col = np.concatenate([m["colour_ok"][c] for c in pick])
+        siz = np.concatenate([m["size_ok"][c] for c in pick])
+        rows.append({"category": cat, "n": len(e), "err_mean_mm": float(e.mean()),
+                     "err_p95_mm": float(np.percentile(e, 95)), "err_max_mm": float(e.max()),
+                     "colour_acc": float(col.mean()), "size_acc": float(siz.mean())})  # fmt: skip
+    return rows
+
+
+def _configure_error(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--suite", default="all", help="a suite, a comma list, or 'all'")
+    p.add_argument("--episodes", type=int, default=20, help="episodes per suite")
+    p.add_argument("--frames", type=int, default=1, help="frames per episode (expert steps)")
+    p.add_argument("--seed-offset", type=int, default=0)
+
+
+@command("gsm-error", "GSM 3-D centroid error (mm) and colour/size accuracy on nominal scenes",
+         _configure_error, table=True)  # fmt: skip
+def gsm_error(args: argparse.Namespace) -> int:
+    from progal.envs.commands import _suites
+
+    m = measure_gsm(_suites(args.suite), args.episodes, args.frames, args.seed_offset)
+    rows = _rows(m)
+    ms = np.asarray(m["gsm_ms"])
+    title = (
+        f"GSM on nominal scenes ({args.suite}, {args.episodes} episodes x {args.frames} "
+        f"frames); GSM update {ms.mean():.1f} ms mean, {np.median(ms):.1f} ms median"
+    )
+    print_table(rows, as_json=args.json, title=title)
+    return 0
+
+
+def _configure_alignment(p: argparse.ArgumentParser) -> None:
+    p.add_argument("demos", nargs="+", help="suite directories (index.json) or shard .h5 files")
+
+
+@command("alignment-accuracy", "alignment pairs e+ against the demos' stored targets",
+         _configure_alignment, table=True)  # fmt: skip
+def alignment_accuracy_cmd(args: argparse.Namespace) -> int:
+    from progal.perception.alignment import alignment_accuracy
+
+    r = alignment_accuracy(args.demos)
+    rows = [{"suite": s, "pairs": v["pairs"], "accuracy": v["accuracy"]}
+            for s, v in sorted(r["per_suite"].items())]  # fmt: skip
+    rows.append({"suite": "all", "pairs": r["pairs"], "accuracy": r["accuracy"]})
+    title = (
+        f"alignment pairs ({r['episodes']} demos, "
+        f"{r['episodes_with_one_event_per_subgoal']} with one event per sub-goal)"
+    )
+    print_table(rows, as_json=args.json, title=title)
+    return 0

@@ -1,0 +1,78 @@
+"""Where a profile's demonstrations live, and their training arrays cached once per profile.
+
+Every variant of a profile trains on the same arrays, built once from the same demos by
+:func:`progal.perception.dataset.build_training_arrays` (the GSM run over every stored frame,
+plus the frames and instruction ids the image baselines read), so no model sees other data.
+The cache is keyed by the demos' index files and the chunk length; a stale or corrupt cache
+is rebuilt, never silently reused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from progal.config import ConfigError, Profile
+from progal.envs.episode import SUITE_NAMES
+from progal.utils.io import atomic_save
+
+CACHE_FORMAT = 1
+
+
+def demo_root(profile: Profile) -> Path:
+    return profile.results_dir / "demos"
+
+
+def demo_dirs(profile: Profile, suites: tuple[str, ...] = SUITE_NAMES) -> list[Path]:
+    """The suite directories with a finished demo index; a clear error when there are none."""
+    root = demo_root(profile)
+    dirs = [root / s for s in suites if (root / s / "index.json").exists()]
+    missing = [s for s in suites if not (root / s / "index.json").exists()]
+    if missing:
+        raise ConfigError(
+            f"no finished demonstrations for suite(s) {', '.join(missing)} under {root}: run "
+            f"'./reproduce.sh --profile {profile.name}' (rule make_demos) or 'progal demos'"
+        )
+    return dirs
+
+
+def _key(dirs: list[Path], chunk: int) -> str:
+    h = hashlib.sha256(f"{CACHE_FORMAT}:{chunk}".encode())
+    for d in dirs:
+        h.update((d / "index.json").read_bytes())
+    return h.hexdigest()[:16]
+
+
+def training_arrays(profile: Profile, chunk: int, progress: bool = True) -> dict[str, Any]:
+    """The profile's training arrays (with images), from the cache or built and cached."""
+    from progal.perception.dataset import build_training_arrays
+
+    dirs = demo_dirs(profile)
+    key = _key(dirs, chunk)
+    path = profile.results_dir / "cache" / f"train_arrays_{key}.pt"
+    if path.exists():
+        try:
+            return torch.load(path, weights_only=False)
+        except Exception as err:  # a cut-off file from an interrupted run: rebuild it
+            print(f"[progal] rebuilding unreadable cache {path} ({type(err).__name__})")
+    if progress:
+        print(f"[progal] building training arrays from {len(dirs)} suites (GSM on every frame)")
+    arrays = build_training_arrays(dirs, chunk=chunk, with_images=True)
+    arrays["source"] = json.dumps({"demos": [str(d) for d in dirs], "chunk": chunk, "key": key})
+    atomic_save(path, lambda p: torch.save(arrays, p))
+    return arrays
+
+
+def policy_inputs(arrays: dict[str, Any], image_policy: bool) -> dict[str, torch.Tensor]:
+    """The tensors one kind of policy trains on (all rows; the trainer batches them)."""
+    keys = (("rgb", "q", "instr_id", "actions") if image_policy else
+            ("entity_feats", "entity_mask", "q", "actions", "template_tokens",
+             "instruction_emb", "positive"))  # fmt: skip
+    data = {k: arrays[k] for k in keys}
+    if image_policy:
+        data["proprio"] = data.pop("q")
+    return data
