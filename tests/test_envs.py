@@ -171,6 +171,19 @@ def test_state_observation_shapes(obs_mode: str) -> None:
         env.close()
 
 
+def test_unseeded_resets_give_new_episodes_that_replay() -> None:
+    env = _make("long")
+    try:
+        _, info_a = env.reset()
+        spec_a = env.unwrapped.episode
+        env.reset()
+        assert env.unwrapped.episode != spec_a
+        env.reset(seed=info_a["episode_seed"])
+        assert env.unwrapped.episode == spec_a
+    finally:
+        env.close()
+
+
 def test_reset_with_episode_option_realises_the_spec() -> None:
     base = sample_episode("object", 11)
     moved = dataclasses.replace(base.objects[0], x=base.objects[0].x + 0.01)

@@ -106,7 +106,9 @@ CAMERA_EYE = (0.42, 0.0, 0.50)
 CAMERA_TARGET = (-0.03, 0.0, 0.0)
 CAMERA_FOV = math.radians(45)
 ROBOT_BASE = (-0.615, 0.0, 0.0)
-_PARK_Z = -5.0
+# Unused actors rest on the floor (z = -0.92, under the table) 10 m behind the camera, where
+# they sleep instead of falling for ever.
+_PARK_Z = -0.80
 
 
 def env_id(suite: str) -> str:
@@ -206,10 +208,20 @@ class ProGALTableEnv(BaseEnv):
 
     @staticmethod
     def _park(slot: int) -> tuple[float, float, float]:
-        """Where an unused actor waits: far below the floor, out of every camera's view."""
+        """Where an unused actor waits: on the floor, out of every camera's view."""
         return (10.0 + 0.3 * (slot % 10), 0.3 * (slot // 10), _PARK_Z)
 
     # ---------------------------------------------------------------- episode
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        """ManiSkill's reset; an unseeded reset draws the episode seed from the main rng, so
+        that it, too, gives a new episode that replays from ``info["episode_seed"]``
+        (ManiSkill keeps the old episode seed otherwise and randomises through torch)."""
+        if seed is None and self._main_rng is not None:
+            seed = int(self._main_rng.randint(2**31))
+        obs, info = super().reset(seed=seed, options=options)
+        info["episode_seed"] = int(self._episode_seed[0])
+        return obs, info
+
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict) -> None:
         seed = int(self._episode_seed[0])
         spec = options.get("episode")

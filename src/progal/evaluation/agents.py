@@ -3,10 +3,12 @@
 - :class:`ProgalAgent` is the paper's pipeline (section 3): pi_slow is called once per episode
   on the instruction (supplement: "once per episode, or when grounding fails"); at every new
   frame the GSM updates E_t from the rendered RGB-D-segmentation with the NOMINAL calibration;
-  the active sub-goal s_t is the number of gripper events in the agent's own commands so far
-  (the same rule that segments the demonstrations into sub-goals, so training and test agree);
-  SACA binds s_t to E_t; pi_fast acts on (g_t, q_t) only. An instruction pi_slow cannot map
-  is not guessed: the agent abstains with [CLARIFY].
+  the active sub-goal s_t comes from :class:`progal.planning.scheduler.SubgoalScheduler`, fed
+  q_t at every control step (proprioception is cheap; only images wait for a new chunk): it
+  advances at gripper events, the rule that segments the demonstrations into sub-goals, and
+  falls back to the grasp sub-goal when the fingers close on nothing. SACA binds s_t to E_t;
+  pi_fast acts on (g_t, q_t) only. An instruction pi_slow cannot map is not guessed: the agent
+  abstains with [CLARIFY].
 - :class:`MonolithicAgent` feeds the Base VLA / Base OFT the image, the instruction tokens and
   q_t, and nothing else.
 
@@ -52,6 +54,7 @@ class ProgalAgent:
         from progal.perception.detector import DetectorNoise, SimDetector, labels_from_env
         from progal.perception.gsm import GroundedStateModule
         from progal.planning.planner import instruction_embedding
+        from progal.planning.scheduler import SubgoalScheduler
 
         u = env.unwrapped
         self.env = env
@@ -63,14 +66,13 @@ class ProgalAgent:
         self.instruction_emb = torch.from_numpy(
             np.asarray(instruction_embedding(u.instruction), np.float32)
         )
-        self.events = 0
-        self.closed = False  # the gripper starts open, as in perception.alignment.gripper_events
+        if self.plan.ok:
+            self.scheduler = SubgoalScheduler([g.action for g in self.plan.subgoals])
 
-    def _observe_gripper(self, actions: np.ndarray) -> None:
-        for g in actions[:, 6]:
-            if (g < 0) != self.closed:
-                self.events += 1
-                self.closed = bool(g < 0)
+    def observe_step(self, obs: dict[str, Any]) -> None:
+        """q_t after every control step, for the sub-goal scheduler."""
+        if self.plan.ok:
+            self.scheduler.step(np.asarray(obs["agent"]["qpos"]).reshape(-1))
 
     def act(self, obs: dict[str, Any]) -> AgentStep:
         from progal.perception.dataset import MAX_ENTITIES
@@ -80,7 +82,7 @@ class ProgalAgent:
             return AgentStep(np.zeros((0, 7), np.float32), clarify=True)
         state = self.gsm.update(Frame.from_obs(obs), self.calib)
         feats, mask = state.padded(MAX_ENTITIES)
-        k = min(self.events, len(self.tokens) - 1)
+        k = min(self.scheduler.index, len(self.tokens) - 1)
         out = self.policy.select_action({
             "template_tokens": self.tokens[k],
             "instruction_emb": self.instruction_emb,
@@ -88,9 +90,7 @@ class ProgalAgent:
             "entity_mask": torch.from_numpy(mask),
             "q": torch.from_numpy(proprio(obs)),
         })  # fmt: skip
-        actions = out["action_chunk"].numpy()
-        self._observe_gripper(actions)
-        return AgentStep(actions, entropy=float(out["entropy"]))
+        return AgentStep(out["action_chunk"].numpy(), entropy=float(out["entropy"]))
 
 
 class MonolithicAgent:

@@ -35,6 +35,10 @@ class AgentStep:
 
 
 class Agent(Protocol):
+    """``reset`` per episode, ``act`` per rendered frame; an agent may also define
+    ``observe_step(obs)``, called with the (cheap, state-mode) observation after every
+    control step, e.g. to track gripper events from q_t."""
+
     name: str
 
     def reset(self, env: Any) -> None: ...
@@ -84,8 +88,11 @@ def run_episode(env: Any, agent: Agent, seed: int, options: dict | None = None) 
     """One closed-loop episode; the agent sees only rendered observations and q_t."""
     u = env.unwrapped
     t0 = time.perf_counter()
-    env.reset(seed=seed, options=options or {})
+    obs, _ = env.reset(seed=seed, options=options or {})
     agent.reset(env)
+    observe_step = getattr(agent, "observe_step", None)
+    if observe_step:
+        observe_step(obs)
     limit = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else 200
     steps, frames, clarified, first_entropy = 0, 0, False, None
     done = False
@@ -98,8 +105,10 @@ def run_episode(env: Any, agent: Agent, seed: int, options: dict | None = None) 
             clarified = True
             break
         for action in np.asarray(decision.actions, dtype=np.float32):
-            _, _, terminated, truncated, info = env.step(action)
+            obs, _, terminated, truncated, info = env.step(action)
             steps += 1
+            if observe_step:
+                observe_step(obs)
             if bool(terminated) or bool(truncated) or steps >= limit:
                 done = True
                 break

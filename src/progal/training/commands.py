@@ -112,10 +112,10 @@ def rollout_cmd(args: argparse.Namespace) -> int:
         total_s, total_n = total_s + rate.successes, total_n + rate.n
         outcomes = {
             o: sum(r.outcome == o for r in results)
-            for o in ("success", "grounding_fail", "grasp_fail", "planning_fail", "clarify")
+            for o in ("grounding_fail", "grasp_fail", "planning_fail", "clarify")
         }
         rows.append({"suite": suite, "success": f"{rate.successes}/{rate.n}",
-                     "rate %": str(rate), **outcomes})  # fmt: skip
+                     "rate % [Wilson 95%]": str(rate), **outcomes})  # fmt: skip
         if args.out:
             atomic_write_json(Path(args.out) / f"{suite}.json", {
                 "variant": args.variant, "seed": args.seed, "checkpoint": str(ckpt),
