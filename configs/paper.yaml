@@ -3,6 +3,7 @@
 name: paper
 description: GPU or cluster scale; more seeds, >= 50 episodes a cell
 seeds: [0, 1, 2, 3, 4]
+variants: [progal, no_gac, no_slow, lang_to_fast, base_vla, base_oft]
 cores: 16
 device: auto
 render: {resolution: 128}

@@ -3,6 +3,7 @@
 name: smoke
 description: every stage, tiny sizes (CI)
 seeds: [0]
+variants: [progal, base_vla, base_oft]
 cores: 2
 device: cpu
 render: {resolution: 64}

@@ -84,12 +84,18 @@ class Profile:
     cores: int
     device: str
     description: str = ""
+    variants: tuple[str, ...] = ("progal",)
     render: RenderConfig = field(default_factory=RenderConfig)
     demos: DemoConfig = field(default_factory=DemoConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
 
     def __post_init__(self) -> None:
+        from progal.models.configuration import VARIANTS
+
+        unknown = [v for v in self.variants if v not in VARIANTS]
+        if unknown:
+            raise ConfigError(f"unknown variant(s) {unknown}: registered are {', '.join(VARIANTS)}")
         if self.train.batch_size > 4096:
             raise ConfigError(f"train.batch_size={self.train.batch_size} is larger than 4096")
 

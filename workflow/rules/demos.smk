@@ -1,15 +1,16 @@
 # Scripted-expert demonstrations, one job per suite (SPEC section 2; progal.envs.demos).
 # The shards under the suite's folder are resumable: an interrupted job keeps its finished
 # shards, and index.json (written last, atomically) is the output the later stages read.
+# They go to results/<profile>/demos/ (git-ignored: regenerated, never committed).
 
 DEMO_SUITES = ["spatial", "object", "goal", "long"]
 
 
 rule record_demos:
     output:
-        f"{RESULTS}/record_demos/{{suite}}/index.json",
+        f"{RESULTS}/demos/{{suite}}/index.json",
     params:
-        out=f"{RESULTS}/record_demos",
+        out=f"{RESULTS}/demos",
         episodes=config["demos"]["episodes_per_suite"],
         resolution=config["render"]["resolution"],
         workers=config["demos"].get("workers", 1),

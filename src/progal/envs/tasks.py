@@ -48,6 +48,14 @@ specs and one plate of each colour, parked off the table; a reset moves the epis
 into place. Scenes therefore change without ``reconfigure`` (which costs 0.2-0.6 s), and
 segmentation ids are stable. A spec with more copies of one ObjectSpec than ``pool_copies``
 raises a clear error at reset. Single-env (CPU simulation) only: ``num_envs`` must be 1.
+
+Departures from the paper's LIBERO setup (for the Departures table), each applied to every
+model alike: primitive objects instead of LIBERO's meshes (:mod:`progal.envs.objects`); the
+Panda drawn with its collision meshes (:mod:`progal.envs.robot`, 8 ms instead of 23 ms a
+rendered 128 x 128 step here); fruit with rolling damping; one third-person camera (no wrist
+camera) 0.6 m from the workspace with a 45 degree FOV, so that the smallest object covers
+>= 100 pixels at 128 x 128 (PickCube's camera makes objects 5-8 px across, FACTS.md); all four
+suites are pick-and-place (LIBERO-Goal also opens drawers and turns on stoves).
 """
 
 from __future__ import annotations

@@ -14,6 +14,10 @@ network with no grounding step (SPEC section 4):
   chunk of ``chunk`` future actions in parallel with an L1 loss, FiLM language conditioning
   of the visual features, and proprio input.
 
+Images: the camera renders at the profile's resolution (128 px by default); the baselines read
+it area-downsampled to ``image_size`` (64 px by default) so that their training fits the CPU
+budget; a departure recorded in the report (the paper's OpenVLA reads 224 px).
+
 Batches (the same keys for every image policy): ``rgb`` (B, H, W, 3) uint8, ``proprio``
 (B, P) float, ``instr_id`` (B,) long into the table given to :meth:`set_instructions`,
 ``actions`` (B, K, 7) float (K >= 1; the Base VLA trains on the first step only).
@@ -69,6 +73,8 @@ class _Backbone(nn.Module):
     ) -> tuple[torch.Tensor, list[torch.Tensor], int]:
         """Return (query outputs (B, Q, d), attention maps per layer, number of patches)."""
         img = rgb.permute(0, 3, 1, 2).float() / 255.0
+        if img.shape[-1] != self.cfg.image_size:  # the camera's frames, area-downsampled
+            img = F.interpolate(img, size=(self.cfg.image_size,) * 2, mode="area")
         tok, tmask = self.instr_tok[instr_id], self.instr_mask[instr_id]
         pooled = (tok * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)
         patches = self.patches(img, pooled if self.patches.films is not None else None)

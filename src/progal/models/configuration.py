@@ -80,7 +80,7 @@ class MonolithicConfig:
 
     name: str = "base_vla"
     policy: str = "base_vla"
-    image_size: int = 128
+    image_size: int = 64
     proprio_dim: int = 9
     dim: int = 128
     heads: int = 4

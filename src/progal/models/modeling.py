@@ -164,9 +164,7 @@ class FastPolicy(nn.Module):
         self.cfg = cfg
         self.h = nn.Sequential(nn.Linear(cfg.d + GEOMETRY_DIM, cfg.hidden), nn.GELU())
         extra = cfg.obs_dim + (cfg.instruction_dim if cfg.fast_gets_language else 0)
-        self.head = mlp(
-            cfg.hidden + cfg.q_dim + 6 + extra, cfg.hidden, cfg.chunk * cfg.action_dim
-        )
+        self.head = mlp(cfg.hidden + cfg.q_dim + 6 + extra, cfg.hidden, cfg.chunk * cfg.action_dim)
 
     def forward(
         self,

@@ -21,6 +21,8 @@ from progal.evaluation.metrics import wilson
 from progal.utils.io import atomic_write_json
 from progal.utils.tables import print_table
 
+CHUNK = 8  # action-chunk length stored in the arrays (>= every variant's chunk)
+
 
 def run_dir(profile, variant: str, seed: int) -> Path:
     return profile.results_dir / "checkpoints" / variant / f"seed{seed}"
@@ -52,7 +54,7 @@ def train_cmd(args: argparse.Namespace) -> int:
     )
     out = run_dir(profile, args.variant, args.seed)
     torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
-    arrays = training_arrays(profile, chunk=8)
+    arrays = training_arrays(profile, chunk=CHUNK)
     image = isinstance(cfg, MonolithicConfig)
     data = policy_inputs(arrays, image)
     seed_everything(args.seed)
@@ -75,6 +77,23 @@ def train_cmd(args: argparse.Namespace) -> int:
     write_run_record(out, cfg, profile=profile.to_dict(), seed=args.seed)
     print(f"[progal] {args.variant} seed {args.seed}: {result.steps} steps on {n} samples in "
           f"{result.seconds:.0f} s; losses {result.final_losses}")  # fmt: skip
+    return 0
+
+
+def _configure_arrays(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+
+
+@command("arrays", "build the profile's training arrays from its demos (GSM on every frame)",
+         _configure_arrays)  # fmt: skip
+def arrays_cmd(args: argparse.Namespace) -> int:
+    from progal.training.data import arrays_path, training_arrays
+
+    profile = load_profile(args.profile)
+    t0 = time.perf_counter()
+    arrays = training_arrays(profile, chunk=CHUNK)
+    print(f"[progal] {len(arrays['actions'])} samples from {arrays['episode'].max() + 1} episodes "
+          f"in {arrays_path(profile)} ({time.perf_counter() - t0:.0f} s)")  # fmt: skip
     return 0
 
 

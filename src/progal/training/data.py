@@ -24,6 +24,7 @@ CACHE_FORMAT = 1
 
 
 def demo_root(profile: Profile) -> Path:
+    """Where the workflow's ``record_demos`` rule writes (one folder per suite)."""
     return profile.results_dir / "demos"
 
 
@@ -35,7 +36,7 @@ def demo_dirs(profile: Profile, suites: tuple[str, ...] = SUITE_NAMES) -> list[P
     if missing:
         raise ConfigError(
             f"no finished demonstrations for suite(s) {', '.join(missing)} under {root}: run "
-            f"'./reproduce.sh --profile {profile.name}' (rule make_demos) or 'progal demos'"
+            f"'./reproduce.sh --profile {profile.name}' (rule record_demos) or 'progal demos'"
         )
     return dirs
 
@@ -47,16 +48,23 @@ def _key(dirs: list[Path], chunk: int) -> str:
     return h.hexdigest()[:16]
 
 
+def arrays_path(profile: Profile) -> Path:
+    return profile.results_dir / "cache" / "train_arrays.pt"
+
+
 def training_arrays(profile: Profile, chunk: int, progress: bool = True) -> dict[str, Any]:
     """The profile's training arrays (with images), from the cache or built and cached."""
     from progal.perception.dataset import build_training_arrays
 
     dirs = demo_dirs(profile)
     key = _key(dirs, chunk)
-    path = profile.results_dir / "cache" / f"train_arrays_{key}.pt"
+    path = arrays_path(profile)
     if path.exists():
         try:
-            return torch.load(path, weights_only=False)
+            arrays = torch.load(path, weights_only=False)
+            if json.loads(arrays["source"])["key"] == key:
+                return arrays
+            print(f"[progal] {path} was built from other demos: rebuilding it")
         except Exception as err:  # a cut-off file from an interrupted run: rebuild it
             print(f"[progal] rebuilding unreadable cache {path} ({type(err).__name__})")
     if progress:

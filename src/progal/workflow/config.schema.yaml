@@ -23,6 +23,13 @@ properties:
     type: integer
     minimum: 1
     description: Snakemake --cores on one machine.
+  variants:
+    type: array
+    items: {type: string}
+    minItems: 1
+    uniqueItems: true
+    default: [progal]
+    description: Model variants trained and evaluated for every seed (progal variants lists them).
   device:
     enum: [auto, cpu, cuda]
     description: Torch and render device; auto takes CUDA when present.
