@@ -36,7 +36,11 @@ def _batch(cfg, b: int = 3, n: int = 5, seed: int = 0) -> dict[str, torch.Tensor
         "q": torch.randn(b, cfg.q_dim, generator=g),
         "actions": torch.rand(b, cfg.chunk, cfg.action_dim, generator=g) * 2 - 1,
         "positive": torch.tensor([1, -1, 4][:b]),
-    }
+        # no_gsm reads the frame, and its GAC positive is the patch holding e+'s projection
+        "rgb": torch.randint(0, 256, (b, cfg.image_size, cfg.image_size, 3), generator=g,
+                             dtype=torch.uint8),
+        "positive_uv": torch.tensor([[0.3, 0.6], [-1.0, -1.0], [0.9, 0.1]][:b]),
+    }  # fmt: skip
 
 
 def _make(name: str) -> torch.nn.Module:
@@ -63,10 +67,11 @@ def test_forward_shapes_and_backward(name: str) -> None:
     assert math.isfinite(float(loss.detach()))
     assert all(p.grad is not None for p in policy.parameters() if p.requires_grad)
     if isinstance(cfg, ProgalConfig):
-        assert set(info) >= {"l_action", "l_gac", "entropy"}
+        assert set(info) >= {"l_action", "l_gac"} | ({"entropy"} if cfg.has_saca else set())
         expected = info["l_action"] + cfg.gac_weight * info["l_gac"]
         assert info["loss"] == pytest.approx(expected, rel=1e-5)
-    obs = {k: v[0] for k, v in _batch(cfg).items() if k not in ("actions", "positive")}
+    labels = ("actions", "positive", "positive_uv")
+    obs = {k: v[0] for k, v in _batch(cfg).items() if k not in labels}
     out = policy.select_action(obs)
     assert out["action_chunk"].shape == (cfg.chunk, 7)
     assert out["action_chunk"].abs().max() <= 1.0
@@ -76,7 +81,8 @@ PROGAL_VARIANTS = [n for n in sorted(VARIANTS) if isinstance(VARIANTS[n](), Prog
 
 
 @pytest.mark.parametrize(
-    "name", [n for n in PROGAL_VARIANTS if not VARIANTS[n]().fast_gets_language]
+    "name",
+    [n for n in PROGAL_VARIANTS if VARIANTS[n]().has_saca and not VARIANTS[n]().fast_gets_language],
 )
 def test_pi_fast_cannot_see_language(name: str) -> None:
     """Change L (and s_t) while holding g_t, q_t fixed: pi_fast's action is identical."""
@@ -84,13 +90,13 @@ def test_pi_fast_cannot_see_language(name: str) -> None:
     cfg = variant_config(name)
     policy = make_policy(cfg).eval()
     b = _batch(cfg)
-    _, out, _ = policy.model(b)
+    inputs, out, _ = policy.model.fast_inputs(b)
     fast = policy.model.pi_fast
-    a1 = fast(out.g, b["q"])
+    a1 = fast(**inputs)
     b2 = dict(b, instruction_emb=torch.randn_like(b["instruction_emb"]))
     b2["template_tokens"] = b["template_tokens"].flip(0)
-    _, out2, _ = policy.model(b2)
-    assert torch.equal(fast(out.g, b2["q"]), a1)  # same g_t, q_t -> same action
+    inputs2, out2, _ = policy.model.fast_inputs(b2)
+    assert torch.equal(fast(**dict(inputs2, g=out.g)), a1)  # same g_t, q_t -> same action
     assert not torch.allclose(out2.g, out.g)  # the instruction reaches g_t, only through SACA
     with pytest.raises(ValueError):
         fast(out.g, b["q"], language=b["instruction_emb"])

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
+import sys
+from pathlib import Path
 
 import pytest
+
+SNAKEMAKE = str(Path(sys.executable).parent / "snakemake")  # the venv's, beside this python
 
 
 @pytest.mark.render
@@ -30,8 +33,7 @@ def test_pickcube_renders_rgbd_on_the_cpu() -> None:
 
 @pytest.mark.parametrize("profile", ["smoke", "default", "paper"])
 def test_workflow_dry_run(profile: str, repo_root) -> None:
-    snakemake = shutil.which("snakemake")
-    assert snakemake, "snakemake is not on PATH (run through ./reproduce.sh test)"
+    snakemake = SNAKEMAKE
     out = subprocess.run(
         [
             snakemake,
@@ -55,7 +57,7 @@ def test_workflow_dry_run(profile: str, repo_root) -> None:
 def test_slurm_profile_dry_run(repo_root) -> None:
     out = subprocess.run(
         [
-            shutil.which("snakemake"),
+            SNAKEMAKE,
             "-s",
             "workflow/Snakefile",
             "--configfile",

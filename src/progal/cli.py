@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "progal.training.commands",
     "progal.envs.perturbation_commands",
     "progal.perception.commands",
+    "progal.models.commands",
 ]
 
 

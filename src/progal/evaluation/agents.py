@@ -80,17 +80,20 @@ class ProgalAgent:
 
         if not self.plan.ok:
             return AgentStep(np.zeros((0, 7), np.float32), clarify=True)
-        state = self.gsm.update(Frame.from_obs(obs), self.calib)
-        feats, mask = state.padded(MAX_ENTITIES)
         k = min(self.scheduler.index, len(self.tokens) - 1)
-        out = self.policy.select_action({
-            "template_tokens": self.tokens[k],
-            "instruction_emb": self.instruction_emb,
-            "entity_feats": torch.from_numpy(feats),
-            "entity_mask": torch.from_numpy(mask),
-            "q": torch.from_numpy(proprio(obs)),
-        })  # fmt: skip
-        return AgentStep(out["action_chunk"].numpy(), entropy=float(out["entropy"]))
+        inputs = {"template_tokens": self.tokens[k], "instruction_emb": self.instruction_emb,
+                  "q": torch.from_numpy(proprio(obs))}  # fmt: skip
+        if self.policy.config.key_source == "patches":  # no_gsm: SACA reads the camera frame
+            inputs["rgb"] = torch.as_tensor(np.asarray(obs["sensor_data"]["base_camera"]["rgb"])[0])
+        else:
+            feats, mask = self.gsm.update(Frame.from_obs(obs), self.calib).padded(MAX_ENTITIES)
+            inputs |= {"entity_feats": torch.from_numpy(feats),
+                       "entity_mask": torch.from_numpy(mask)}  # fmt: skip
+        out = self.policy.select_action(inputs)
+        entropy = out.get("entropy")  # cond_L / cond_s have no SACA, hence no H_t
+        return AgentStep(
+            out["action_chunk"].numpy(), entropy=float(entropy) if entropy is not None else None
+        )
 
 
 class MonolithicAgent:

@@ -84,8 +84,28 @@ def make_eval_env(suite: str, resolution: int, perturbation: Any = None, render:
     )
 
 
-def run_episode(env: Any, agent: Agent, seed: int, options: dict | None = None) -> EpisodeResult:
-    """One closed-loop episode; the agent sees only rendered observations and q_t."""
+def executable(actions: np.ndarray, closed: bool, execute: int | None) -> np.ndarray:
+    """The part of a predicted chunk that runs before the next frame, for every model alike.
+
+    The gripper command is binarised (the expert's commands are -1 / +1; a regressed value
+    near 0 would half-close the fingers), and the chunk stops right after the first gripper
+    event (close when open, open when closed): the event ends the sub-goal, so the next
+    action needs a new observation (and, for ProGAL, the next s_t).
+    """
+    acts = np.asarray(actions, dtype=np.float32)[:execute].copy()
+    acts[:, 6] = np.where(acts[:, 6] < 0, -1.0, 1.0)
+    flips = np.flatnonzero((acts[:, 6] < 0) != closed)
+    return acts[: flips[0] + 1] if len(flips) else acts
+
+
+def run_episode(
+    env: Any, agent: Agent, seed: int, options: dict | None = None, execute: int | None = None
+) -> EpisodeResult:
+    """One closed-loop episode; the agent sees only rendered observations and q_t.
+
+    ``execute``: how many actions of each predicted chunk run before the next frame
+    (None: the whole chunk, open-loop).
+    """
     u = env.unwrapped
     t0 = time.perf_counter()
     obs, _ = env.reset(seed=seed, options=options or {})
@@ -95,7 +115,7 @@ def run_episode(env: Any, agent: Agent, seed: int, options: dict | None = None) 
         observe_step(obs)
     limit = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else 200
     steps, frames, clarified, first_entropy = 0, 0, False, None
-    done = False
+    done, closed = False, False  # the gripper starts open
     while steps < limit and not done:
         decision = agent.act(u.observe())
         frames += 1
@@ -104,7 +124,8 @@ def run_episode(env: Any, agent: Agent, seed: int, options: dict | None = None) 
         if decision.clarify:
             clarified = True
             break
-        for action in np.asarray(decision.actions, dtype=np.float32):
+        for action in executable(decision.actions, closed, execute):
+            closed = bool(action[6] < 0)
             obs, _, terminated, truncated, info = env.step(action)
             steps += 1
             if observe_step:
@@ -138,6 +159,7 @@ def evaluate(
     resolution: int = 128,
     perturbation: Any = None,
     progress: bool = True,
+    execute: int | None = None,
 ) -> list[EpisodeResult]:
     """``episodes`` rollouts on seeds ``EVAL_SEED_BASE + 10_000 * seed + i``."""
     env = make_eval_env(suite, resolution, perturbation)
@@ -145,7 +167,7 @@ def evaluate(
     try:
         seeds = [EVAL_SEED_BASE + 10_000 * seed + i for i in range(episodes)]
         for s in tqdm(seeds, desc=f"{agent.name} {suite}", disable=not progress, leave=False):
-            results.append(run_episode(env, agent, s))
+            results.append(run_episode(env, agent, s, execute=execute))
     finally:
         env.close()
     return results

@@ -30,7 +30,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from progal.models.configuration import MonolithicConfig
-from progal.models.vision import AttnBlock, PatchEncoder, instruction_tokens
+from progal.models.vision import AttnBlock, PatchEncoder, image_input, instruction_tokens
 from progal.planning.encoder import EMBED_DIM
 
 ACTION_DIM = 7
@@ -72,9 +72,7 @@ class _Backbone(nn.Module):
         self, rgb: torch.Tensor, proprio: torch.Tensor, instr_id: torch.Tensor
     ) -> tuple[torch.Tensor, list[torch.Tensor], int]:
         """Return (query outputs (B, Q, d), attention maps per layer, number of patches)."""
-        img = rgb.permute(0, 3, 1, 2).float() / 255.0
-        if img.shape[-1] != self.cfg.image_size:  # the camera's frames, area-downsampled
-            img = F.interpolate(img, size=(self.cfg.image_size,) * 2, mode="area")
+        img = image_input(rgb, self.cfg.image_size)
         tok, tmask = self.instr_tok[instr_id], self.instr_mask[instr_id]
         pooled = (tok * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)
         patches = self.patches(img, pooled if self.patches.films is not None else None)

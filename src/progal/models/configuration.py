@@ -17,6 +17,13 @@ from progal.config import ConfigError
 from progal.perception.features import ENTITY_FEATURE_DIM
 
 QUERY_SOURCES = ("template", "instruction")
+#: What SACA's keys and values come from: GSM entity nodes, or image patch tokens (``no_gsm``).
+KEY_SOURCES = ("entities", "patches")
+#: pi_fast's conditioning vector: the verified g_t (SACA), or, for the fig:success_LI
+#: ablations, the instruction embedding L (``cond_L``) or Embed_sym(s_t) (``cond_s``).
+FAST_CONDITIONS = ("g", "instruction", "template")
+#: The [CLARIFY] gate at evaluation (:mod:`progal.evaluation.clarify`).
+CLARIFY_GATES = ("calibrated", "entropy")
 
 
 @dataclass(frozen=True)
@@ -28,6 +35,13 @@ class ProgalConfig:
     paper (0.07, 0.1). ``q_dim`` is the proprio q_t: TCP position (3), TCP quaternion (4),
     the two finger joint positions (2) -> 9 by default; the trainer must give
     the same layout. ``chunk`` is K, the number of future actions pi_fast predicts.
+
+    Ablation switches (the defaults are the full model; SPEC section 4 "Variants"):
+    ``query_from`` (``no_slow``: Q = Embed_sym(L)), ``gac_weight`` (``no_gac``: 0),
+    ``fast_gets_language`` (``lang_to_fast``), ``key_source`` (``no_gsm``: SACA over
+    ``image_size``-px patch tokens), ``fast_condition`` with ``use_obs_features``/``obs_dim``
+    (``cond_L``/``cond_s``/``cond_g``: O_t is a DeepSets encoding of the GSM entity set, width
+    ``obs_dim``), ``clarify_gate`` (``entropy_only``: the gate thresholds H_t alone).
     """
 
     name: str = "progal"
@@ -46,6 +60,10 @@ class ProgalConfig:
     fast_gets_language: bool = False
     use_obs_features: bool = False
     obs_dim: int = 0
+    key_source: str = "entities"
+    image_size: int = 64
+    fast_condition: str = "g"
+    clarify_gate: str = "calibrated"
 
     def __post_init__(self) -> None:
         for key in ("d", "hidden", "entity_dim", "q_dim", "action_dim", "chunk"):
@@ -64,6 +82,47 @@ class ProgalConfig:
                 f"ProgalConfig.use_obs_features={self.use_obs_features!r} needs obs_dim > 0 "
                 f"and vice versa (obs_dim={self.obs_dim!r})"
             )
+        for key, choices in (
+            ("key_source", KEY_SOURCES),
+            ("fast_condition", FAST_CONDITIONS),
+            ("clarify_gate", CLARIFY_GATES),
+        ):
+            if getattr(self, key) not in choices:
+                raise ConfigError(
+                    f"ProgalConfig.{key}={getattr(self, key)!r}: choose one of {choices}"
+                )
+        if self.image_size <= 0 or self.image_size % 16:
+            raise ConfigError(
+                f"ProgalConfig.image_size={self.image_size!r} must be a positive multiple of 16"
+            )
+        if not self.has_saca and self.gac_weight != 0:
+            raise ConfigError(
+                f"ProgalConfig.gac_weight={self.gac_weight!r} needs SACA, which "
+                f"fast_condition={self.fast_condition!r} removes: set gac_weight=0"
+            )
+        if self.key_source == "patches" and (not self.has_saca or self.use_obs_features):
+            raise ConfigError(
+                f"ProgalConfig.key_source={self.key_source!r} (no GSM) cannot be combined with "
+                f"fast_condition={self.fast_condition!r} or use_obs_features="
+                f"{self.use_obs_features!r}, which read SACA or the GSM entities"
+            )
+        if self.fast_gets_language and self.fast_condition == "instruction":
+            raise ConfigError(
+                f"ProgalConfig.fast_gets_language={self.fast_gets_language!r} repeats "
+                f"fast_condition={self.fast_condition!r}: pi_fast already reads L"
+            )
+
+    @property
+    def has_saca(self) -> bool:
+        """Whether SACA (and so g_t, H_t and L_GAC) exists: pi_fast conditions on g_t."""
+        return self.fast_condition == "g"
+
+    @property
+    def input_keys(self) -> tuple[str, ...]:
+        """The training-array keys this variant reads (``progal.training.data.policy_inputs``)."""
+        scene = ("rgb",) if self.key_source == "patches" else ("entity_feats", "entity_mask")
+        keys = (*scene, "q", "actions", "template_tokens", "instruction_emb", "positive")
+        return (*keys, "positive_uv") if self.key_source == "patches" else keys
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -120,13 +179,84 @@ def config_from_dict(data: dict[str, Any]) -> VariantConfig:
     return CONFIG_CLASSES[policy](**data)
 
 
+#: O_t for the fig:success_LI variants: a DeepSets encoding of E_t of this width.
+OBS_FEATURES: dict[str, Any] = {"use_obs_features": True, "obs_dim": 64}
+
 VARIANTS: dict[str, Callable[[], VariantConfig]] = {
     "progal": lambda: ProgalConfig(),
     "no_gac": lambda: ProgalConfig(name="no_gac", gac_weight=0.0),
     "no_slow": lambda: ProgalConfig(name="no_slow", query_from="instruction"),
     "lang_to_fast": lambda: ProgalConfig(name="lang_to_fast", fast_gets_language=True),
+    "no_gsm": lambda: ProgalConfig(name="no_gsm", key_source="patches"),
+    "cond_L": lambda: ProgalConfig(
+        name="cond_L", fast_condition="instruction", gac_weight=0.0, **OBS_FEATURES
+    ),
+    "cond_s": lambda: ProgalConfig(
+        name="cond_s", fast_condition="template", gac_weight=0.0, **OBS_FEATURES
+    ),
+    "cond_g": lambda: ProgalConfig(name="cond_g", **OBS_FEATURES),
+    "entropy_only": lambda: ProgalConfig(name="entropy_only", clarify_gate="entropy"),
     "base_vla": lambda: MonolithicConfig(name="base_vla", policy="base_vla", chunk=1),
     "base_oft": lambda: MonolithicConfig(name="base_oft", policy="base_oft"),
+}
+
+
+@dataclass(frozen=True)
+class VariantInfo:
+    """What a variant changes against the full model, and the paper's row it stands for."""
+
+    changes: str
+    paper_row: str
+
+
+#: One entry per VARIANTS key (tests check the two agree); ``progal variants`` prints them.
+VARIANT_INFO: dict[str, VariantInfo] = {
+    "progal": VariantInfo(
+        "nothing: pi_slow -> GSM -> SACA -> pi_fast(g_t, q_t), L_action + 0.1 L_GAC, "
+        "calibrated clarify gate",
+        "ProGAL-VLA (Ours), every table",
+    ),
+    "no_gac": VariantInfo(
+        "lambda = 0: trained with L_action only",
+        "Table tab:cab-ambiguity / tab:core: ProGAL (w/o L_GAC)",
+    ),
+    "no_slow": VariantInfo(
+        "Q = Embed_sym(L) from the instruction embedding instead of Embed_sym(s_t)",
+        "Ablation 'ProGAL-VLA without pi_slow' (section Ablation Studies)",
+    ),
+    "lang_to_fast": VariantInfo(
+        "pi_fast also reads the instruction embedding L (the bottleneck is opened)",
+        "Table tab:core: ProGAL (L -> pi_fast)",
+    ),
+    "no_gsm": VariantInfo(
+        "SACA keys/values from image patch tokens (no GSM graph or memory, no entity "
+        "geometry for pi_fast); GAC positive = the patch holding e+'s projected centroid",
+        "Ablation 'ProGAL-VLA without GSM' (section Ablation Studies)",
+    ),
+    "cond_L": VariantInfo(
+        "no SACA: pi_fast(L, O_t, q_t) with O_t a DeepSets encoding of the GSM entities; no GAC",
+        "Figure fig:success_LI: conditioned on L",
+    ),
+    "cond_s": VariantInfo(
+        "no SACA: pi_fast(Embed_sym(s_t), O_t, q_t), O_t as cond_L; no GAC",
+        "Figure fig:success_LI: conditioned on s_t",
+    ),
+    "cond_g": VariantInfo(
+        "pi_fast(g_t, O_t, q_t): the full model plus the O_t entity-set features",
+        "Figure fig:success_LI: conditioned on g_t",
+    ),
+    "entropy_only": VariantInfo(
+        "same network and training; the clarify gate thresholds H_t alone (no calibration)",
+        "Table tab:cab-ambiguity: ProGAL (entropy-only)",
+    ),
+    "base_vla": VariantInfo(
+        "monolithic image + instruction-token policy, 7 x 256 action bins (no grounding)",
+        "Base VLA (OpenVLA) rows of every table",
+    ),
+    "base_oft": VariantInfo(
+        "monolithic policy with FiLM, proprio and a continuous L1 action chunk",
+        "Table tab:libero-robustness: OpenVLA-OFT+",
+    ),
 }
 
 

@@ -21,6 +21,23 @@
   and q_t (the finger joints); the active sub-goal advances on gripper events (scheduler: TODO).
 - :func:`gac_loss`: InfoNCE with cosine similarity and temperature tau (eq. gac-tight).
 
+Ablations (``ProgalConfig`` switches; the defaults are the full model):
+
+- ``no_gsm`` (``key_source="patches"``, :class:`PatchGround`): the paper removes "GSM Graph and
+  GSM Memory and feed[s] SACA with keys and values derived from generic visual features (for
+  example patch tokens)". Keys and values are linear maps of :class:`PatchEncoder` tokens of the
+  current RGB frame; the query is still Embed_sym(s_t). There is no entity geometry: the values
+  carry no passthrough and pi_fast gets no relative-geometry features (``N_GEOMETRY`` = 0); any
+  position it needs must be learned from the patch features (with their positional embedding).
+  The GAC positive is the patch that contains the projection of e+'s GSM centroid with the
+  demos' nominal camera (dataset key ``positive_uv``).
+- ``cond_L`` / ``cond_s`` / ``cond_g`` (fig:success_LI): pi_fast gets O_t
+  (:class:`EntitySetEncoder`, a DeepSets encoding of the GSM entity set), q_t and one
+  conditioning vector: the instruction embedding L, Embed_sym(s_t), or g_t. ``cond_L`` and
+  ``cond_s`` have no SACA (``ProgalConfig.has_saca``), hence no g_t, H_t or L_GAC; their
+  conditioning vector takes g_t's argument slot in :meth:`FastPolicy.forward`, without the
+  geometry features, which are functions of g_t.
+
 The policy (:class:`ProgalPolicy`) is lerobot-shaped: ``forward(batch) -> (loss, loss_dict)``
 with L_total = L_action + lambda L_GAC, and ``select_action(obs) -> (K, 7)``.
 """
@@ -36,6 +53,7 @@ from torch import nn
 
 from progal.envs.vocabulary import ACTIONS, COLOURS, RELATIONS, SIZES, SubGoal
 from progal.models.configuration import ProgalConfig, VariantConfig
+from progal.models.vision import PatchEncoder, image_input
 from progal.perception.features import (
     ENTITY_CATEGORIES,
     GEOMETRY_DIM,
@@ -118,6 +136,54 @@ def attention_entropy(a: torch.Tensor) -> torch.Tensor:
     return -(torch.where(a > 0, a * a.clamp_min(1e-30).log(), torch.zeros_like(a))).sum(-1)
 
 
+class PatchGround(nn.Module):
+    """Embed_gnd for ``no_gsm``: RGB (B, H, W, 3) uint8 -> patch keys and values (B, P, d) and an
+    all-valid mask; P = (image_size / 16)^2 on a row-major grid (the frame is area-resized)."""
+
+    def __init__(self, d: int, image_size: int) -> None:
+        super().__init__()
+        self.encoder = PatchEncoder(d, image_size)
+        self.net = nn.Linear(d, 2 * d)
+        self.image_size, self.d = image_size, d
+
+    def forward(self, rgb: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        tokens = self.encoder(image_input(rgb, self.image_size))
+        k, v = self.net(tokens).split(self.d, dim=-1)
+        return k, v, torch.ones(k.shape[:2], dtype=torch.bool, device=k.device)
+
+    def positive_patch(self, uv: torch.Tensor) -> torch.Tensor:
+        """(B, 2) normalised image coordinates of e+ (u right, v down, in [0, 1); negative =
+        no pair) -> the index of the patch that contains it, -1 where there is none."""
+        grid = self.encoder.grid
+        cell = (uv.clamp(0, 1 - 1e-6) * grid).long()
+        idx = cell[:, 1] * grid + cell[:, 0]
+        return torch.where((uv >= 0).all(-1), idx, torch.full_like(idx, -1))
+
+
+class EntitySetEncoder(nn.Module):
+    """O_t for the fig:success_LI variants: DeepSets over E_t, permutation invariant.
+
+    phi (an MLP) on each valid entity's features plus its centroid relative to the TCP (dm),
+    masked mean and max pooling, then rho -> (B, out_dim).
+    """
+
+    def __init__(self, entity_dim: int, hidden: int, out_dim: int) -> None:
+        super().__init__()
+        self.phi = mlp(entity_dim + 3, hidden, hidden)
+        self.rho = nn.Sequential(
+            nn.Linear(2 * hidden, hidden), nn.GELU(), nn.Linear(hidden, out_dim)
+        )
+
+    def forward(self, feats: torch.Tensor, mask: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        rel = (feats[..., SLICES["centroid"]] - q[:, None, :3]) * FastPolicy.GEO_SCALE
+        h = self.phi(torch.cat([feats, rel], dim=-1))
+        m = mask.unsqueeze(-1)
+        mean = (h * m).sum(1) / m.sum(1).clamp_min(1)
+        peak = h.masked_fill(~m, float("-inf")).amax(1)
+        peak = torch.where(mask.any(-1, keepdim=True), peak, torch.zeros_like(peak))
+        return self.rho(torch.cat([mean, peak], dim=-1))
+
+
 class SACA(nn.Module):
     """State Alignment Cross Attention (paper eq. 5-6)."""
 
@@ -137,7 +203,10 @@ class SACA(nn.Module):
 
 
 class FastPolicy(nn.Module):
-    """pi_fast: (g_t, q_t [, obs features] [, L embedding for lang_to_fast]) -> (B, K, 7).
+    """pi_fast: (g_t, q_t [, O_t features] [, L embedding for lang_to_fast]) -> (B, K, 7).
+
+    ``g`` is the conditioning vector: g_t (width d + GEOMETRY_DIM; d for ``no_gsm``), or for
+    ``cond_L`` / ``cond_s`` the instruction embedding / Embed_sym(s_t) (module docstring).
 
     There is no argument for s_t; ``language`` exists only for the ``lang_to_fast`` ablation
     and is rejected when ``fast_gets_language`` is off. Besides h(g_t) and q_t it reads the
@@ -147,9 +216,15 @@ class FastPolicy(nn.Module):
     """
 
     GEO_SCALE = 10.0
+    N_GEOMETRY = 10  # 3 relative position + 3 extent + 4 relative yaw
 
-    def geometry(self, g: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(centroid(g) - TCP position, extent(g)) scaled to decimetres."""
+    def geometry(self, g: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """Features of the attended entity relative to the gripper, all functions of (g_t, q_t):
+        (centroid(g) - TCP position) and the extent in decimetres, and the yaw error between the
+        entity's perceived grasp orientation and the fingers' closing direction, as
+        (cos, sin) of k (phi - psi) for k = 4 (block faces) and k = 2 (mug axis)."""
+        if not self.uses_geometry:
+            return ()
         base = self.cfg.d
         offsets = {}
         for name in GEOMETRY_SLICES:
@@ -157,14 +232,35 @@ class FastPolicy(nn.Module):
             offsets[name] = slice(base, base + width)
             base += width
         centroid, extent = g[:, offsets["centroid"]], g[:, offsets["extent"]]
-        return (centroid - q[:, :3]) * self.GEO_SCALE, extent * self.GEO_SCALE
+        yaw = g[:, offsets["yaw"]]
+        w, x, y, z = q[:, 3], q[:, 4], q[:, 5], q[:, 6]  # TCP quaternion (wxyz)
+        psi = torch.atan2(1 - 2 * (x * x + z * z), 2 * (x * y - w * z))  # closing direction
+        rel = []
+        for i, k in ((0, 4), (2, 2)):
+            c, s_ = yaw[:, i], yaw[:, i + 1]
+            ck, sk = torch.cos(k * psi), torch.sin(k * psi)
+            rel += [c * ck + s_ * sk, s_ * ck - c * sk]
+        return (
+            (centroid - q[:, :3]) * self.GEO_SCALE,
+            extent * self.GEO_SCALE,
+            torch.stack(rel, dim=-1),
+        )
 
     def __init__(self, cfg: ProgalConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        self.h = nn.Sequential(nn.Linear(cfg.d + GEOMETRY_DIM, cfg.hidden), nn.GELU())
+        # the relative-geometry features exist only where g_t carries GSM entity geometry
+        self.uses_geometry = cfg.has_saca and cfg.key_source == "entities"
+        cond = {
+            "g": cfg.d + (GEOMETRY_DIM if self.uses_geometry else 0),
+            "instruction": cfg.instruction_dim,
+            "template": cfg.d,
+        }[cfg.fast_condition]
+        self.h = nn.Sequential(nn.Linear(cond, cfg.hidden), nn.GELU())
         extra = cfg.obs_dim + (cfg.instruction_dim if cfg.fast_gets_language else 0)
-        self.head = mlp(cfg.hidden + cfg.q_dim + 6 + extra, cfg.hidden, cfg.chunk * cfg.action_dim)
+        n_geometry = self.N_GEOMETRY if self.uses_geometry else 0
+        width = cfg.hidden + cfg.q_dim + n_geometry + extra
+        self.head = mlp(width, cfg.hidden, cfg.chunk * cfg.action_dim)
 
     def forward(
         self,
@@ -220,16 +316,26 @@ def gac_loss(
 
 
 class ProgalModel(nn.Module):
-    """Embed_sym + Embed_gnd + SACA + pi_fast as one module (the variants switch inputs)."""
+    """Embed_sym + Embed_gnd + SACA + pi_fast as one module (the variants switch inputs).
+
+    Only the modules a variant uses exist, so the full model's parameters are unchanged by
+    the ablation switches: ``embed_sym`` (not for ``cond_L``), ``embed_gnd`` (GSM entities) or
+    ``embed_patches`` (``no_gsm``), ``obs_encoder`` (with ``use_obs_features``).
+    """
 
     def __init__(self, cfg: ProgalConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        if cfg.query_from == "template":
-            self.embed_sym: nn.Module = SymbolEmbedding(cfg.d, cfg.hidden)
-        else:
-            self.embed_sym = mlp(cfg.instruction_dim, cfg.hidden, cfg.d)
-        self.embed_gnd = GroundEmbedding(cfg.entity_dim, cfg.d, cfg.hidden)
+        if cfg.has_saca and cfg.query_from == "instruction":
+            self.embed_sym: nn.Module = mlp(cfg.instruction_dim, cfg.hidden, cfg.d)
+        elif cfg.has_saca or cfg.fast_condition == "template":
+            self.embed_sym = SymbolEmbedding(cfg.d, cfg.hidden)
+        if cfg.has_saca and cfg.key_source == "entities":
+            self.embed_gnd = GroundEmbedding(cfg.entity_dim, cfg.d, cfg.hidden)
+        elif cfg.has_saca:
+            self.embed_patches = PatchGround(cfg.d, cfg.image_size)
+        if cfg.use_obs_features:
+            self.obs_encoder = EntitySetEncoder(cfg.entity_dim, cfg.hidden, cfg.obs_dim)
         self.saca = SACA(cfg.d)
         self.pi_fast = FastPolicy(cfg)
 
@@ -237,28 +343,52 @@ class ProgalModel(nn.Module):
         key = "template_tokens" if self.cfg.query_from == "template" else "instruction_emb"
         return self.embed_sym(batch[key])
 
+    def ground(
+        self, batch: dict[str, torch.Tensor]
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """SACA's keys, values and valid mask: from E_t, or from patch tokens (``no_gsm``)."""
+        if self.cfg.key_source == "patches":
+            return self.embed_patches(batch["rgb"])
+        k, v = self.embed_gnd(batch["entity_feats"])
+        return k, v, batch["entity_mask"]
+
+    def fast_inputs(
+        self, batch: dict[str, torch.Tensor]
+    ) -> tuple[dict[str, torch.Tensor | None], SacaOutput | None, torch.Tensor | None]:
+        """Exactly what pi_fast receives (``FastPolicy.forward``'s keyword arguments), with the
+        SACA output and the query (None for the variants without SACA)."""
+        cfg = self.cfg
+        out = q = None
+        if cfg.has_saca:
+            q = self.query(batch)
+            out = self.saca(q, *self.ground(batch))
+            cond = out.g
+        elif cfg.fast_condition == "template":
+            cond = self.embed_sym(batch["template_tokens"])
+        else:
+            cond = batch["instruction_emb"]
+        obs = None
+        if cfg.use_obs_features:
+            obs = self.obs_encoder(batch["entity_feats"], batch["entity_mask"], batch["q"])
+        language = batch["instruction_emb"] if cfg.fast_gets_language else None
+        return {"g": cond, "q": batch["q"], "obs": obs, "language": language}, out, q
+
     def forward(
         self, batch: dict[str, torch.Tensor]
-    ) -> tuple[torch.Tensor, SacaOutput, torch.Tensor]:
-        q = self.query(batch)
-        k, v = self.embed_gnd(batch["entity_feats"])
-        out = self.saca(q, k, v, batch["entity_mask"])
-        actions = self.pi_fast(
-            out.g,
-            batch["q"],
-            batch.get("obs_feats") if self.cfg.use_obs_features else None,
-            batch["instruction_emb"] if self.cfg.fast_gets_language else None,
-        )
-        return actions, out, q
+    ) -> tuple[torch.Tensor, SacaOutput | None, torch.Tensor | None]:
+        inputs, out, q = self.fast_inputs(batch)
+        return self.pi_fast(**inputs), out, q
 
 
 class ProgalPolicy(nn.Module):
     """The public policy: ``forward(batch) -> (loss, loss_dict)``, ``select_action(obs)``.
 
-    Batch keys: ``template_tokens`` (B, 8) long or ``instruction_emb`` (B, 384) per variant,
-    ``entity_feats`` (B, N, F), ``entity_mask`` (B, N) bool, ``q`` (B, q_dim),
-    ``actions`` (B, K, 7) expert chunk, ``positive`` (B,) alignment-pair index (-1 = none),
-    optionally ``obs_feats`` (B, obs_dim).
+    Batch keys (``ProgalConfig.input_keys``): ``template_tokens`` (B, 8) long,
+    ``instruction_emb`` (B, 384), ``q`` (B, q_dim), ``actions`` (B, K, 7) expert chunk,
+    ``positive`` (B,) alignment-pair index (-1 = none), and either ``entity_feats`` (B, N, F)
+    with ``entity_mask`` (B, N) bool, or for ``no_gsm`` ``rgb`` (B, H, W, 3) uint8 with
+    ``positive_uv`` (B, 2) (e+'s projected centroid, :meth:`PatchGround.positive_patch`).
+    Without SACA (``cond_L``, ``cond_s``) L_GAC is 0 and there is no entropy.
     """
 
     def __init__(self, cfg: ProgalConfig) -> None:
@@ -269,13 +399,16 @@ class ProgalPolicy(nn.Module):
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
         pred, out, q = self.model(batch)
         l_action = ((pred - batch["actions"]) ** 2).sum(-1).mean()
+        if out is None:
+            loss = l_action
+            return loss, {"loss": loss.item(), "l_action": l_action.item(), "l_gac": 0.0}
+        if self.config.key_source == "patches":
+            positive = self.model.embed_patches.positive_patch(batch["positive_uv"])
+            mask = torch.ones(out.keys.shape[:2], dtype=torch.bool, device=out.keys.device)
+        else:
+            positive, mask = batch["positive"], batch["entity_mask"]
         l_gac = gac_loss(
-            q,
-            out.keys,
-            batch["entity_mask"],
-            batch["positive"],
-            self.config.tau,
-            self.config.marginal_negatives,
+            q, out.keys, mask, positive, self.config.tau, self.config.marginal_negatives
         )
         loss = l_action + self.config.gac_weight * l_gac
         return loss, {
@@ -290,10 +423,13 @@ class ProgalPolicy(nn.Module):
         """One observation (no batch axis) -> ``action_chunk`` (K, 7), ``entropy``, ``attention``.
 
         The entropy is the ambiguity signal the clarify gate thresholds (the gate itself,
-        calibrated on validation, is evaluation code).
+        calibrated on validation, is :mod:`progal.evaluation.clarify`); variants without SACA
+        return the action chunk only.
         """
         batch = {k: v.unsqueeze(0) for k, v in obs.items()}
         pred, out, _ = self.model(batch)
+        if out is None:
+            return {"action_chunk": pred[0]}
         return {"action_chunk": pred[0], "entropy": out.entropy[0], "attention": out.attention[0]}
 
 

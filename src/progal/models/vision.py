@@ -14,6 +14,7 @@ from functools import cache
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from progal.planning.encoder import EMBED_DIM, sentence_encoder
@@ -34,6 +35,15 @@ class FiLM(nn.Module):
         gamma, beta = self.proj(cond).chunk(2, dim=-1)
         shape = (x.shape[0], -1) + (1,) * (x.dim() - 2)
         return x * (1 + gamma.view(shape)) + beta.view(shape)
+
+
+def image_input(rgb: torch.Tensor, size: int) -> torch.Tensor:
+    """Camera frames (B, H, W, 3) uint8 -> (B, 3, size, size) float in [0, 1], area-resized
+    when the camera's resolution differs from the encoder's (the profile renders 128 px)."""
+    img = rgb.permute(0, 3, 1, 2).float() / 255.0
+    if img.shape[-1] != size or img.shape[-2] != size:
+        img = F.interpolate(img, size=(size, size), mode="area")
+    return img
 
 
 class PatchEncoder(nn.Module):

@@ -84,3 +84,53 @@ def perceived_size(category: str, dimension: float) -> str:
     if category == "plate":
         return "large"
     return SIZES[int(dimension > size_threshold(category))]
+
+
+# Perceived grasp-relevant orientation, encoded as (cos 4t, sin 4t, cos 2t, sin 2t):
+# a block's faces repeat every 90 deg (frequency 4), a mug's handle axis every 180 deg
+# (frequency 2); round objects and plates have none (zeros).
+YAW_DIM = 4
+_ANGLES = np.deg2rad(np.arange(0.0, 90.0, 1.0))
+
+
+def _min_area_angle(xy: np.ndarray) -> float:
+    """The rotation in [0, pi/2) whose axis-aligned box around ``xy`` has the least area
+    (a minimum-area rectangle by search): a block's face orientation from its visible points."""
+    c, s = np.cos(_ANGLES), np.sin(_ANGLES)
+    u = xy[:, :1] * c + xy[:, 1:] * s  # (P, A) coordinates along each candidate axis
+    v = -xy[:, :1] * s + xy[:, 1:] * c
+    area = np.ptp(u, axis=0) * np.ptp(v, axis=0)
+    return float(_ANGLES[int(np.argmin(area))])
+
+
+def _principal_angle(xy: np.ndarray) -> float:
+    """The angle of the points' principal axis (mod pi): a mug's handle elongates it."""
+    xy = xy - xy.mean(0)
+    w, vec = np.linalg.eigh(xy.T @ xy)
+    major = vec[:, int(np.argmax(w))]
+    return float(np.arctan2(major[1], major[0]))
+
+
+def perceived_yaw(category: str, points: np.ndarray) -> np.ndarray:
+    """The orientation code (module constants) from an entity's lifted 3-D points.
+
+    Only the upper half of the points is used (the top face and rim, which the oblique camera
+    sees whole), so that the visible side walls do not skew the footprint. The expert grasps
+    blocks across a face pair and mugs across the body, perpendicular to the handle
+    (:func:`progal.envs.objects.grasp_yaw`): that angle is what pi_fast needs, and the GSM
+    perceives it rather than reading the simulator's pose (SPEC section 4).
+    """
+    code = np.zeros(YAW_DIM)
+    if category not in ("block", "mug") or len(points) < 8:
+        return code
+    z = points[:, 2]
+    top = points[z >= np.median(z)][:, :2]
+    if len(top) < 6:
+        top = points[:, :2]
+    if category == "block":
+        t = _min_area_angle(top - top.mean(0))
+        code[0:2] = np.cos(4 * t), np.sin(4 * t)
+    else:
+        t = _principal_angle(points[:, :2])
+        code[2:4] = np.cos(2 * t), np.sin(2 * t)
+    return code

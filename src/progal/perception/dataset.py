@@ -8,9 +8,8 @@ action (the last observation has none):
 - ``q`` (B, 9): TCP position (3), TCP quaternion wxyz (4), finger joints (2)
   (``obs/extra/tcp_pose``, the last two of ``obs/agent/qpos``): ProgalConfig's layout.
 - ``actions`` (B, K, 7): the clean expert actions a*_t..a*_{t+K-1} (``expert_actions``; under
-  DART noise the executed ones differ). Past the episode's end the chunk is padded with a
-  zero-motion action that keeps the last gripper command (the robot holds still, which is
-  what the expert does once done).
+  DART noise the executed ones differ), cut at the end of the active sub-goal and padded with
+  a zero-motion action that keeps the gripper command (:func:`subgoal_chunk`).
 - ``template_tokens`` (B, 8) long: the active sub-goal's template
   (:func:`progal.models.modeling.template_tokens`); the active sub-goal is the count of gripper
   events before t (:func:`progal.perception.alignment.active_subgoal`), the same rule a
@@ -19,6 +18,10 @@ action (the last observation has none):
 - ``instruction_emb`` (B, 384) float32: ``planner.instruction_embedding`` of the instruction.
 - ``positive`` (B,) long: the row of e+ (the active sub-goal's alignment pair) in E_t,
   -1 when the sub-goal has no pair, e+'s track is not in E_t, or t is past the last event.
+- ``positive_uv`` (B, 2) float32: e+'s GSM centroid projected with the demo's nominal camera
+  (``nominal_camera``; the camera is fixed), as image coordinates normalised to [0, 1)
+  (u right, v down): the ``no_gsm`` variant's GAC positive is the patch containing it.
+  (-1, -1) where ``positive`` is -1 or the point falls outside the image.
 - ``episode`` (B,) long and ``step`` (B,) long: bookkeeping for splits (not model inputs).
 - with ``with_images=True``, for the monolithic baselines trained on the same demos:
   ``rgb`` (B, H, W, 3) uint8, the stored camera frame at t; ``instr_id`` (B,) long, an index
@@ -43,9 +46,40 @@ from progal.perception.alignment import (
     track_demo,
 )
 from progal.perception.detector import DetectorNoise
+from progal.perception.features import SLICES
 from progal.perception.gsm import GSMConfig
 
 MAX_ENTITIES = 16
+
+
+def project_uv(point: np.ndarray, calib: dict, width: int, height: int) -> np.ndarray:
+    """World point (3,) -> normalised image coordinates (2,) with the OpenCV intrinsics and
+    world-to-camera extrinsics of ``calib``; (-1, -1) behind the camera or off the image."""
+    k = np.asarray(calib["intrinsic_cv"], np.float64)
+    ext = np.asarray(calib["extrinsic_cv"], np.float64)[:3, :4]
+    cam = ext[:, :3] @ np.asarray(point, np.float64) + ext[:, 3]
+    if cam[2] <= 0:
+        return np.full(2, -1.0, np.float32)
+    uv = np.array([(k[0, 0] * cam[0] / cam[2] + k[0, 2]) / width,
+                   (k[1, 1] * cam[1] / cam[2] + k[1, 2]) / height])  # fmt: skip
+    if not ((uv >= 0) & (uv < 1)).all():
+        return np.full(2, -1.0, np.float32)
+    return uv.astype(np.float32)
+
+
+def subgoal_chunk(actions: np.ndarray, t: int, end: int, chunk: int) -> np.ndarray:
+    """a*_t .. a*_{t+K-1}, cut at the active sub-goal's last step ``end`` and padded with a
+    zero-motion action that keeps that step's gripper command.
+
+    A chunk never reaches into the next sub-goal: the next sub-goal has another s_t and hence
+    another g_t, and a chunk that straddles a gripper event teaches the regression to average
+    "close" with "open". At test time the rollout re-observes after a gripper event
+    (:func:`progal.evaluation.rollout.run_episode`), so the cut matches what is executed.
+    """
+    stop = min(t + chunk, end + 1)
+    hold = np.zeros((chunk - (stop - t), actions.shape[1]), np.float32)
+    hold[:, 6] = actions[end, 6]
+    return np.concatenate([actions[t:stop], hold])
 
 
 def build_training_arrays(
@@ -64,7 +98,7 @@ def build_training_arrays(
         raise ValueError(f"chunk={chunk!r}: at least 1")
     cols: dict[str, list] = {k: [] for k in ("entity_feats", "entity_mask", "q", "actions",
                                              "template_tokens", "instruction_emb", "positive",
-                                             "episode", "step", "rgb",
+                                             "positive_uv", "episode", "step", "rgb",
                                              "instr_id")}  # fmt: skip
     instructions: list[str] = []
     for ep, (meta, traj) in enumerate(iter_demo_files(demo_paths)):
@@ -76,9 +110,9 @@ def build_training_arrays(
         fingers = np.asarray(traj["obs"]["agent"]["qpos"], np.float32)[:, -2:]
         tokens = [template_tokens(parse_template(t)) for t in meta["templates"]]
         emb = torch.from_numpy(np.asarray(instruction_embedding(meta["instruction"]), np.float32))
-        hold = np.zeros(7, np.float32)
-        hold[6] = actions[-1, 6]
-        padded = np.concatenate([actions, np.repeat(hold[None], chunk - 1, 0)])
+        calib = meta["nominal_camera"]
+        height, width = traj["obs"]["sensor_data"]["base_camera"]["rgb"].shape[1:3]
+        ends = [*events, len(actions) - 1]  # the last step of each sub-goal (events end them)
         if with_images:
             if meta["instruction"] not in instructions:
                 instructions.append(meta["instruction"])
@@ -89,16 +123,18 @@ def build_training_arrays(
             feats, mask = states[t].padded(max_entities)
             k = active_subgoal(t, events)
             pair = pairs.get(k) if k < len(events) else None
-            pos = -1
+            pos, uv = -1, np.full(2, -1.0, np.float32)
             if pair is not None and pair.track in states[t].tracks:
                 pos = states[t].tracks.index(pair.track)
+                uv = project_uv(feats[pos, SLICES["centroid"]], calib, width, height)
             cols["entity_feats"].append(feats)
             cols["entity_mask"].append(mask)
             cols["q"].append(np.concatenate([tcp[t], fingers[t]]))
-            cols["actions"].append(padded[t : t + chunk])
+            cols["actions"].append(subgoal_chunk(actions, t, ends[min(k, len(ends) - 1)], chunk))
             cols["template_tokens"].append(tokens[min(k, len(tokens) - 1)])
             cols["instruction_emb"].append(emb)
             cols["positive"].append(pos)
+            cols["positive_uv"].append(uv)
             cols["episode"].append(ep)
             cols["step"].append(t)
     if not cols["q"]:
@@ -116,6 +152,7 @@ def build_training_arrays(
         "template_tokens": torch.stack(cols["template_tokens"]),
         "instruction_emb": torch.stack(cols["instruction_emb"]),
         "positive": torch.tensor(cols["positive"], dtype=torch.long),
+        "positive_uv": torch.from_numpy(np.stack(cols["positive_uv"])),
         "episode": torch.tensor(cols["episode"], dtype=torch.long),
         "step": torch.tensor(cols["step"], dtype=torch.long),
     }

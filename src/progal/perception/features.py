@@ -11,6 +11,8 @@ colour                 4     perceived colour probabilities (mask hue, perceptio
 mean RGB               3     appearance, in [0, 1]
 centroid               3     world-frame 3-D centre (m), bias-corrected (see lifting)
 extent                 3     world-frame axis-aligned size of the lifted points (m)
+yaw                    4     perceived grasp orientation (cos 4t, sin 4t) for blocks, (cos 2t,
+                             sin 2t) for mugs, zeros otherwise (perception.attributes)
 confidence             1     detector confidence (with noise)
 =====================  ====  ===============================================================
 
@@ -30,11 +32,12 @@ for _name, _size in (
     ("rgb", 3),
     ("centroid", 3),
     ("extent", 3),
+    ("yaw", 4),
     ("confidence", 1),
 ):
     SLICES[_name] = slice(_start, _start + _size)
     _start += _size
 ENTITY_FEATURE_DIM = _start
 # What the controller needs from the attended entity, passed through SACA's values verbatim.
-GEOMETRY_SLICES = ("category", "centroid", "extent")
+GEOMETRY_SLICES = ("category", "centroid", "extent", "yaw")
 GEOMETRY_DIM = sum(SLICES[k].stop - SLICES[k].start for k in GEOMETRY_SLICES)

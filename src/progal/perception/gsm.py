@@ -16,6 +16,9 @@ Node features of a detection with mask m:
   (:func:`progal.perception.lifting.corrected_centroid`, the visible-surface bias of FACTS.md).
 - extent: the points' axis-aligned extent, plus one pixel footprint (median range / f) on
   the two horizontal axes: pixel centres span one pixel less than the silhouette.
+- yaw: the grasp orientation perceived from the points (a block's minimum-area footprint, a
+  mug's principal axis; :func:`progal.perception.attributes.perceived_yaw`). Measured on 25-60
+  nominal Object-suite frames: block median error 0.6 deg (p90 1.4), mug 7.6 deg (p90 15).
 
 Retrieve: a remembered node not detected now is kept (and returned, its confidence decayed
 by ``occluded_decay`` per step unseen) while it may be hidden: its centroid projects outside
@@ -39,6 +42,7 @@ from progal.perception.attributes import (
     colour_probabilities,
     measured_dimension,
     perceived_size,
+    perceived_yaw,
 )
 from progal.perception.detector import Detection, Detector, Frame
 from progal.perception.features import ENTITY_CATEGORIES, ENTITY_FEATURE_DIM, SLICES
@@ -130,6 +134,7 @@ def entity_features(
     f[SLICES["rgb"]] = rgb.reshape(-1, 3).mean(0) / 255.0
     f[SLICES["centroid"]] = centroid
     f[SLICES["extent"]] = extent
+    f[SLICES["yaw"]] = perceived_yaw(det.category, pts)
     f[SLICES["confidence"]] = det.confidence
     return f
 

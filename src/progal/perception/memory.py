@@ -19,7 +19,7 @@ import numpy as np
 from progal.config import ConfigError
 from progal.perception.features import SLICES
 
-SMOOTHED = ("colour", "rgb", "centroid", "extent")
+SMOOTHED = ("colour", "rgb", "centroid", "extent", "yaw")
 
 
 @dataclass

@@ -56,7 +56,7 @@ def train_cmd(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
     arrays = training_arrays(profile, chunk=CHUNK)
     image = isinstance(cfg, MonolithicConfig)
-    data = policy_inputs(arrays, image)
+    data = policy_inputs(arrays, cfg)
     seed_everything(args.seed)
     policy = make_policy(cfg)
     if image:
@@ -105,6 +105,7 @@ def _configure_rollout(p: argparse.ArgumentParser) -> None:
     p.add_argument("--suite", default="all", help="spatial, object, goal, long or all")
     p.add_argument("--episodes", type=int, help="per suite (default: the profile's eval size)")
     p.add_argument("--out", help="write the episodes and rates here (a directory)")
+    p.add_argument("--execute", type=int, help="actions run per predicted chunk (default: all)")
 
 
 @command("rollout", "closed-loop nominal rollouts of a trained policy, success per suite",
@@ -126,7 +127,7 @@ def rollout_cmd(args: argparse.Namespace) -> int:
     rows, total_s, total_n = [], 0, 0
     for suite in suites:
         results = evaluate(agent, suite, episodes, seed=args.seed,
-                           resolution=profile.render.resolution)  # fmt: skip
+                           resolution=profile.render.resolution, execute=args.execute)  # fmt: skip
         rate = wilson(sum(r.success for r in results), len(results))
         total_s, total_n = total_s + rate.successes, total_n + rate.n
         outcomes = {

@@ -18,9 +18,10 @@ import torch
 
 from progal.config import ConfigError, Profile
 from progal.envs.episode import SUITE_NAMES
+from progal.models.configuration import MonolithicConfig, VariantConfig
 from progal.utils.io import atomic_save
 
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2  # 2: chunks cut at sub-goal ends, positive_uv, yaw features
 
 
 def demo_root(profile: Profile) -> Path:
@@ -75,11 +76,17 @@ def training_arrays(profile: Profile, chunk: int, progress: bool = True) -> dict
     return arrays
 
 
-def policy_inputs(arrays: dict[str, Any], image_policy: bool) -> dict[str, torch.Tensor]:
-    """The tensors one kind of policy trains on (all rows; the trainer batches them)."""
-    keys = (("rgb", "q", "instr_id", "actions") if image_policy else
-            ("entity_feats", "entity_mask", "q", "actions", "template_tokens",
-             "instruction_emb", "positive"))  # fmt: skip
+def policy_inputs(arrays: dict[str, Any], cfg: VariantConfig) -> dict[str, torch.Tensor]:
+    """The tensors variant ``cfg`` trains on (all rows; the trainer batches them): the image
+    baselines' keys, or ``ProgalConfig.input_keys`` (``no_gsm`` reads frames, not E_t)."""
+    image_policy = isinstance(cfg, MonolithicConfig)
+    keys = ("rgb", "q", "instr_id", "actions") if image_policy else cfg.input_keys
+    missing = [k for k in keys if k not in arrays]
+    if missing:
+        raise ConfigError(
+            f"the training arrays lack {missing} (built by older code): delete the cache "
+            f"file and rerun 'progal arrays' to rebuild it"
+        )
     data = {k: arrays[k] for k in keys}
     if image_policy:
         data["proprio"] = data.pop("q")

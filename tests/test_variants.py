@@ -1,0 +1,264 @@
+"""Every registered variant on a real demo: build, train, save/load, act; the pi_fast input
+contracts of the fig:success_LI variants; the clarify gates; ``progal variants``.
+
+One expert demo (object suite, 64 px) is recorded with helper A's writer and turned into the
+real training arrays, so the variants train on what ``progal train`` feeds them.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from progal.config import ConfigError, TrainConfig
+from progal.envs.demos import DemoSettings, make_demo_env, write_shard
+from progal.evaluation.clarify import GATES, CalibratedGate, EntropyGate, GateScores, make_gate
+from progal.evaluation.metrics import auroc
+from progal.models.checkpoint import load_checkpoint, save_checkpoint
+from progal.models.configuration import (
+    VARIANT_INFO,
+    VARIANTS,
+    MonolithicConfig,
+    ProgalConfig,
+    variant_config,
+)
+from progal.models.modeling import make_policy
+from progal.perception.dataset import build_training_arrays
+from progal.training.data import policy_inputs
+from progal.training.trainer import train
+
+SETTINGS = DemoSettings(resolution=64, noise_fraction=0.0)
+PROGAL = [n for n in VARIANTS if isinstance(VARIANTS[n](), ProgalConfig)]
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demos")
+    env = make_demo_env("object", SETTINGS)
+    rec = write_shard("object", 0, [0], out, SETTINGS, env=env)
+    assert len(rec["episodes"]) == 1, rec["skipped_seeds"]
+    yield env, build_training_arrays([out / "shard_0000.h5"], chunk=8, with_images=True)
+    env.close()
+
+
+def _policy(cfg, arrays):
+    policy = make_policy(cfg)
+    if isinstance(cfg, MonolithicConfig):
+        policy.set_instructions(arrays["instructions"])
+    return policy
+
+
+def _rows(data: dict[str, torch.Tensor], n: int = 6) -> dict[str, torch.Tensor]:
+    """The first ``n`` rows with an alignment pair (so L_GAC is active)."""
+    idx = torch.nonzero(data["positive"] >= 0).flatten()[:n] if "positive" in data else None
+    idx = torch.arange(n) if idx is None else idx
+    return {k: v[idx] for k, v in data.items()}
+
+
+def _predict(policy, batch):
+    with torch.no_grad():
+        if isinstance(policy.config, ProgalConfig):
+            return policy.model(batch)[0]
+        return policy.logits(batch) if hasattr(policy, "logits") else policy.predict(batch)
+
+
+def test_positive_uv_is_a_projection_of_the_pair(demo) -> None:
+    _, arrays = demo
+    pos, uv = arrays["positive"], arrays["positive_uv"]
+    assert uv.shape == (len(pos), 2)
+    assert torch.all(uv[pos < 0] == -1)
+    inside = uv[pos >= 0]
+    assert len(inside) > 0 and bool(((inside >= 0) & (inside < 1)).all())
+    policy = make_policy(variant_config("no_gsm"))
+    patch = policy.model.embed_patches.positive_patch(uv)
+    assert torch.equal(patch >= 0, pos >= 0) and int(patch.max()) < 16  # 4 x 4 grid at 64 px
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_variant_trains_saves_loads_and_acts(name: str, demo, tmp_path) -> None:
+    _, arrays = demo
+    cfg = variant_config(name)
+    data = policy_inputs(arrays, cfg)
+    torch.manual_seed(0)
+    policy = _policy(cfg, arrays)
+    before = {k: v.clone() for k, v in policy.state_dict().items()}
+    tcfg = TrainConfig(steps=3, batch_size=8, warmup_steps=1, checkpoint_every=100)
+    meta = {"config": cfg.to_dict(), "name": name}
+    res = train(policy, data, tcfg, seed=0, ckpt_path=tmp_path / "s.pt", meta=meta, progress=False)
+    assert res.steps == 3 and all(np.isfinite(v) for v in res.final_losses.values())
+    assert any(not torch.equal(before[k], v) for k, v in policy.state_dict().items())
+    path = save_checkpoint(tmp_path / "policy.pt", policy)
+    loaded, _ = load_checkpoint(path)
+    if isinstance(cfg, MonolithicConfig):
+        loaded.set_instructions(arrays["instructions"])
+    batch = _rows(data)
+    assert torch.equal(_predict(policy.eval(), batch), _predict(loaded, batch))
+    labels = ("actions", "positive", "positive_uv")
+    out = loaded.select_action({k: v[0] for k, v in batch.items() if k not in labels})
+    chunk = cfg.chunk
+    assert out["action_chunk"].shape == (chunk, 7) and out["action_chunk"].abs().max() <= 1
+    if isinstance(cfg, ProgalConfig):  # H_t exists exactly where SACA does
+        assert ("entropy" in out) == cfg.has_saca
+
+
+@pytest.mark.parametrize("name", ["no_gsm", "cond_L"])
+def test_agent_acts_in_the_real_scene(name: str, demo) -> None:
+    """The agent paths this change touched: frames for no_gsm, no H_t without SACA."""
+    from progal.evaluation.agents import make_agent
+
+    env, _ = demo
+    agent = make_agent(make_policy(variant_config(name)), name)
+    env.reset(seed=0)
+    agent.reset(env)
+    step = agent.act(env.unwrapped.observe())
+    assert step.actions.shape == (8, 7) and not step.clarify
+    assert (step.entropy is None) == (name == "cond_L")
+
+
+def _sees(policy, batch, field: str) -> bool:
+    """Whether pi_fast's output changes when only ``field`` of the batch is perturbed, with
+    g_t held fixed where the variant has SACA (g_t may depend on L only through SACA)."""
+    model = policy.model
+    inputs, _, _ = model.fast_inputs(batch)
+    other = dict(batch)
+    if field == "instruction_emb":
+        other[field] = torch.randn_like(batch[field])
+    else:  # another sub-goal template per row
+        other[field] = batch[field].roll(1, 0)
+        other[field][:, 0] = batch[field][:, 0] % 3 + 1
+    inputs2, _, _ = model.fast_inputs(other)
+    if model.cfg.has_saca:
+        inputs2["g"] = inputs["g"]
+    with torch.no_grad():
+        return not torch.allclose(model.pi_fast(**inputs), model.pi_fast(**inputs2))
+
+
+@pytest.mark.parametrize("name", PROGAL)
+def test_pi_fast_reads_exactly_its_named_inputs(name: str, demo) -> None:
+    """L reaches pi_fast only in lang_to_fast and cond_L; s_t only in cond_s; O_t only in the
+    cond_* variants: checked by perturbing the model's inputs, not by the variant's name."""
+    _, arrays = demo
+    cfg = variant_config(name)
+    torch.manual_seed(0)
+    policy = make_policy(cfg).eval()
+    batch = _rows(policy_inputs(arrays, cfg))
+    assert _sees(policy, batch, "instruction_emb") == (name in ("lang_to_fast", "cond_L"))
+    assert _sees(policy, batch, "template_tokens") == (name == "cond_s")
+    inputs, out, _ = policy.model.fast_inputs(batch)
+    assert (inputs["obs"] is not None) == name.startswith("cond_")
+    assert (out is not None) == (name not in ("cond_L", "cond_s"))
+    if name == "cond_g":  # g_t is the verified embedding: SACA's output, nothing else
+        assert torch.equal(inputs["g"], out.g)
+    if name == "cond_L":
+        assert torch.equal(inputs["g"], batch["instruction_emb"])
+
+
+def test_obs_features_are_permutation_invariant(demo) -> None:
+    _, arrays = demo
+    policy = make_policy(variant_config("cond_g")).eval()
+    b = _rows(policy_inputs(arrays, variant_config("cond_g")))
+    n = int(b["entity_mask"][0].sum())
+    perm = torch.arange(b["entity_mask"].shape[1])
+    perm[:n] = torch.arange(n).flip(0)
+    enc = policy.model.obs_encoder
+    with torch.no_grad():
+        a = enc(b["entity_feats"], b["entity_mask"], b["q"])
+        c = enc(b["entity_feats"][:, perm], b["entity_mask"][:, perm], b["q"])
+    assert torch.allclose(a[0], c[0], atol=1e-5)
+
+
+def test_variant_info_covers_the_registry_and_the_command_prints_it(capsys) -> None:
+    from progal.cli import main
+
+    assert set(VARIANT_INFO) == set(VARIANTS)
+    assert main(["variants", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["variant"] for r in rows] == list(VARIANTS)
+    row = {r["variant"]: r for r in rows}
+    assert row["entropy_only"]["paper_row"] == "Table tab:cab-ambiguity: ProGAL (entropy-only)"
+    assert row["base_oft"]["policy"] == "BaseOFT" and row["no_gsm"]["policy"] == "ProgalPolicy"
+
+
+def test_entropy_only_is_the_full_network_with_another_gate() -> None:
+    full, ent = variant_config("progal"), variant_config("entropy_only")
+    torch.manual_seed(0)
+    a = make_policy(full).state_dict()
+    torch.manual_seed(0)
+    b = make_policy(ent).state_dict()
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert (full.clarify_gate, ent.clarify_gate) == ("calibrated", "entropy")
+    assert isinstance(make_gate(ent.clarify_gate), EntropyGate)
+    assert isinstance(make_gate(full.clarify_gate), CalibratedGate)
+
+
+def _synthetic(n: int, seed: int) -> tuple[GateScores, np.ndarray]:
+    """Separable: ambiguous frames have high entropy, several matches, a small margin."""
+    rng = np.random.default_rng(seed)
+    y = np.arange(n) % 2
+    entropy = np.where(y == 1, rng.uniform(0.9, 1.5, n), rng.uniform(0.0, 0.5, n))
+    matches = np.where(y == 1, rng.integers(2, 4, n), 1)
+    margin = np.where(y == 1, rng.uniform(0.0, 0.3, n), rng.uniform(0.6, 1.0, n))
+    return GateScores(entropy, np.full(n, 5), matches, margin), y
+
+
+@pytest.mark.parametrize("gate", list(GATES))
+def test_clarify_gates_separate_a_separable_case(gate: str) -> None:
+    val, y_val = _synthetic(40, 0)
+    test, y_test = _synthetic(40, 1)
+    g = make_gate(gate).fit(val, y_val)
+    p = g.probability(test)
+    assert auroc(y_test, p) == 1.0 and ((p >= 0) & (p <= 1)).all()
+    assert np.array_equal(g.decide(test), y_test.astype(bool))
+    if gate == "entropy":  # the threshold lies in the gap between the classes, on H_t alone
+        h = np.asarray(val.entropy)
+        assert h[y_val == 0].max() < g.threshold <= h[y_val == 1].min()
+    else:  # calibrated: confident on the right side of 1/2
+        assert (p[y_test == 1] > 0.9).all() and (p[y_test == 0] < 0.1).all()
+
+
+def test_gate_errors() -> None:
+    with pytest.raises(RuntimeError, match="fit"):
+        EntropyGate().decide(_synthetic(4, 0)[0])
+    with pytest.raises(ValueError, match="both classes"):
+        CalibratedGate().fit(_synthetic(4, 0)[0], np.zeros(4))
+    with pytest.raises(ConfigError, match="'vote'"):
+        make_gate("vote")
+
+
+@pytest.mark.parametrize(
+    ("overrides", "quoted"),
+    [
+        ({"key_source": "pixels"}, "'pixels'"),
+        ({"fast_condition": "words"}, "'words'"),
+        ({"clarify_gate": "vote"}, "'vote'"),
+        ({"image_size": 50}, "50"),
+        ({"fast_condition": "instruction"}, "gac_weight=0.1"),
+        ({"key_source": "patches", "use_obs_features": True, "obs_dim": 8}, "'patches'"),
+        ({"fast_condition": "instruction", "gac_weight": 0.0, "fast_gets_language": True},
+         "fast_gets_language=True"),
+    ],
+)  # fmt: skip
+def test_bad_config_values_raise_quoting_them(overrides: dict, quoted: str) -> None:
+    with pytest.raises(ConfigError, match=quoted.replace("(", r"\(")):
+        variant_config("progal", **overrides)
+
+
+def test_missing_dataset_key_says_how_to_rebuild() -> None:
+    with pytest.raises(ConfigError, match=r"positive_uv.*rebuild"):
+        policy_inputs({"rgb": torch.zeros(1)}, variant_config("no_gsm"))
+
+
+def test_existing_checkpoint_layout_is_unchanged(tmp_path: Path) -> None:
+    """A config dict without the new fields (an older checkpoint) loads as the same variant."""
+    policy = make_policy(variant_config("progal"))
+    path = save_checkpoint(tmp_path / "p.pt", policy)
+    payload = torch.load(path, weights_only=True)
+    for key in ("key_source", "image_size", "fast_condition", "clarify_gate"):
+        del payload["config"][key]
+    torch.save(payload, path)
+    loaded, _ = load_checkpoint(path)
+    assert loaded.config == variant_config("progal")
