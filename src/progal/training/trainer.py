@@ -120,9 +120,11 @@ def train(
     start = 0
     if ckpt_path.exists():
         ckpt = load_train_state(ckpt_path)
-        if ckpt["config"] != meta.get("config"):
+        changed = [k for k in meta if k != "name" and ckpt.get(k) != meta[k]]
+        if changed:
             raise CheckpointError(
-                f"{ckpt_path} was trained with another config; move it away to retrain"
+                f"{ckpt_path} was trained with another {', '.join(changed)}; "
+                f"move it away (or delete it) to retrain"
             )
         model.load_state_dict(ckpt["model"])
         if "optimizer" in ckpt:
