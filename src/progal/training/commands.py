@@ -147,3 +147,38 @@ def rollout_cmd(args: argparse.Namespace) -> int:
                  "rate % [Wilson 95%]": str(mean)})  # fmt: skip
     print_table(rows, as_json=args.json)
     return 0
+
+
+def _configure_nominal(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--variant", default="progal")
+    p.add_argument("--profile", default="default")
+
+
+@command("nominal", "nominal success per suite pooled over the profile's seeds (reads rollouts)",
+         _configure_nominal, table=True)  # fmt: skip
+def nominal_cmd(args: argparse.Namespace) -> int:
+    """Pool the per-seed rollout files of one variant: per suite, successes / episodes with the
+    Wilson interval, and the per-seed rates beside them (SPEC section 6)."""
+    from progal.envs.episode import SUITE_NAMES
+    from progal.utils.io import read_json
+
+    profile = load_profile(args.profile)
+    root = profile.results_dir / "rollouts" / args.variant
+    rows, total = [], [0, 0]
+    for suite in SUITE_NAMES:
+        files = {seed: root / f"seed{seed}" / f"{suite}.json" for seed in profile.seeds}
+        found = {seed: read_json(f) for seed, f in files.items() if f.exists()}
+        if not found:
+            continue
+        s = sum(r["successes"] for r in found.values())
+        n = sum(r["n"] for r in found.values())
+        total = [total[0] + s, total[1] + n]
+        per_seed = ", ".join(f"{r['successes']}/{r['n']}" for r in found.values())
+        rows.append({"suite": suite, "seeds": len(found), "success": f"{s}/{n}",
+                     "rate % [Wilson 95%]": str(wilson(s, n)), "per seed": per_seed})  # fmt: skip
+    if not rows:
+        raise FileNotFoundError(f"no rollouts under {root}: run the rollout_nominal rule first")
+    rows.append({"suite": "all", "seeds": len(profile.seeds), "success": f"{total[0]}/{total[1]}",
+                 "rate % [Wilson 95%]": str(wilson(*total)), "per seed": ""})  # fmt: skip
+    print_table(rows, as_json=args.json, title=f"{args.variant}, profile {profile.name}, nominal")
+    return 0
