@@ -110,15 +110,45 @@ class SymbolEmbedding(nn.Module):
 
 
 class GroundEmbedding(nn.Module):
-    """Embed_gnd(E_t): (B, N, F) entity features -> keys (B, N, d) and values (B, N, d + geo)."""
+    """Embed_gnd(E_t): (B, N, F) entity features -> keys (B, N, d) and values (B, N, d + geo).
 
-    def __init__(self, entity_dim: int, d: int, hidden: int) -> None:
+    The GSM's entity *graph* (paper eq. 2: G_t; section 3, "constructs a 3D entity-centric
+    graph"): before the keys are made, every node receives one round of messages from the other
+    valid nodes, m_ij = MLP([descriptors_j, (centroid_j - centroid_i) in dm]), max-pooled over j.
+    Without the edges a key describes one entity alone, and a spatial template
+    (``grasp_block_left_of_green_mug``) cannot tell two identical blocks apart.
+    """
+
+    RELATION_DIM = 64
+
+    def __init__(self, entity_dim: int, d: int, hidden: int, relational: bool = True) -> None:
         super().__init__()
-        self.net = mlp(entity_dim, hidden, 2 * d)
+        desc = sum(SLICES[s].stop - SLICES[s].start for s in ("category", "colour", "extent"))
+        self.relational = relational
+        if relational:
+            self.message = mlp(desc + 3, hidden, self.RELATION_DIM)
+        self.net = mlp(entity_dim + (self.RELATION_DIM if relational else 0), hidden, 2 * d)
         self.d = d
 
-    def forward(self, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        k, v = self.net(feats).split(self.d, dim=-1)
+    def relations(self, feats: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        """(B, N, RELATION_DIM): max over the other valid entities j of the message m_ij."""
+        n = feats.shape[1]
+        desc = torch.cat([feats[..., SLICES[s]] for s in ("category", "colour", "extent")], -1)
+        c = feats[..., SLICES["centroid"]]
+        offset = (c[:, None, :, :] - c[:, :, None, :]) * 10.0  # [b, i, j] = c_j - c_i
+        msg = self.message(torch.cat([desc[:, None].expand(-1, n, -1, -1), offset], -1))
+        valid = torch.ones(feats.shape[:2], dtype=torch.bool, device=feats.device)
+        if mask is not None:
+            valid = mask
+        pair = valid[:, None, :] & ~torch.eye(n, dtype=torch.bool, device=feats.device)
+        msg = msg.masked_fill(~pair[..., None], float("-inf")).amax(2)
+        return torch.where(torch.isfinite(msg), msg, torch.zeros_like(msg))
+
+    def forward(
+        self, feats: torch.Tensor, mask: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        x = torch.cat([feats, self.relations(feats, mask)], -1) if self.relational else feats
+        k, v = self.net(x).split(self.d, dim=-1)
         geo = torch.cat([feats[..., SLICES[s]] for s in GEOMETRY_SLICES], dim=-1)
         return k, torch.cat([v, geo], dim=-1)
 
@@ -331,7 +361,9 @@ class ProgalModel(nn.Module):
         elif cfg.has_saca or cfg.fast_condition == "template":
             self.embed_sym = SymbolEmbedding(cfg.d, cfg.hidden)
         if cfg.has_saca and cfg.key_source == "entities":
-            self.embed_gnd = GroundEmbedding(cfg.entity_dim, cfg.d, cfg.hidden)
+            self.embed_gnd = GroundEmbedding(
+                cfg.entity_dim, cfg.d, cfg.hidden, relational=cfg.relational_keys
+            )
         elif cfg.has_saca:
             self.embed_patches = PatchGround(cfg.d, cfg.image_size)
         if cfg.use_obs_features:
@@ -349,7 +381,7 @@ class ProgalModel(nn.Module):
         """SACA's keys, values and valid mask: from E_t, or from patch tokens (``no_gsm``)."""
         if self.cfg.key_source == "patches":
             return self.embed_patches(batch["rgb"])
-        k, v = self.embed_gnd(batch["entity_feats"])
+        k, v = self.embed_gnd(batch["entity_feats"], batch["entity_mask"])
         return k, v, batch["entity_mask"]
 
     def fast_inputs(
