@@ -119,30 +119,37 @@ class GroundEmbedding(nn.Module):
     (``grasp_block_left_of_green_mug``) cannot tell two identical blocks apart.
     """
 
-    RELATION_DIM = 64
+    RELATION_DIM = 32
+    RELATION_HIDDEN = 64  # the (B, N, N, .) message tensor dominates the cost: keep it small
 
     def __init__(self, entity_dim: int, d: int, hidden: int, relational: bool = True) -> None:
         super().__init__()
         desc = sum(SLICES[s].stop - SLICES[s].start for s in ("category", "colour", "extent"))
         self.relational = relational
         if relational:
-            self.message = mlp(desc + 3, hidden, self.RELATION_DIM)
+            self.message = mlp(desc + 3, self.RELATION_HIDDEN, self.RELATION_DIM)
         self.net = mlp(entity_dim + (self.RELATION_DIM if relational else 0), hidden, 2 * d)
         self.d = d
 
     def relations(self, feats: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
-        """(B, N, RELATION_DIM): max over the other valid entities j of the message m_ij."""
-        n = feats.shape[1]
-        desc = torch.cat([feats[..., SLICES[s]] for s in ("category", "colour", "extent")], -1)
-        c = feats[..., SLICES["centroid"]]
+        """(B, N, RELATION_DIM): max over the other valid entities j of the message m_ij.
+
+        Only the first ``n`` slots (up to the last valid entity in the batch) take part: the
+        GSM pads at the end, so the padding beyond them is skipped (most scenes hold 5-9
+        entities of the 16 slots, and the pair tensor is quadratic)."""
+        b, full = feats.shape[:2]
+        valid = mask if mask is not None else torch.ones(b, full, dtype=torch.bool)
+        used = torch.nonzero(valid.any(0))
+        n = int(used.max()) + 1 if len(used) else 1
+        f, valid = feats[:, :n], valid[:, :n]
+        desc = torch.cat([f[..., SLICES[s]] for s in ("category", "colour", "extent")], -1)
+        c = f[..., SLICES["centroid"]]
         offset = (c[:, None, :, :] - c[:, :, None, :]) * 10.0  # [b, i, j] = c_j - c_i
         msg = self.message(torch.cat([desc[:, None].expand(-1, n, -1, -1), offset], -1))
-        valid = torch.ones(feats.shape[:2], dtype=torch.bool, device=feats.device)
-        if mask is not None:
-            valid = mask
         pair = valid[:, None, :] & ~torch.eye(n, dtype=torch.bool, device=feats.device)
         msg = msg.masked_fill(~pair[..., None], float("-inf")).amax(2)
-        return torch.where(torch.isfinite(msg), msg, torch.zeros_like(msg))
+        msg = torch.where(torch.isfinite(msg), msg, torch.zeros_like(msg))
+        return F.pad(msg, (0, 0, 0, full - n))
 
     def forward(
         self, feats: torch.Tensor, mask: torch.Tensor | None = None
