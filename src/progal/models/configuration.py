@@ -57,7 +57,7 @@ class ProgalConfig:
     marginal_negatives: bool = True
     query_from: str = "template"
     instruction_dim: int = 384
-    relational_keys: bool = True  # one round of entity-graph messages before the keys
+    relational_keys: bool = False  # entity-graph messages before the keys (opt-in, see docstring)
     fast_gets_language: bool = False
     use_obs_features: bool = False
     obs_dim: int = 0

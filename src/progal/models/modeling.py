@@ -117,6 +117,10 @@ class GroundEmbedding(nn.Module):
     valid nodes, m_ij = MLP([descriptors_j, (centroid_j - centroid_i) in dm]), max-pooled over j.
     Without the edges a key describes one entity alone, and a spatial template
     (``grasp_block_left_of_green_mug``) cannot tell two identical blocks apart.
+
+    Opt-in (``ProgalConfig.relational_keys``, off by default): it lowered the training losses
+    (L_GAC most) but did not raise closed-loop success in our default-profile comparison, so
+    the default stays the per-entity keys the paper's equations describe.
     """
 
     RELATION_DIM = 32
