@@ -7,5 +7,5 @@ cores: 2
 device: cpu
 render: {resolution: 128}
 demos: {episodes_per_suite: 200, workers: 2}
-train: {steps: 6000, batch_size: 128}
+train: {steps: 12000, batch_size: 128}
 eval: {episodes_per_cell: 10}
