@@ -159,6 +159,13 @@ def load_profile(name_or_path: str | Path) -> Profile:
     return profile_from_dict(data, source=str(path))
 
 
+def repo_relative(path: str | Path) -> str:
+    """``path`` relative to the repository when it lies inside it (results carry no machine
+    paths), else as given."""
+    p = Path(path).resolve()
+    return str(p.relative_to(REPO_ROOT)) if p.is_relative_to(REPO_ROOT) else str(path)
+
+
 def git_commit() -> dict[str, Any]:
     """The commit the code ran at, and whether the tree had uncommitted changes."""
 

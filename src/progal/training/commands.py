@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 
 from progal.cli import command
-from progal.config import load_profile, write_run_record
+from progal.config import load_profile, repo_relative, write_run_record
 from progal.evaluation.metrics import wilson
 from progal.utils.io import atomic_write_json
 from progal.utils.tables import print_table
@@ -138,7 +138,7 @@ def rollout_cmd(args: argparse.Namespace) -> int:
                      "rate % [Wilson 95%]": str(rate), **outcomes})  # fmt: skip
         if args.out:
             atomic_write_json(Path(args.out) / f"{suite}.json", {
-                "variant": args.variant, "seed": args.seed, "checkpoint": str(ckpt),
+                "variant": args.variant, "seed": args.seed, "checkpoint": repo_relative(ckpt),
                 "successes": rate.successes, "n": rate.n, "rate": rate.rate,
                 "wilson95": [rate.low, rate.high],
                 "episodes": [r.to_dict() for r in results]})  # fmt: skip

@@ -16,7 +16,7 @@ from typing import Any
 
 import torch
 
-from progal.config import ConfigError, Profile
+from progal.config import ConfigError, Profile, repo_relative
 from progal.envs.episode import SUITE_NAMES
 from progal.models.configuration import MonolithicConfig, VariantConfig
 from progal.utils.io import atomic_save
@@ -71,7 +71,9 @@ def training_arrays(profile: Profile, chunk: int, progress: bool = True) -> dict
     if progress:
         print(f"[progal] building training arrays from {len(dirs)} suites (GSM on every frame)")
     arrays = build_training_arrays(dirs, chunk=chunk, with_images=True)
-    arrays["source"] = json.dumps({"demos": [str(d) for d in dirs], "chunk": chunk, "key": key})
+    arrays["source"] = json.dumps(
+        {"demos": [repo_relative(d) for d in dirs], "chunk": chunk, "key": key}
+    )
     atomic_save(path, lambda p: torch.save(arrays, p))
     return arrays
 
