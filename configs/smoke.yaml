@@ -3,10 +3,11 @@
 name: smoke
 description: every stage, tiny sizes (CI)
 seeds: [0]
-variants: [progal, base_vla, base_oft]
+variants: [progal, entropy_only, base_vla, base_oft]
 cores: 2
 device: cpu
 render: {resolution: 64}
 demos: {episodes_per_suite: 2, workers: 1}
 train: {steps: 4, batch_size: 16}
 eval: {episodes_per_cell: 1}
+sweep: {variants: [base_vla, base_oft], lr: [0.001, 0.0003], width: [32], episodes_per_suite: 1}

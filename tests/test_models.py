@@ -203,3 +203,47 @@ def test_config_errors_quote_the_value() -> None:
         variant_config("progal", query_from="words")
     with pytest.raises(ConfigError, match="unknown variant"):
         variant_config("nope")
+
+
+def _keys_after_moving(batch: dict[str, torch.Tensor], row: int, entity: int) -> torch.Tensor:
+    """SACA keys of the full model before and after shifting one entity's centroid."""
+    from progal.perception.features import SLICES
+
+    torch.manual_seed(0)
+    model = make_policy(variant_config("progal")).model
+    before = model.ground(batch)[0][row]
+    moved = {k: v.clone() for k, v in batch.items()}
+    moved["entity_feats"][row, entity, SLICES["centroid"]] += 0.1
+    after = model.ground(moved)[0][row]
+    return (after - before).abs().sum(-1)  # per-entity key change
+
+
+def test_reference_hop_keys_see_the_reference_only_for_relational_templates() -> None:
+    """Row 2 is ``grasp_block_left_of_green_mug``: moving an entity (a candidate reference)
+    changes the other entities' keys through c_ref. Row 0 (``grasp_red_mug``) has no
+    reference: only the moved entity's own key may change."""
+    batch = _batch(variant_config("progal"))
+    relational = _keys_after_moving(batch, row=2, entity=1)
+    assert (relational[[0, 2, 3, 4]] > 0).all()
+    plain = _keys_after_moving(batch, row=0, entity=1)
+    assert plain[1] > 0 and torch.all(plain[[0, 2]] == 0)  # entities 3, 4 are padding here
+
+
+def test_reference_hop_is_off_where_saca_does_not_read_entities() -> None:
+    assert variant_config("progal").uses_reference_hop
+    for name in ("no_gsm", "cond_L", "cond_s"):
+        cfg = variant_config(name)
+        assert not cfg.uses_reference_hop
+        assert not hasattr(make_policy(cfg).model, "reference")
+
+
+def test_resize_frames_is_the_rounded_area_mean_in_any_block_size() -> None:
+    """Training arrays and test frames go through the same resize (vision.resize_frames)."""
+    from progal.models.vision import resize_frames
+
+    x = torch.randint(0, 256, (3, 128, 128, 3), dtype=torch.uint8)
+    y = resize_frames(x, 64)
+    manual = x.view(3, 64, 2, 64, 2, 3).float().mean((2, 4)).round().to(torch.uint8)
+    assert y.dtype == torch.uint8 and torch.equal(y, manual)
+    assert torch.equal(resize_frames(x, 64, block=1), y)
+    assert resize_frames(x, 128) is x

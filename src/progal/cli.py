@@ -20,6 +20,7 @@ COMMAND_MODULES = [
     "progal.envs.commands",
     "progal.planning.commands",
     "progal.training.commands",
+    "progal.training.sweep",
     "progal.envs.perturbation_commands",
     "progal.perception.commands",
     "progal.models.commands",

@@ -76,6 +76,41 @@ class EvalConfig:
 
 
 @dataclass(frozen=True)
+class SweepConfig:
+    """The recorded hyperparameter sweep of the monolithic baselines (SPEC section 4: "tuned
+    until its nominal success is reported and reasonable").
+
+    The points vary one axis at a time around the first value of each axis (``lr``, ``width``
+    = the backbone's ``MonolithicConfig.dim``, ``steps``; :func:`progal.training.sweep.grid`);
+    each trains ``variants`` on seed ``seed`` with the profile's demos and batch size,
+    and rolls out ``episodes_per_suite`` episodes per suite on *validation* seeds (disjoint
+    from the demonstration and the evaluation seeds). The learning rate and width of the best
+    point are what the main training of that variant uses, for every seed and always for the
+    shared budget ``train.steps`` (the same gradient steps as the full model, never more or
+    fewer); the ``steps`` axis asks whether the baseline is still improving with more epochs
+    at the sweep's scale, and points over ``train.steps`` are refused. An empty ``steps``
+    means ``train.steps``.
+    """
+
+    variants: tuple[str, ...] = ()
+    seed: int = 0
+    lr: tuple[float, ...] = (1e-3,)
+    width: tuple[int, ...] = (128,)
+    steps: tuple[int, ...] = ()
+    episodes_per_suite: int = 5
+
+    def __post_init__(self) -> None:
+        from progal.models.configuration import VARIANTS, MonolithicConfig, variant_config
+
+        for v in self.variants:
+            if v not in VARIANTS or not isinstance(variant_config(v), MonolithicConfig):
+                raise ConfigError(
+                    f"sweep.variants: {v!r} is not a monolithic baseline (base_vla, base_oft); "
+                    f"the sweep tunes the baselines' learning rate and width"
+                )
+
+
+@dataclass(frozen=True)
 class Profile:
     """The sizes of one run of the whole pipeline (SPEC section 10)."""
 
@@ -89,6 +124,7 @@ class Profile:
     demos: DemoConfig = field(default_factory=DemoConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
+    sweep: SweepConfig = field(default_factory=SweepConfig)
 
     def __post_init__(self) -> None:
         from progal.models.configuration import VARIANTS
@@ -96,6 +132,15 @@ class Profile:
         unknown = [v for v in self.variants if v not in VARIANTS]
         if unknown:
             raise ConfigError(f"unknown variant(s) {unknown}: registered are {', '.join(VARIANTS)}")
+        absent = [v for v in self.sweep.variants if v not in self.variants]
+        if absent:
+            raise ConfigError(f"sweep.variants {absent} are not in the profile's variants")
+        over = [s for s in self.sweep.steps if s > self.train.steps]
+        if over:
+            raise ConfigError(
+                f"sweep.steps {over} exceed train.steps={self.train.steps}: a baseline is "
+                f"tuned within the shared budget, never beyond it"
+            )
         if self.train.batch_size > 4096:
             raise ConfigError(f"train.batch_size={self.train.batch_size} is larger than 4096")
 

@@ -1,6 +1,8 @@
 # Behaviour cloning of every (variant, seed) of the profile on the same demos and budget
 # (progal.training). The GSM runs once over the demos (build_arrays); each train job resumes
-# from its train_state.pt when rerun.
+# from its train_state.pt when rerun. Training jobs take both cores (threads: 2); rollouts,
+# bound by the single-threaded renderer, take one each.
+from progal.models.configuration import trained_as
 
 
 rule build_arrays:
@@ -16,23 +18,71 @@ rule build_arrays:
         "progal arrays --profile {CONFIGFILE} > {log} 2>&1"
 
 
+SWEEP = config.get("sweep", {})
+SWEPT = SWEEP.get("variants", [])
+
+
+def sweep_grid():
+    """The sweep's point names: progal.training.sweep.grid, which the workflow calls."""
+    from progal.config import load_profile
+    from progal.training.sweep import grid
+
+    return grid(load_profile(CONFIGFILE))
+
+
+rule sweep_point:
+    input:
+        rules.build_arrays.output,
+    output:
+        f"{RESULTS}/sweep/{{variant}}/{{point}}/point.json",
+    log:
+        f"{LOGS}/sweep/{{variant}}_{{point}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/sweep_{{variant}}_{{point}}.tsv"
+    threads: 2
+    shell:
+        "OMP_NUM_THREADS={threads} progal sweep-point --variant {wildcards.variant} --point {wildcards.point} "
+        "--profile {CONFIGFILE} > {log} 2>&1"
+
+
+rule sweep_select:
+    input:
+        lambda wc: expand(rules.sweep_point.output, variant=wc.variant, point=sweep_grid()),
+    output:
+        f"{RESULTS}/sweep/{{variant}}/best.json",
+    log:
+        f"{LOGS}/sweep/{{variant}}_select.log",
+    shell:
+        "progal sweep-select --variant {wildcards.variant} --profile {CONFIGFILE} > {log} 2>&1"
+
+
 rule train_policy:
     input:
         rules.build_arrays.output,
+        lambda wc: (
+            [f"{RESULTS}/sweep/{wc.variant}/best.json"] if wc.variant in SWEPT else []
+        ),
     output:
         f"{RESULTS}/checkpoints/{{variant}}/seed{{seed}}/policy.pt",
     log:
         f"{LOGS}/train_policy/{{variant}}_seed{{seed}}.log",
     benchmark:
         f"{RESULTS}/benchmarks/train_policy_{{variant}}_seed{{seed}}.tsv"
+    threads: 2
     shell:
-        "progal train --variant {wildcards.variant} --seed {wildcards.seed} "
+        "OMP_NUM_THREADS={threads} progal train --variant {wildcards.variant} --seed {wildcards.seed} "
         "--profile {CONFIGFILE} > {log} 2>&1"
+
+
+def trained_policy(wc):
+    """The checkpoint a variant rolls out: its own, or the one it shares (entropy_only
+    evaluates the full model's network with another clarify gate)."""
+    return f"{RESULTS}/checkpoints/{trained_as(wc.variant)}/seed{wc.seed}/policy.pt"
 
 
 rule rollout_nominal:
     input:
-        rules.train_policy.output,
+        trained_policy,
     output:
         f"{RESULTS}/rollouts/{{variant}}/seed{{seed}}/nominal.json",
     params:

@@ -35,6 +35,14 @@ def proprio(obs: dict[str, Any]) -> np.ndarray:
     return np.concatenate([tcp, qpos[-2:]]).astype(np.float32)
 
 
+def camera_frame(obs: dict[str, Any], size: int) -> torch.Tensor:
+    """The policy camera's RGB frame (H, W, 3) uint8, resized as the training arrays were."""
+    from progal.models.vision import resize_frames
+
+    rgb = torch.as_tensor(np.asarray(obs["sensor_data"]["base_camera"]["rgb"])[:1])
+    return resize_frames(rgb, size)[0]
+
+
 class ProgalAgent:
     """pi_slow -> GSM -> SACA -> pi_fast, the full model and its ablations."""
 
@@ -84,7 +92,7 @@ class ProgalAgent:
         inputs = {"template_tokens": self.tokens[k], "instruction_emb": self.instruction_emb,
                   "q": torch.from_numpy(proprio(obs))}  # fmt: skip
         if self.policy.config.key_source == "patches":  # no_gsm: SACA reads the camera frame
-            inputs["rgb"] = torch.as_tensor(np.asarray(obs["sensor_data"]["base_camera"]["rgb"])[0])
+            inputs["rgb"] = camera_frame(obs, self.policy.config.image_size)
         else:
             feats, mask = self.gsm.update(Frame.from_obs(obs), self.calib).padded(MAX_ENTITIES)
             inputs |= {"entity_feats": torch.from_numpy(feats),
@@ -109,9 +117,8 @@ class MonolithicAgent:
         self.policy.set_instructions([env.unwrapped.instruction])
 
     def act(self, obs: dict[str, Any]) -> AgentStep:
-        rgb = torch.as_tensor(np.asarray(obs["sensor_data"]["base_camera"]["rgb"])[0])
         out = self.policy.select_action({
-            "rgb": rgb,
+            "rgb": camera_frame(obs, self.policy.config.image_size),
             "proprio": torch.from_numpy(proprio(obs)),
             "instr_id": torch.tensor(0),
         })  # fmt: skip

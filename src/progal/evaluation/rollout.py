@@ -23,6 +23,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 EVAL_SEED_BASE = 1_000_000
+#: Validation scenes (model selection: the baseline sweep), disjoint from demos and evaluation.
+VALIDATION_SEED_BASE = 2_000_000
 
 
 @dataclass
@@ -160,12 +162,14 @@ def evaluate(
     perturbation: Any = None,
     progress: bool = True,
     execute: int | None = None,
+    seed_base: int = EVAL_SEED_BASE,
 ) -> list[EpisodeResult]:
-    """``episodes`` rollouts on seeds ``EVAL_SEED_BASE + 10_000 * seed + i``."""
+    """``episodes`` rollouts on seeds ``seed_base + 10_000 * seed + i`` (evaluation seeds by
+    default; :data:`VALIDATION_SEED_BASE` for model selection)."""
     env = make_eval_env(suite, resolution, perturbation)
     results = []
     try:
-        seeds = [EVAL_SEED_BASE + 10_000 * seed + i for i in range(episodes)]
+        seeds = [seed_base + 10_000 * seed + i for i in range(episodes)]
         for s in tqdm(seeds, desc=f"{agent.name} {suite}", disable=not progress, leave=False):
             results.append(run_episode(env, agent, s, execute=execute))
     finally:

@@ -59,7 +59,9 @@ class _Backbone(nn.Module):
         )
         self.queries = nn.Parameter(torch.randn(1, n_queries, cfg.dim) * 0.02)
         self.type_emb = nn.Parameter(torch.zeros(4, cfg.dim))
-        self.blocks = nn.ModuleList(AttnBlock(cfg.dim, cfg.heads) for _ in range(cfg.layers))
+        self.blocks = nn.ModuleList(
+            AttnBlock(cfg.dim, cfg.heads, cfg.mlp_ratio) for _ in range(cfg.layers)
+        )
         self.norm = nn.LayerNorm(cfg.dim)
         self.register_buffer("instr_tok", torch.zeros(0, 1, EMBED_DIM), persistent=False)
         self.register_buffer("instr_mask", torch.zeros(0, 1, dtype=torch.bool), persistent=False)
@@ -69,9 +71,14 @@ class _Backbone(nn.Module):
         self.instr_tok, self.instr_mask = tok, mask
 
     def forward(
-        self, rgb: torch.Tensor, proprio: torch.Tensor, instr_id: torch.Tensor
-    ) -> tuple[torch.Tensor, list[torch.Tensor], int]:
-        """Return (query outputs (B, Q, d), attention maps per layer, number of patches)."""
+        self,
+        rgb: torch.Tensor,
+        proprio: torch.Tensor,
+        instr_id: torch.Tensor,
+        weights: bool = False,
+    ) -> tuple[torch.Tensor, list[torch.Tensor | None], int]:
+        """Return (query outputs (B, Q, d), attention maps per layer (None unless
+        ``weights``), number of patches)."""
         img = image_input(rgb, self.cfg.image_size)
         tok, tmask = self.instr_tok[instr_id], self.instr_mask[instr_id]
         pooled = (tok * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)
@@ -88,7 +95,7 @@ class _Backbone(nn.Module):
         pad = torch.cat([free.expand(b, p), ~tmask, free, free.expand(b, self.queries.shape[1])], 1)
         maps = []
         for blk in self.blocks:
-            x, w = blk(x, pad)
+            x, w = blk(x, pad, weights)
             maps.append(w)
         return self.norm(x[:, -self.queries.shape[1] :]), maps, p
 
@@ -137,7 +144,7 @@ class BaseVLA(nn.Module):
         ``masks``: (B, n, H, W) boolean entity masks at image resolution; a patch belongs to an
         entity in proportion to the fraction of its pixels the mask covers.
         """
-        _, maps, p = self.backbone(batch["rgb"], batch["proprio"], batch["instr_id"])
+        _, maps, p = self.backbone(batch["rgb"], batch["proprio"], batch["instr_id"], weights=True)
         tmask = self.backbone.instr_mask[batch["instr_id"]]
         att = maps[-1][:, p : p + tmask.shape[1], :p]  # text queries -> patch keys
         att = (att * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)

@@ -42,6 +42,9 @@ class ProgalConfig:
     ``image_size``-px patch tokens), ``fast_condition`` with ``use_obs_features``/``obs_dim``
     (``cond_L``/``cond_s``/``cond_g``: O_t is a DeepSets encoding of the GSM entity set, width
     ``obs_dim``), ``clarify_gate`` (``entropy_only``: the gate thresholds H_t alone).
+    ``reference_hop`` (on in the full model; :class:`progal.models.modeling.ReferenceHop`):
+    the entity keys carry each entity's offset from the template's reference entity, found by
+    a first attention over E_t; it only acts where SACA reads GSM entities.
     """
 
     name: str = "progal"
@@ -58,6 +61,7 @@ class ProgalConfig:
     query_from: str = "template"
     instruction_dim: int = 384
     relational_keys: bool = False  # entity-graph messages before the keys (opt-in, see docstring)
+    reference_hop: bool = True  # keys see each entity's offset from s_t's reference (see modeling)
     fast_gets_language: bool = False
     use_obs_features: bool = False
     obs_dim: int = 0
@@ -119,6 +123,11 @@ class ProgalConfig:
         return self.fast_condition == "g"
 
     @property
+    def uses_reference_hop(self) -> bool:
+        """Whether SACA binds the template's reference entity first (GSM entity keys only)."""
+        return self.reference_hop and self.has_saca and self.key_source == "entities"
+
+    @property
     def input_keys(self) -> tuple[str, ...]:
         """The training-array keys this variant reads (``progal.training.data.policy_inputs``)."""
         scene = ("rgb",) if self.key_source == "patches" else ("entity_feats", "entity_mask")
@@ -142,9 +151,10 @@ class MonolithicConfig:
     policy: str = "base_vla"
     image_size: int = 64
     proprio_dim: int = 9
-    dim: int = 128
+    dim: int = 64  # the sweep's base point; a profile's sweep may select another
     heads: int = 4
     layers: int = 3
+    mlp_ratio: int = 4
     chunk: int = 8
 
     def __post_init__(self) -> None:
@@ -200,6 +210,16 @@ VARIANTS: dict[str, Callable[[], VariantConfig]] = {
     "base_vla": lambda: MonolithicConfig(name="base_vla", policy="base_vla", chunk=1),
     "base_oft": lambda: MonolithicConfig(name="base_oft", policy="base_oft"),
 }
+
+
+#: Variants that evaluate another variant's trained network (their difference is an
+#: evaluation-time setting): they train nothing and roll out that variant's checkpoint.
+SHARED_NETWORK: dict[str, str] = {"entropy_only": "progal"}
+
+
+def trained_as(variant: str) -> str:
+    """The variant whose checkpoint ``variant`` uses."""
+    return SHARED_NETWORK.get(variant, variant)
 
 
 @dataclass(frozen=True)

@@ -164,6 +164,65 @@ class GroundEmbedding(nn.Module):
         return k, torch.cat([v, geo], dim=-1)
 
 
+class ReferenceHop(nn.Module):
+    """Bind the template's reference entity, then add each entity's relation to it to its key.
+
+    A spatial template (``grasp_block_behind_fruit``) names its target by a relation to a
+    reference entity. The paper's GSM is "a 3D entity-centric graph" and the supplement's
+    template resolution Gamma(s_t) filters candidates by the relation to the reference; a key
+    Embed_gnd(e_i) of one node alone cannot express that, and a single-hop SACA then learns the
+    training layouts instead of the relation (we measured it: 98.5% attention accuracy on the
+    training frames, 6/10 on held-out Spatial scenes, with the wrong block grasped).
+
+    This module is a first attention hop over the same entities: the query is an embedding of
+    the template's reference fields (``ref_category``, ``ref_colour``, ``ref_size``; for
+    ``no_slow`` a projection of L), the keys an MLP of each node's semantic descriptors
+    (category, colour, extent); c_ref = sum_i a_ref,i c_i. The target hop's keys become
+    K_i = Embed_gnd(e_i)_K + has_ref * R((c_i - c_ref) in dm), R an MLP; the values and the
+    attention are SACA's (eq. 5-6) unchanged, so g_t, H_t and L_GAC are the paper's, and a
+    template without a reference (``has_ref`` = 0: every non-spatial one) gets exactly the
+    single-hop keys. What departs is that K depends on s_t through c_ref (paper/departures.md).
+    An earlier form that appended the offsets to Embed_gnd's input left the place sub-goals'
+    attention diffuse (mean H_t 0.66 nats on Object place frames against 0.01 single-hop).
+    """
+
+    REF_FIELDS = (5, 6, 7)  # ref_category, ref_colour, ref_size in TEMPLATE_FIELDS
+    HIDDEN = 64  # both MLPs run on every entity of the batch: keep them narrow (CPU cost)
+
+    def __init__(self, d: int, hidden: int, query_from: str, instruction_dim: int) -> None:
+        super().__init__()
+        if query_from == "template":
+            self.tables = nn.ModuleList(
+                nn.Embedding(len(TEMPLATE_FIELDS[i][1]) + 1, d) for i in self.REF_FIELDS
+            )
+        else:
+            self.from_language = mlp(instruction_dim, hidden, d)
+        self.query_from = query_from
+        desc = sum(SLICES[s].stop - SLICES[s].start for s in ("category", "colour", "extent"))
+        self.keys = mlp(desc, self.HIDDEN, d)
+        self.relation = mlp(3, self.HIDDEN, d)
+        self.d = d
+
+    def forward(
+        self, batch: dict[str, torch.Tensor], feats: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Return the relational key term (B, N, d) and the reference attention (B, N)."""
+        if self.query_from == "template":
+            tokens = batch["template_tokens"]
+            q = sum(t(tokens[:, i]) for t, i in zip(self.tables, self.REF_FIELDS, strict=True))
+            has_ref = (tokens[:, self.REF_FIELDS[0]] > 0).float()
+        else:  # no_slow: no symbolic template, so every instruction gets the hop
+            q = self.from_language(batch["instruction_emb"])
+            has_ref = torch.ones(len(feats), device=feats.device)
+        desc = torch.cat([feats[..., SLICES[s]] for s in ("category", "colour", "extent")], -1)
+        logits = (self.keys(desc) @ q.unsqueeze(-1)).squeeze(-1) / math.sqrt(self.d)
+        a = logits.masked_fill(~mask, float("-inf")).softmax(-1)
+        centroid = feats[..., SLICES["centroid"]]
+        c_ref = (a.unsqueeze(-1) * centroid).sum(1, keepdim=True)
+        offset = (centroid - c_ref) * FastPolicy.GEO_SCALE
+        return self.relation(offset) * has_ref[:, None, None], a
+
+
 @dataclass
 class SacaOutput:
     g: torch.Tensor  # (B, d + GEOMETRY_DIM) verified goal embedding g_t
@@ -375,6 +434,10 @@ class ProgalModel(nn.Module):
             self.embed_gnd = GroundEmbedding(
                 cfg.entity_dim, cfg.d, cfg.hidden, relational=cfg.relational_keys
             )
+            if cfg.uses_reference_hop:
+                self.reference = ReferenceHop(
+                    cfg.d, cfg.hidden, cfg.query_from, cfg.instruction_dim
+                )
         elif cfg.has_saca:
             self.embed_patches = PatchGround(cfg.d, cfg.image_size)
         if cfg.use_obs_features:
@@ -392,8 +455,11 @@ class ProgalModel(nn.Module):
         """SACA's keys, values and valid mask: from E_t, or from patch tokens (``no_gsm``)."""
         if self.cfg.key_source == "patches":
             return self.embed_patches(batch["rgb"])
-        k, v = self.embed_gnd(batch["entity_feats"], batch["entity_mask"])
-        return k, v, batch["entity_mask"]
+        feats, mask = batch["entity_feats"], batch["entity_mask"]
+        k, v = self.embed_gnd(feats, mask)
+        if self.cfg.uses_reference_hop:
+            k = k + self.reference(batch, feats, mask)[0]
+        return k, v, mask
 
     def fast_inputs(
         self, batch: dict[str, torch.Tensor]

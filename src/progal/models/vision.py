@@ -10,6 +10,7 @@ because no model hub is reachable here and a 2-core CPU cannot fine-tune a ViT.
 
 from __future__ import annotations
 
+import math
 from functools import cache
 
 import numpy as np
@@ -37,6 +38,21 @@ class FiLM(nn.Module):
         return x * (1 + gamma.view(shape)) + beta.view(shape)
 
 
+def resize_frames(rgb: torch.Tensor, size: int, block: int = 4096) -> torch.Tensor:
+    """Camera frames (B, H, W, 3) uint8 -> (B, size, size, 3) uint8, area-averaged and rounded.
+
+    Done once for the training arrays and on every frame at test time, so a policy sees the
+    same pixels in both (and the per-step interpolation leaves the training loop)."""
+    if rgb.shape[1] == size and rgb.shape[2] == size:
+        return rgb
+    out = []
+    for i in range(0, len(rgb), block):
+        img = rgb[i : i + block].permute(0, 3, 1, 2).float()
+        img = F.interpolate(img, size=(size, size), mode="area")
+        out.append(img.round().clamp(0, 255).to(torch.uint8).permute(0, 2, 3, 1).contiguous())
+    return torch.cat(out) if out else rgb.new_zeros((0, size, size, 3))
+
+
 def image_input(rgb: torch.Tensor, size: int) -> torch.Tensor:
     """Camera frames (B, H, W, 3) uint8 -> (B, 3, size, size) float in [0, 1], area-resized
     when the camera's resolution differs from the encoder's (the profile renders 128 px)."""
@@ -49,17 +65,25 @@ def image_input(rgb: torch.Tensor, size: int) -> torch.Tensor:
 class PatchEncoder(nn.Module):
     """RGB (B, 3, H, W) in [0, 1] -> patch tokens (B, P, d) on an (H/16) x (W/16) grid.
 
-    With ``film_dim`` set, every conv stage is FiLM-modulated by a conditioning vector
+    A patchifying conv stem, in the spirit of a ViT's patch embedding (OpenVLA's SigLIP and
+    DINOv2 cut 14-px patches) but in three non-overlapping stages (4 x 4 px cells, then 2 x 2
+    cells twice), each GroupNorm + ReLU, so that a from-scratch encoder still sees inside a
+    16-px patch. It replaced a 3 x 3 stride-2 CNN of four stages that cost 4.5x more per
+    training step on the 2-core CPU (benchmark in README) without a measured gain.
+
+    With ``film_dim`` set, every stage is FiLM-modulated by a conditioning vector
     (OpenVLA-OFT's FiLM: language reaches the visual features, not only the fusion layers).
     """
+
+    STAGES = ((4, 32), (2, 64), (2, None))  # (kernel = stride, out channels; None = dim)
 
     def __init__(self, dim: int, image_size: int, film_dim: int | None = None) -> None:
         super().__init__()
         if image_size % 16:
             raise ValueError(f"image_size={image_size} must be a multiple of 16")
-        chans = [3, 32, 64, 128, dim]
+        chans = [3] + [c or dim for _, c in self.STAGES]
         self.convs = nn.ModuleList(
-            nn.Conv2d(chans[i], chans[i + 1], 3, stride=2, padding=1) for i in range(4)
+            nn.Conv2d(chans[i], chans[i + 1], k, stride=k) for i, (k, _) in enumerate(self.STAGES)
         )
         self.norms = nn.ModuleList(nn.GroupNorm(8, c) for c in chans[1:])
         self.films = (
@@ -99,20 +123,33 @@ def instruction_tokens(texts: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 class AttnBlock(nn.Module):
-    """A pre-norm transformer block that also returns its attention weights (for retrieval)."""
+    """A pre-norm transformer block; with ``weights=True`` it also returns its head-averaged
+    attention weights (for entity retrieval), else None.
 
-    def __init__(self, dim: int, heads: int) -> None:
+    Attention is written out (one qkv projection, two batched matmuls): for our ~60-token
+    sequences with 16-wide heads it is faster on the CPU than torch's fused kernels."""
+
+    def __init__(self, dim: int, heads: int, mlp_ratio: int = 4) -> None:
         super().__init__()
         self.n1, self.n2 = nn.LayerNorm(dim), nn.LayerNorm(dim)
-        self.attn = nn.MultiheadAttention(dim, heads, batch_first=True)
-        self.mlp = nn.Sequential(nn.Linear(dim, 4 * dim), nn.GELU(), nn.Linear(4 * dim, dim))
+        self.qkv = nn.Linear(dim, 3 * dim)
+        self.proj = nn.Linear(dim, dim)
+        self.heads = heads
+        self.mlp = nn.Sequential(
+            nn.Linear(dim, mlp_ratio * dim), nn.GELU(), nn.Linear(mlp_ratio * dim, dim)
+        )
 
     def forward(
-        self, x: torch.Tensor, pad: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        h = self.n1(x)
-        out, weights = self.attn(
-            h, h, h, key_padding_mask=pad, need_weights=True, average_attn_weights=True
-        )
-        x = x + out
-        return x + self.mlp(self.n2(x)), weights
+        self, x: torch.Tensor, pad: torch.Tensor | None = None, weights: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """``pad`` (B, T) True = a padding key (gets no attention)."""
+        b, t, d = x.shape
+        q, k, v = self.qkv(self.n1(x)).view(b, t, 3, self.heads, d // self.heads).unbind(2)
+        q, k, v = (z.transpose(1, 2) for z in (q, k, v))  # (B, H, T, d_h)
+        scores = q @ k.transpose(-1, -2) / math.sqrt(d // self.heads)
+        if pad is not None:
+            scores = scores.masked_fill(pad[:, None, None, :], float("-inf"))
+        a = scores.softmax(-1)
+        out = (a @ v).transpose(1, 2).reshape(b, t, d)
+        x = x + self.proj(out)
+        return x + self.mlp(self.n2(x)), (a.mean(1) if weights else None)

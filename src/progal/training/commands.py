@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 
 from progal.cli import command
-from progal.config import load_profile, repo_relative, write_run_record
+from progal.config import ConfigError, load_profile, repo_relative, write_run_record
 from progal.evaluation.metrics import wilson
 from progal.utils.io import atomic_write_json
 from progal.utils.tables import print_table
@@ -35,8 +35,10 @@ def _configure_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, help="override the profile's train.steps")
 
 
-@command("train", "train one variant and seed on the profile's demos (resumes)", _configure_train)
-def train_cmd(args: argparse.Namespace) -> int:
+def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None, **overrides) -> dict:
+    """Train ``variant`` (with config ``overrides``) on the profile's arrays into ``out``:
+    ``policy.pt``, ``train_state.pt`` (resume), ``train.json`` and ``run.json``. Returns the
+    train.json summary. Shared by ``progal train`` and the baseline sweep."""
     import dataclasses
 
     from progal.models.checkpoint import save_checkpoint
@@ -45,38 +47,57 @@ def train_cmd(args: argparse.Namespace) -> int:
     from progal.training.data import policy_inputs, training_arrays
     from progal.training.trainer import seed_everything, train
 
-    profile = load_profile(args.profile)
-    cfg = variant_config(args.variant)
-    tcfg = (
-        profile.train
-        if args.steps is None
-        else dataclasses.replace(profile.train, steps=args.steps)
-    )
-    out = run_dir(profile, args.variant, args.seed)
+    cfg = variant_config(variant, **overrides)
+    tcfg = tcfg or profile.train
     torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
     arrays = training_arrays(profile, chunk=CHUNK)
-    image = isinstance(cfg, MonolithicConfig)
     data = policy_inputs(arrays, cfg)
-    seed_everything(args.seed)
+    seed_everything(seed)
     policy = make_policy(cfg)
-    if image:
+    if isinstance(cfg, MonolithicConfig):
         policy.set_instructions(arrays["instructions"])
-    meta = {"config": cfg.to_dict(), "name": f"{args.variant}/seed{args.seed}",
+    meta = {"config": cfg.to_dict(), "name": f"{variant}/seed{seed}",
             "train": dataclasses.asdict(tcfg), "data": arrays["source"]}  # fmt: skip
     t0 = time.perf_counter()
-    result = train(policy, data, tcfg, args.seed, out / "train_state.pt", meta)
-    save_checkpoint(out / "policy.pt", policy, seed=args.seed, profile=profile.name,
+    result = train(policy, data, tcfg, seed, out / "train_state.pt", meta)
+    save_checkpoint(out / "policy.pt", policy, seed=seed, profile=profile.name,
                     train=dataclasses.asdict(tcfg), data=arrays["source"])  # fmt: skip
     n = len(data["actions"])
-    summary = {"variant": args.variant, "seed": args.seed, "steps": result.steps,
-               "resumed_from": result.resumed_from, "samples": n,
+    summary = {"variant": variant, "seed": seed, "steps": result.steps,
+               "resumed_from": result.resumed_from, "samples": n, "lr": tcfg.lr,
                "batch_size": tcfg.batch_size, "final_losses": result.final_losses,
-               "train_seconds": round(result.seconds, 1),
+               "overrides": overrides, "train_seconds": round(result.seconds, 1),
                "wall_seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
     atomic_write_json(out / "train.json", summary)
-    write_run_record(out, cfg, profile=profile.to_dict(), seed=args.seed)
-    print(f"[progal] {args.variant} seed {args.seed}: {result.steps} steps on {n} samples in "
+    write_run_record(out, cfg, profile=profile.to_dict(), seed=seed)
+    print(f"[progal] {variant} seed {seed}: {result.steps} steps on {n} samples in "
           f"{result.seconds:.0f} s; losses {result.final_losses}")  # fmt: skip
+    return summary
+
+
+@command("train", "train one variant and seed on the profile's demos (resumes)", _configure_train)
+def train_cmd(args: argparse.Namespace) -> int:
+    """A baseline the profile sweeps trains with the sweep's selected lr and width
+    (``results/<profile>/sweep/<variant>/best.json``, :mod:`progal.training.sweep`)."""
+    import dataclasses
+
+    from progal.models.configuration import trained_as
+    from progal.training.sweep import selected_setting
+
+    profile = load_profile(args.profile)
+    if trained_as(args.variant) != args.variant:
+        raise ConfigError(
+            f"{args.variant} evaluates the network of {trained_as(args.variant)} and trains "
+            f"nothing of its own: train {trained_as(args.variant)} instead"
+        )
+    tcfg = profile.train if args.steps is None else dataclasses.replace(
+        profile.train, steps=args.steps)  # fmt: skip
+    overrides = {}
+    if args.variant in profile.sweep.variants:
+        lr, width = selected_setting(profile, args.variant)
+        tcfg, overrides = dataclasses.replace(tcfg, lr=lr), {"dim": width}
+    train_variant(profile, args.variant, args.seed, run_dir(profile, args.variant, args.seed),
+                  tcfg, **overrides)  # fmt: skip
     return 0
 
 
@@ -112,22 +133,39 @@ def _configure_rollout(p: argparse.ArgumentParser) -> None:
          _configure_rollout, table=True)  # fmt: skip
 def rollout_cmd(args: argparse.Namespace) -> int:
     from progal.envs.episode import SUITE_NAMES
-    from progal.evaluation.agents import make_agent
-    from progal.evaluation.rollout import evaluate
-    from progal.models.checkpoint import load_checkpoint
 
     profile = load_profile(args.profile)
+    from progal.models.configuration import trained_as
+
     ckpt = Path(args.checkpoint) if args.checkpoint else (
-        run_dir(profile, args.variant, args.seed) / "policy.pt")  # fmt: skip
-    policy, _ = load_checkpoint(ckpt)
-    torch.set_num_threads(1)
-    agent = make_agent(policy, args.variant)
+        run_dir(profile, trained_as(args.variant), args.seed) / "policy.pt")  # fmt: skip
     suites = SUITE_NAMES if args.suite == "all" else (args.suite,)
     episodes = args.episodes or profile.eval.episodes_per_cell
+    out = Path(args.out) if args.out else None
+    rows = rollout_suites(profile, args.variant, args.seed, ckpt, suites, episodes, out=out,
+                          execute=args.execute)  # fmt: skip
+    print_table(rows, as_json=args.json)
+    return 0
+
+
+def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episodes: int,
+                   out: Path | None = None, execute: int | None = None,
+                   seed_base: int | None = None) -> list[dict]:  # fmt: skip
+    """Nominal rollouts of checkpoint ``ckpt`` per suite: a table row per suite and the pooled
+    ``all`` row; with ``out``, one ``<suite>.json`` each (episodes, rate, Wilson interval).
+    ``seed_base``: the first scene seed (default: the evaluation seeds)."""
+    from progal.evaluation.agents import make_agent
+    from progal.evaluation.rollout import EVAL_SEED_BASE, evaluate
+    from progal.models.checkpoint import load_checkpoint
+
+    policy, _ = load_checkpoint(ckpt)
+    torch.set_num_threads(1)
+    agent = make_agent(policy, variant)
     rows, total_s, total_n = [], 0, 0
     for suite in suites:
-        results = evaluate(agent, suite, episodes, seed=args.seed,
-                           resolution=profile.render.resolution, execute=args.execute)  # fmt: skip
+        base = EVAL_SEED_BASE if seed_base is None else seed_base
+        results = evaluate(agent, suite, episodes, seed=seed, seed_base=base,
+                           resolution=profile.render.resolution, execute=execute)  # fmt: skip
         rate = wilson(sum(r.success for r in results), len(results))
         total_s, total_n = total_s + rate.successes, total_n + rate.n
         outcomes = {
@@ -136,49 +174,131 @@ def rollout_cmd(args: argparse.Namespace) -> int:
         }
         rows.append({"suite": suite, "success": f"{rate.successes}/{rate.n}",
                      "rate % [Wilson 95%]": str(rate), **outcomes})  # fmt: skip
-        if args.out:
-            atomic_write_json(Path(args.out) / f"{suite}.json", {
-                "variant": args.variant, "seed": args.seed, "checkpoint": repo_relative(ckpt),
+        if out is not None:
+            atomic_write_json(out / f"{suite}.json", {
+                "variant": variant, "seed": seed, "checkpoint": repo_relative(ckpt),
                 "successes": rate.successes, "n": rate.n, "rate": rate.rate,
                 "wilson95": [rate.low, rate.high],
                 "episodes": [r.to_dict() for r in results]})  # fmt: skip
     mean = wilson(total_s, total_n)
     rows.append({"suite": "all", "success": f"{total_s}/{total_n}",
                  "rate % [Wilson 95%]": str(mean)})  # fmt: skip
-    print_table(rows, as_json=args.json)
-    return 0
+    return rows
 
 
 def _configure_nominal(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--variant", default="progal")
+    p.add_argument("--variant", default="progal", help="a variant, or 'all' (the profile's)")
     p.add_argument("--profile", default="default")
+
+
+def pooled_nominal(profile, variant: str) -> dict[str, dict]:
+    """Per suite (and ``all``): successes and episodes pooled over the profile's seeds that
+    have rollout files, the Wilson interval, and the per-seed counts. Empty when none."""
+    from progal.envs.episode import SUITE_NAMES
+    from progal.utils.io import read_json
+
+    root = profile.results_dir / "rollouts" / variant
+    out, total, seeds_seen = {}, [0, 0], set()
+    for suite in SUITE_NAMES:
+        found = {seed: read_json(f) for seed in profile.seeds
+                 if (f := root / f"seed{seed}" / f"{suite}.json").exists()}  # fmt: skip
+        if not found:
+            continue
+        seeds_seen |= set(found)
+        s = sum(r["successes"] for r in found.values())
+        n = sum(r["n"] for r in found.values())
+        total = [total[0] + s, total[1] + n]
+        per_seed = {seed: f"{r['successes']}/{r['n']}" for seed, r in found.items()}
+        out[suite] = {"successes": s, "n": n, "rate": wilson(s, n), "per_seed": per_seed}
+    if out:
+        out["all"] = {"successes": total[0], "n": total[1], "rate": wilson(*total),
+                      "seeds": sorted(seeds_seen)}  # fmt: skip
+    return out
 
 
 @command("nominal", "nominal success per suite pooled over the profile's seeds (reads rollouts)",
          _configure_nominal, table=True)  # fmt: skip
 def nominal_cmd(args: argparse.Namespace) -> int:
-    """Pool the per-seed rollout files of one variant: per suite, successes / episodes with the
-    Wilson interval, and the per-seed rates beside them (SPEC section 6)."""
+    """Pool the per-seed rollout files: for one variant, a row per suite with the per-seed
+    counts; for ``--variant all``, a row per variant of the profile with every suite's rate
+    and Wilson 95% interval (SPEC section 6). Variants without rollouts are listed as such."""
     from progal.envs.episode import SUITE_NAMES
-    from progal.utils.io import read_json
 
     profile = load_profile(args.profile)
-    root = profile.results_dir / "rollouts" / args.variant
-    rows, total = [], [0, 0]
-    for suite in SUITE_NAMES:
-        files = {seed: root / f"seed{seed}" / f"{suite}.json" for seed in profile.seeds}
-        found = {seed: read_json(f) for seed, f in files.items() if f.exists()}
-        if not found:
-            continue
-        s = sum(r["successes"] for r in found.values())
-        n = sum(r["n"] for r in found.values())
-        total = [total[0] + s, total[1] + n]
-        per_seed = ", ".join(f"{r['successes']}/{r['n']}" for r in found.values())
-        rows.append({"suite": suite, "seeds": len(found), "success": f"{s}/{n}",
-                     "rate % [Wilson 95%]": str(wilson(s, n)), "per seed": per_seed})  # fmt: skip
-    if not rows:
+    if args.variant == "all":
+        rows = []
+        for variant in profile.variants:
+            pooled = pooled_nominal(profile, variant)
+            row = {"variant": variant, "seeds": ",".join(map(str, pooled.get("all", {}).get(
+                "seeds", []))) or "none yet"}  # fmt: skip
+            for suite in (*SUITE_NAMES, "all"):
+                cell = pooled.get(suite)
+                row[suite] = f"{cell['successes']}/{cell['n']} {cell['rate']}" if cell else "-"
+            rows.append(row)
+        print_table(rows, as_json=args.json,
+                    title=f"nominal success % [Wilson 95%], profile {profile.name}")  # fmt: skip
+        return 0
+    pooled = pooled_nominal(profile, args.variant)
+    if not pooled:
+        root = profile.results_dir / "rollouts" / args.variant
         raise FileNotFoundError(f"no rollouts under {root}: run the rollout_nominal rule first")
-    rows.append({"suite": "all", "seeds": len(profile.seeds), "success": f"{total[0]}/{total[1]}",
-                 "rate % [Wilson 95%]": str(wilson(*total)), "per seed": ""})  # fmt: skip
+    rows = []
+    for suite, cell in pooled.items():
+        per_seed = ", ".join(cell.get("per_seed", {}).values())
+        seeds = len(cell["per_seed"]) if "per_seed" in cell else len(cell["seeds"])
+        rows.append({"suite": suite, "seeds": seeds, "success": f"{cell['successes']}/{cell['n']}",
+                     "rate % [Wilson 95%]": str(cell["rate"]), "per seed": per_seed})  # fmt: skip
     print_table(rows, as_json=args.json, title=f"{args.variant}, profile {profile.name}, nominal")
+    return 0
+
+
+def _configure_bench(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", default="default", help="profile name or YAML path (its arrays)")
+    p.add_argument("--variants", default="all", help="comma-separated variants (default: all)")
+    p.add_argument("--steps", type=int, default=20, help="timed steps per variant (after 3 warm)")
+    p.add_argument("--width", type=int, help="override MonolithicConfig.dim of the baselines")
+
+
+@command("train-bench", "time training steps per variant on the profile's arrays (budgeting)",
+         _configure_bench, table=True)  # fmt: skip
+def train_bench_cmd(args: argparse.Namespace) -> int:
+    """Milliseconds per optimiser step (forward, backward, AdamW) at the profile's batch size,
+    on the real training arrays, with the threads ``progal train`` uses; and what the profile's
+    step budget then costs per (variant, seed). Measure here before changing a budget."""
+    from progal.models.configuration import VARIANTS, MonolithicConfig, trained_as, variant_config
+    from progal.models.modeling import make_policy
+    from progal.training.data import policy_inputs, training_arrays
+    from progal.training.trainer import batches, seed_everything
+
+    profile = load_profile(args.profile)
+    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+    arrays = training_arrays(profile, chunk=CHUNK)
+    names = list(VARIANTS) if args.variants == "all" else args.variants.split(",")
+    rows = []
+    for name in names:
+        if trained_as(name) != name:
+            continue
+        cfg = variant_config(name)
+        if isinstance(cfg, MonolithicConfig) and args.width:
+            cfg = variant_config(name, dim=args.width)
+        seed_everything(0)
+        policy = make_policy(cfg)
+        if isinstance(cfg, MonolithicConfig):
+            policy.set_instructions(arrays["instructions"])
+        opt = torch.optim.AdamW(policy.parameters(), lr=profile.train.lr)
+        it = batches(policy_inputs(arrays, cfg), profile.train.batch_size, 0)
+        for i in range(3 + args.steps):
+            if i == 3:
+                t0 = time.perf_counter()
+            loss, _ = policy(next(it))
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        ms = (time.perf_counter() - t0) / args.steps * 1e3
+        budget = round(ms * profile.train.steps / 6e4, 1)
+        rows.append({"variant": name, "ms/step": round(ms, 1),
+                     "params": sum(p.numel() for p in policy.parameters()),
+                     f"min per {profile.train.steps} steps": budget})  # fmt: skip
+    print_table(rows, as_json=args.json, title=f"batch {profile.train.batch_size}, "
+                f"{torch.get_num_threads()} threads")  # fmt: skip
     return 0

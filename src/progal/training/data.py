@@ -90,6 +90,10 @@ def policy_inputs(arrays: dict[str, Any], cfg: VariantConfig) -> dict[str, torch
             f"file and rerun 'progal arrays' to rebuild it"
         )
     data = {k: arrays[k] for k in keys}
+    if "rgb" in data:  # resized once here, as the agents resize every test frame
+        from progal.models.vision import resize_frames
+
+        data["rgb"] = resize_frames(data["rgb"], cfg.image_size)
     if image_policy:
         data["proprio"] = data.pop("q")
     return data

@@ -116,3 +116,45 @@ properties:
         minimum: 1
         default: 2
         description: Rollouts per (variant, seed, suite, perturbation level) cell.
+  sweep:
+    type: object
+    additionalProperties: false
+    description: >
+      The recorded sweep of the monolithic baselines (progal.config.SweepConfig): around the
+      first value of each axis (lr, width, steps) one axis is varied at a time; each point
+      trains on seed `seed` and is scored on validation rollouts; the best point within the
+      shared budget (train.steps) is what the main training uses.
+    properties:
+      variants:
+        type: array
+        items: {enum: [base_vla, base_oft]}
+        uniqueItems: true
+        default: []
+      seed:
+        type: integer
+        minimum: 0
+        default: 0
+      lr:
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        minItems: 1
+        uniqueItems: true
+        default: [0.001]
+      width:
+        type: array
+        items: {type: integer, minimum: 16}
+        minItems: 1
+        uniqueItems: true
+        default: [128]
+        description: The backbone width (MonolithicConfig.dim; a multiple of its heads).
+      steps:
+        type: array
+        items: {type: integer, minimum: 1}
+        uniqueItems: true
+        default: []
+        description: Gradient steps of the points; empty = train.steps only.
+      episodes_per_suite:
+        type: integer
+        minimum: 1
+        default: 5
+        description: Validation rollouts per suite and point.

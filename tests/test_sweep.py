@@ -1,0 +1,128 @@
+"""The baseline sweep: its grid, point names, the in-budget selection rule, and the errors a
+user meets (a point off the grid, training before the sweep ran, a bad sweep section).
+
+The sweep's training and validation rollouts run end to end in the smoke profile (CI), whose
+``sweep`` section drives ``sweep_point`` / ``sweep_select`` before ``train_policy``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from progal.config import ConfigError, SweepConfig, load_profile, profile_from_dict
+from progal.evaluation.rollout import EVAL_SEED_BASE, VALIDATION_SEED_BASE
+from progal.training import sweep
+
+
+def _profile(**sweep_section):
+    data = {"name": "t", "seeds": [0], "cores": 1, "device": "cpu",
+            "variants": ["progal", "base_vla", "base_oft"], "train": {"steps": 100},
+            "sweep": {"variants": ["base_oft"], **sweep_section}}  # fmt: skip
+    return profile_from_dict(data)
+
+
+def test_grid_varies_one_axis_at_a_time_around_the_base_point() -> None:
+    p = _profile(lr=[0.001, 0.0003], width=[64, 128], steps=[100, 50, 25])
+    names = sweep.grid(p)
+    assert names == ["lr0.001_w64_s100", "lr0.0003_w64_s100", "lr0.001_w128_s100",
+                     "lr0.001_w64_s50", "lr0.001_w64_s25"]  # fmt: skip
+    assert all(sweep.parse_point(p, n) for n in names)
+    assert sweep.parse_point(p, "lr0.001_w64_s25") == (0.001, 64, 25)
+    with pytest.raises(ConfigError, match="not a point"):
+        sweep.parse_point(p, "lr0.0003_w128_s100")  # two axes changed: not in the design
+
+
+def test_empty_steps_means_the_shared_budget() -> None:
+    assert sweep.grid(_profile()) == ["lr0.001_w128_s100"]
+
+
+def test_point_off_the_grid_names_the_grid() -> None:
+    p = _profile(lr=[0.001])
+    with pytest.raises(ConfigError, match=r"lr0\.001_w128_s100"):
+        sweep.parse_point(p, "lr0.01_w128_s100")
+
+
+def _point(name: str, rate: float, steps: int, lr: float = 1e-3, width: int = 128) -> dict:
+    return {"point": name, "validation_rate": rate, "steps": steps, "lr": lr, "width": width}
+
+
+def test_selection_stays_within_the_budget_and_breaks_ties_fixedly() -> None:
+    points = [_point("a", 0.5, 100), _point("b", 0.9, 200), _point("c", 0.5, 50),
+              _point("d", 0.5, 50, lr=3e-4)]  # fmt: skip
+    assert sweep.select(points, budget=100)["point"] == "d"  # b is over budget; ties: steps, lr
+    assert sweep.select(points, budget=200)["point"] == "b"
+    with pytest.raises(ConfigError, match="budget"):
+        sweep.select(points, budget=10)
+
+
+def test_training_a_swept_baseline_before_the_sweep_says_what_to_run(tmp_path) -> None:
+    p = dataclasses.replace(_profile(), name=f"missing-{tmp_path.name}")
+    with pytest.raises(ConfigError, match="run the sweep first"):
+        sweep.selected_setting(p, "base_oft")
+
+
+def test_bad_sweep_sections_are_refused() -> None:
+    with pytest.raises(ConfigError, match="not a monolithic baseline"):
+        SweepConfig(variants=("progal",))
+    with pytest.raises(ConfigError, match="not in the profile's variants"):
+        profile_from_dict({"name": "t", "seeds": [0], "cores": 1, "device": "cpu",
+                           "variants": ["progal"],
+                           "sweep": {"variants": ["base_vla"]}})  # fmt: skip
+    with pytest.raises(ConfigError, match="sweep"):
+        _profile(learning_rate=[0.1])
+    with pytest.raises(ConfigError, match="never beyond"):
+        _profile(steps=[50, 200])
+
+
+def test_validation_scenes_are_disjoint_from_evaluation_scenes() -> None:
+    # evaluate() uses seed_base + 10_000 * seed + i; seeds < 100 and i < 10_000 never overlap
+    assert VALIDATION_SEED_BASE - EVAL_SEED_BASE >= 100 * 10_000
+
+
+@pytest.mark.parametrize("name", ["smoke", "default"])
+def test_shipped_profiles_sweep_both_baselines(name: str) -> None:
+    p = load_profile(name)
+    assert set(p.sweep.variants) == {"base_vla", "base_oft"}
+    assert len(sweep.grid(p)) >= 2
+
+
+def test_shared_network_variants_train_nothing() -> None:
+    import argparse
+
+    from progal.training.commands import train_cmd
+
+    args = argparse.Namespace(variant="entropy_only", seed=0, profile="smoke", steps=None)
+    with pytest.raises(ConfigError, match="trains nothing of its own"):
+        train_cmd(args)
+
+
+def test_nominal_table_pools_seeds_and_lists_missing_variants(tmp_path, capsys) -> None:
+    """``progal nominal --variant all`` reads rollout files only: pooled counts per suite with
+    the Wilson interval, and "none yet" for a variant without rollouts."""
+    import json
+    import shutil
+
+    import yaml
+
+    from progal.cli import main
+    from progal.utils.io import atomic_write_json
+
+    name = f"test-nominal-{tmp_path.name}"
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(yaml.safe_dump({"name": name, "seeds": [0, 1], "cores": 1, "device": "cpu",
+                                   "variants": ["progal", "base_oft"]}))  # fmt: skip
+    profile = load_profile(cfg)
+    try:
+        for seed, k in ((0, 3), (1, 4)):
+            for suite in ("spatial", "object", "goal", "long"):
+                atomic_write_json(profile.results_dir / "rollouts" / "progal" / f"seed{seed}" /
+                                  f"{suite}.json", {"successes": k, "n": 5})  # fmt: skip
+        assert main(["nominal", "--variant", "all", "--profile", str(cfg), "--json"]) == 0
+        rows = json.loads(capsys.readouterr().out)
+        assert rows[0]["spatial"].startswith("7/10 70.0 [") and rows[0]["all"].startswith("28/40")
+        assert rows[1] == {"variant": "base_oft", "seeds": "none yet", "spatial": "-",
+                           "object": "-", "goal": "-", "long": "-", "all": "-"}  # fmt: skip
+    finally:
+        shutil.rmtree(profile.results_dir, ignore_errors=True)
