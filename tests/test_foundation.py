@@ -143,3 +143,16 @@ def test_doctor_reports_a_render_device() -> None:
     assert rows["render device"] != "none"
     assert rows["torch"].startswith("2.13.0")
     assert rows["mani-skill"] == "3.0.1"
+
+
+def test_run_record_of_a_dirty_tree_carries_its_patch(tmp_path, monkeypatch) -> None:
+    """A run made from uncommitted code is still named exactly: commit + run.diff (SHA-256)."""
+    import hashlib
+
+    from progal import config as config_mod
+
+    monkeypatch.setattr(config_mod, "git_commit", lambda: {"commit": "abc", "dirty": True})
+    config_mod.write_run_record(tmp_path, config_mod.EvalConfig())
+    record = json.loads((tmp_path / "run.json").read_text())
+    patch = (tmp_path / "run.diff").read_text()
+    assert record["git"]["diff_sha256"] == hashlib.sha256(patch.encode()).hexdigest()

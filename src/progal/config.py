@@ -228,12 +228,25 @@ def write_run_record(out_dir: str | Path, config: Any, **extra: Any) -> Path:
     """Write ``run.json`` beside a result: the resolved config, the commit, the machine.
 
     Kept apart from the results file itself, so that the same seed and config give a
-    byte-identical results file while the record says when and where it was made.
+    byte-identical results file while the record says when and where it was made. When the
+    tree had uncommitted changes, their patch (``git diff HEAD``) is written beside it as
+    ``run.diff`` and its SHA-256 recorded, so that commit + patch still name the code exactly.
     """
     cfg = config.to_dict() if hasattr(config, "to_dict") else dataclasses.asdict(config)
+    git = git_commit()
+    if git["dirty"]:
+        import hashlib
+
+        from progal.utils.io import atomic_write_text
+
+        patch = subprocess.run(
+            ["git", "diff", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, check=False
+        ).stdout
+        atomic_write_text(Path(out_dir) / "run.diff", patch)
+        git["diff_sha256"] = hashlib.sha256(patch.encode()).hexdigest()
     record = {
         "config": cfg,
-        "git": git_commit(),
+        "git": git,
         "machine": {
             "python": platform.python_version(),
             "platform": platform.platform(),
