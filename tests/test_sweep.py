@@ -81,11 +81,11 @@ def test_validation_scenes_are_disjoint_from_evaluation_scenes() -> None:
     assert VALIDATION_SEED_BASE - EVAL_SEED_BASE >= 100 * 10_000
 
 
-@pytest.mark.parametrize("name", ["smoke", "default"])
+@pytest.mark.parametrize("name", ["smoke", "default", "paper"])
 def test_shipped_profiles_sweep_both_baselines(name: str) -> None:
     p = load_profile(name)
     assert set(p.sweep.variants) == {"base_vla", "base_oft"}
-    assert len(sweep.grid(p)) >= 2
+    assert len(sweep.grid(p)) >= (1 if name == "smoke" else 4)  # smoke: one point (CI time)
 
 
 def test_shared_network_variants_train_nothing() -> None:

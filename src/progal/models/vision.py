@@ -4,7 +4,7 @@ The paper's backbones are 7B VLMs (OpenVLA: SigLIP + DINOv2 patch tokens into Ll
 CPU scale we keep the *interface*: an image becomes a grid of patch tokens, an instruction a
 sequence of token embeddings from the same offline text encoder pi_slow uses
 (all-MiniLM-L6-v2), and a transformer fuses them. Departure (written in the paper's table):
-the patch encoder is a small CNN trained from scratch on our demos, not a pretrained ViT,
+the patch encoder is a small conv stem trained from scratch on our demos, not a pretrained ViT,
 because no model hub is reachable here and a 2-core CPU cannot fine-tune a ViT.
 """
 
@@ -68,8 +68,9 @@ class PatchEncoder(nn.Module):
     A patchifying conv stem, in the spirit of a ViT's patch embedding (OpenVLA's SigLIP and
     DINOv2 cut 14-px patches) but in three non-overlapping stages (4 x 4 px cells, then 2 x 2
     cells twice), each GroupNorm + ReLU, so that a from-scratch encoder still sees inside a
-    16-px patch. It replaced a 3 x 3 stride-2 CNN of four stages that cost 4.5x more per
-    training step on the 2-core CPU (benchmark in README) without a measured gain.
+    16-px patch. It replaced a four-stage 3 x 3 stride-2 CNN whose backward pass was a quarter
+    of a Base OFT training step; the whole step went from about 330 to 290 ms at width 128
+    (``progal train-bench``; the transformer over ~60 tokens is the rest).
 
     With ``film_dim`` set, every stage is FiLM-modulated by a conditioning vector
     (OpenVLA-OFT's FiLM: language reaches the visual features, not only the fusion layers).
