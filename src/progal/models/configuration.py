@@ -233,8 +233,8 @@ class VariantInfo:
 #: One entry per VARIANTS key (tests check the two agree); ``progal variants`` prints them.
 VARIANT_INFO: dict[str, VariantInfo] = {
     "progal": VariantInfo(
-        "nothing: pi_slow -> GSM -> SACA -> pi_fast(g_t, q_t), L_action + 0.1 L_GAC, "
-        "calibrated clarify gate",
+        "nothing: pi_slow -> GSM -> SACA (a reference hop first for spatial templates) -> "
+        "pi_fast(g_t, q_t), L_action + 0.1 L_GAC, calibrated clarify gate",
         "ProGAL-VLA (Ours), every table",
     ),
     "no_gac": VariantInfo(
@@ -267,7 +267,8 @@ VARIANT_INFO: dict[str, VariantInfo] = {
         "Figure fig:success_LI: conditioned on g_t",
     ),
     "entropy_only": VariantInfo(
-        "same network and training; the clarify gate thresholds H_t alone (no calibration)",
+        "the full model's trained network (its checkpoint; trains nothing); the clarify gate "
+        "thresholds H_t alone (no calibration)",
         "Table tab:cab-ambiguity: ProGAL (entropy-only)",
     ),
     "base_vla": VariantInfo(
