@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from progal.evaluation.rollout import executable
 from progal.perception.dataset import subgoal_chunk
@@ -36,3 +37,26 @@ def test_subgoal_chunk_is_cut_at_the_end_and_holds_the_gripper() -> None:
     np.testing.assert_array_equal(out[3:, 6], -1)  # ... keeping the end's gripper command
     assert out.shape == (5, 7)
     np.testing.assert_array_equal(subgoal_chunk(acts, 0, 5, 3), acts[:3])
+
+
+@pytest.mark.parametrize("suite", ["spatial", "long"])
+def test_rollouts_run_to_the_suite_step_limit(suite: str) -> None:
+    """A policy that never finishes runs until the suite's own limit (Long: 400), which the
+    env's TimeLimitWrapper also enforces (its ``spec`` is None, so it cannot be read there)."""
+    from progal.envs.tasks import MAX_EPISODE_STEPS
+    from progal.evaluation.rollout import AgentStep, make_eval_env, run_episode
+
+    class Idle:
+        name = "idle"
+
+        def reset(self, env) -> None: ...
+
+        def act(self, obs) -> AgentStep:
+            return AgentStep(np.zeros((8, 7), np.float32))
+
+    env = make_eval_env(suite, 64)
+    try:
+        result = run_episode(env, Idle(), seed=3)
+    finally:
+        env.close()
+    assert result.steps == MAX_EPISODE_STEPS[suite] and not result.success

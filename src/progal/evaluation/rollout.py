@@ -100,6 +100,16 @@ def executable(actions: np.ndarray, closed: bool, execute: int | None) -> np.nda
     return acts[: flips[0] + 1] if len(flips) else acts
 
 
+def episode_limit(suite: str) -> int:
+    """The suite's step limit (Long: 400, the others: 200), the one the demos were recorded
+    under. Read from the task table, not from ``env.spec``: ManiSkill's ``TimeLimitWrapper``
+    leaves ``spec`` None, and an earlier fallback to 200 cut Long episodes at half their time
+    (every result made before that fix was rerun)."""
+    from progal.envs.tasks import MAX_EPISODE_STEPS
+
+    return MAX_EPISODE_STEPS[suite]
+
+
 def run_episode(
     env: Any, agent: Agent, seed: int, options: dict | None = None, execute: int | None = None
 ) -> EpisodeResult:
@@ -115,7 +125,7 @@ def run_episode(
     observe_step = getattr(agent, "observe_step", None)
     if observe_step:
         observe_step(obs)
-    limit = env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else 200
+    limit = episode_limit(u.SUITE)
     steps, frames, clarified, first_entropy = 0, 0, False, None
     done, closed = False, False  # the gripper starts open
     while steps < limit and not done:
