@@ -247,3 +247,31 @@ def test_resize_frames_is_the_rounded_area_mean_in_any_block_size() -> None:
     assert y.dtype == torch.uint8 and torch.equal(y, manual)
     assert torch.equal(resize_frames(x, 64, block=1), y)
     assert resize_frames(x, 128) is x
+
+
+def test_spatial_softmax_finds_a_hot_pixel() -> None:
+    """The keypoint layer returns a channel's peak in [-1, 1] image coordinates (x, then y)."""
+    from progal.models.vision import SpatialSoftmax
+
+    fmap = torch.zeros(1, 2, 9, 9)
+    fmap[0, 0, 0, 8] = 60.0  # top right
+    fmap[0, 1, 4, 4] = 60.0  # centre
+    kx, ky = SpatialSoftmax()(fmap).view(2, 2)
+    assert torch.allclose(kx, torch.tensor([1.0, 0.0]), atol=1e-3)
+    assert torch.allclose(ky, torch.tensor([-1.0, 0.0]), atol=1e-3)
+
+
+@pytest.mark.parametrize("name", ["base_vla", "base_oft"])
+def test_baselines_read_a_keypoint_token_and_retrieve_from_patches_only(name: str) -> None:
+    cfg = variant_config(name)
+    assert cfg.keypoints
+    policy = _make(name).eval()
+    batch = _batch(cfg)
+    _, _, p = policy.backbone(batch["rgb"], batch["proprio"], batch["instr_id"])
+    grid = policy.backbone.patches.grid
+    assert p == grid * grid + 1
+    if hasattr(policy, "entity_attention"):
+        masks = torch.zeros(3, 2, cfg.image_size, cfg.image_size, dtype=torch.bool)
+        masks[:, 0] = True  # entity 0 covers the whole image: it gets all the patch mass
+        mass = policy.entity_attention(batch, masks)
+        assert mass.shape == (3, 2) and torch.all(mass[:, 1] == 0) and torch.all(mass[:, 0] <= 1)

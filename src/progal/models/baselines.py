@@ -52,7 +52,9 @@ class _Backbone(nn.Module):
     def __init__(self, cfg: MonolithicConfig, n_queries: int, film: bool) -> None:
         super().__init__()
         self.cfg = cfg
-        self.patches = PatchEncoder(cfg.dim, cfg.image_size, film_dim=EMBED_DIM if film else None)
+        self.patches = PatchEncoder(
+            cfg.dim, cfg.image_size, film_dim=EMBED_DIM if film else None, keypoints=cfg.keypoints
+        )
         self.text = nn.Linear(EMBED_DIM, cfg.dim)
         self.proprio = nn.Sequential(
             nn.Linear(cfg.proprio_dim, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, cfg.dim)
@@ -78,7 +80,7 @@ class _Backbone(nn.Module):
         weights: bool = False,
     ) -> tuple[torch.Tensor, list[torch.Tensor | None], int]:
         """Return (query outputs (B, Q, d), attention maps per layer (None unless
-        ``weights``), number of patches)."""
+        ``weights``), number of image tokens: the patches and the keypoint token)."""
         img = image_input(rgb, self.cfg.image_size)
         tok, tmask = self.instr_tok[instr_id], self.instr_mask[instr_id]
         pooled = (tok * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)
@@ -146,9 +148,9 @@ class BaseVLA(nn.Module):
         """
         _, maps, p = self.backbone(batch["rgb"], batch["proprio"], batch["instr_id"], weights=True)
         tmask = self.backbone.instr_mask[batch["instr_id"]]
-        att = maps[-1][:, p : p + tmask.shape[1], :p]  # text queries -> patch keys
-        att = (att * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)
         grid = self.backbone.patches.grid
+        att = maps[-1][:, p : p + tmask.shape[1], : grid * grid]  # text queries -> patch keys
+        att = (att * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)
         cover = F.adaptive_avg_pool2d(masks.float(), grid).flatten(2)  # (B, n, P)
         return (cover * att[:, None]).sum(-1)
 

@@ -144,7 +144,10 @@ class MonolithicConfig:
 
     One network reads patch tokens, instruction tokens and proprio (no grounding step);
     ``policy`` picks the head: ``base_vla`` (7 x 256 bins, cross-entropy, one step) or
-    ``base_oft`` (a continuous chunk of ``chunk`` actions, L1, FiLM).
+    ``base_oft`` (a continuous chunk of ``chunk`` actions, L1, FiLM). ``keypoints`` adds a
+    spatial-softmax keypoint token to the patch tokens (:class:`progal.models.vision.
+    PatchEncoder`); both registered baselines use it. Its default is False so that a
+    checkpoint saved before the option existed rebuilds as it was trained.
     """
 
     name: str = "base_vla"
@@ -156,6 +159,7 @@ class MonolithicConfig:
     layers: int = 3
     mlp_ratio: int = 4
     chunk: int = 8
+    keypoints: bool = False
 
     def __post_init__(self) -> None:
         if self.policy not in ("base_vla", "base_oft"):
@@ -207,8 +211,10 @@ VARIANTS: dict[str, Callable[[], VariantConfig]] = {
     ),
     "cond_g": lambda: ProgalConfig(name="cond_g", **OBS_FEATURES),
     "entropy_only": lambda: ProgalConfig(name="entropy_only", clarify_gate="entropy"),
-    "base_vla": lambda: MonolithicConfig(name="base_vla", policy="base_vla", chunk=1),
-    "base_oft": lambda: MonolithicConfig(name="base_oft", policy="base_oft"),
+    "base_vla": lambda: MonolithicConfig(
+        name="base_vla", policy="base_vla", chunk=1, keypoints=True
+    ),
+    "base_oft": lambda: MonolithicConfig(name="base_oft", policy="base_oft", keypoints=True),
 }
 
 
@@ -272,11 +278,13 @@ VARIANT_INFO: dict[str, VariantInfo] = {
         "Table tab:cab-ambiguity: ProGAL (entropy-only)",
     ),
     "base_vla": VariantInfo(
-        "monolithic image + instruction-token policy, 7 x 256 action bins (no grounding)",
+        "monolithic image + instruction-token policy (patch tokens + a spatial-softmax "
+        "keypoint token), 7 x 256 action bins (no grounding)",
         "Base VLA (OpenVLA) rows of every table",
     ),
     "base_oft": VariantInfo(
-        "monolithic policy with FiLM, proprio and a continuous L1 action chunk",
+        "monolithic policy (as base_vla's backbone) with FiLM, proprio and a continuous L1 "
+        "action chunk",
         "Table tab:libero-robustness: OpenVLA-OFT+",
     ),
 }

@@ -62,6 +62,25 @@ def image_input(rgb: torch.Tensor, size: int) -> torch.Tensor:
     return img
 
 
+class SpatialSoftmax(nn.Module):
+    """Feature map (B, C, H, W) -> (B, 2C): each channel's soft-argmax image coordinates in
+    [-1, 1] (Levine et al. 2016, "End-to-end training of deep visuomotor policies"; the
+    keypoint layer of robomimic's and Diffusion Policy's image encoders), with a learned
+    temperature. It hands the policy *where* a feature is as numbers, which a from-scratch
+    patch encoder otherwise has to learn to write into its token values."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.log_temp = nn.Parameter(torch.zeros(()))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, c, h, w = x.shape
+        att = (x.flatten(2) / self.log_temp.exp()).softmax(-1).view(b, c, h, w)
+        ys = torch.linspace(-1, 1, h, device=x.device, dtype=x.dtype)
+        xs = torch.linspace(-1, 1, w, device=x.device, dtype=x.dtype)
+        return torch.cat([(att.sum(2) * xs).sum(-1), (att.sum(3) * ys).sum(-1)], -1)
+
+
 class PatchEncoder(nn.Module):
     """RGB (B, 3, H, W) in [0, 1] -> patch tokens (B, P, d) on an (H/16) x (W/16) grid.
 
@@ -74,11 +93,21 @@ class PatchEncoder(nn.Module):
 
     With ``film_dim`` set, every stage is FiLM-modulated by a conditioning vector
     (OpenVLA-OFT's FiLM: language reaches the visual features, not only the fusion layers).
+
+    With ``keypoints`` set, one more token follows the patch tokens: a :class:`SpatialSoftmax`
+    over the first stage's (image/4)-px cells, projected to ``dim``. Without it the baselines
+    did not learn where to move: a Base OFT trained for the default budget (6000 steps) had a
+    training-set R^2 of 0.05 / 0.02 on the x / y translation actions, no better than a
+    constant, and 0/40 nominal success (``results/oft_probe``). On held-out demos after 1500
+    steps the keypoint token raised the y R^2 from about 0 to 0.27 and z from 0.12 to 0.35.
+    (Numbers from a diagnostic run, named in the report.)
     """
 
     STAGES = ((4, 32), (2, 64), (2, None))  # (kernel = stride, out channels; None = dim)
 
-    def __init__(self, dim: int, image_size: int, film_dim: int | None = None) -> None:
+    def __init__(
+        self, dim: int, image_size: int, film_dim: int | None = None, keypoints: bool = False
+    ) -> None:
         super().__init__()
         if image_size % 16:
             raise ValueError(f"image_size={image_size} must be a multiple of 16")
@@ -91,11 +120,15 @@ class PatchEncoder(nn.Module):
             nn.ModuleList(FiLM(film_dim, c) for c in chans[1:]) if film_dim is not None else None
         )
         self.grid = image_size // 16
+        self.keypoints = (
+            nn.Sequential(SpatialSoftmax(), nn.Linear(2 * chans[1], dim)) if keypoints else None
+        )
         self.pos = nn.Parameter(torch.zeros(1, self.grid * self.grid, dim))
         nn.init.trunc_normal_(self.pos, std=0.02)
 
     def forward(self, rgb: torch.Tensor, cond: torch.Tensor | None = None) -> torch.Tensor:
-        x = rgb
+        """(B, P, d) patch tokens, then the keypoint token when the encoder has one."""
+        x, key = rgb, None
         for i, (conv, norm) in enumerate(zip(self.convs, self.norms, strict=True)):
             x = norm(conv(x))
             if self.films is not None:
@@ -103,7 +136,10 @@ class PatchEncoder(nn.Module):
                     raise ValueError("this encoder is FiLM-conditioned: pass cond")
                 x = self.films[i](x, cond)
             x = torch.relu(x)
-        return x.flatten(2).transpose(1, 2) + self.pos
+            if i == 0 and self.keypoints is not None:
+                key = self.keypoints(x)[:, None]
+        tokens = x.flatten(2).transpose(1, 2) + self.pos
+        return tokens if key is None else torch.cat([tokens, key], 1)
 
 
 @cache
