@@ -302,3 +302,75 @@ def train_bench_cmd(args: argparse.Namespace) -> int:
     print_table(rows, as_json=args.json, title=f"batch {profile.train.batch_size}, "
                 f"{torch.get_num_threads()} threads")  # fmt: skip
     return 0
+
+
+ACTION_NAMES = ("dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper")
+
+
+def predicted_first_actions(policy: torch.nn.Module, batch: dict[str, torch.Tensor]):
+    """The first action of each row's predicted chunk, (B, 7), whatever the policy class:
+    pi_fast's chunk (ProGAL variants), Base OFT's regressed chunk, Base VLA's greedy bins."""
+    from progal.models.baselines import from_bins
+    from progal.models.configuration import ProgalConfig
+
+    if isinstance(policy.config, ProgalConfig):
+        return policy.model(batch)[0][:, 0]
+    if hasattr(policy, "logits"):
+        return from_bins(policy.logits(batch).argmax(-1))
+    return policy.predict(batch)[:, 0]
+
+
+def _configure_fit(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--checkpoint", required=True, help="a policy.pt")
+    p.add_argument("--profile", default="default", help="profile whose training arrays to read")
+    p.add_argument("--rows", type=int, default=3000, help="random training rows (seeded)")
+
+
+@command("action-fit", "how well a trained policy fits its training actions (R^2 per dim)",
+         _configure_fit, table=True)  # fmt: skip
+def action_fit_cmd(args: argparse.Namespace) -> int:
+    """R^2 (sklearn ``r2_score``) and mean absolute error of the first predicted action against
+    the demonstrations' action, per action dimension, on ``--rows`` random training rows.
+
+    The offline check behind the baselines' keypoint token: an R^2 near 0 on a translation
+    dimension means the policy predicts no better than a constant there, i.e. it has not
+    learned where to move (the rotation dimensions other than yaw are constant in the demos,
+    so their R^2 is undefined and printed as NaN). Writes ``action_fit.json`` beside the
+    checkpoint."""
+    import numpy as np
+    from sklearn.metrics import mean_absolute_error, r2_score
+
+    from progal.models.checkpoint import load_checkpoint
+    from progal.models.configuration import MonolithicConfig
+    from progal.training.data import policy_inputs, training_arrays
+
+    profile = load_profile(args.profile)
+    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+    ckpt = Path(args.checkpoint)
+    policy, _ = load_checkpoint(ckpt)
+    policy.eval()
+    arrays = training_arrays(profile, chunk=CHUNK)
+    if isinstance(policy.config, MonolithicConfig):
+        policy.set_instructions(arrays["instructions"])
+    data = policy_inputs(arrays, policy.config)
+    n = len(data["actions"])
+    rows = torch.randperm(n, generator=torch.Generator().manual_seed(0))[: args.rows]
+    with torch.no_grad():
+        pred = torch.cat([
+            predicted_first_actions(policy, {k: v[rows[i : i + 250]] for k, v in data.items()})
+            for i in range(0, len(rows), 250)
+        ]).numpy()  # fmt: skip
+    true = data["actions"][rows, 0].numpy()
+    table = []
+    for j, name in enumerate(ACTION_NAMES):
+        varies = bool(np.ptp(true[:, j]) > 0)
+        table.append({"action": name,
+                      "r2": round(float(r2_score(true[:, j], pred[:, j])), 4) if varies else None,
+                      "mae": round(float(mean_absolute_error(true[:, j], pred[:, j])), 4),
+                      "target_std": round(float(true[:, j].std()), 4)})  # fmt: skip
+    atomic_write_json(ckpt.parent / "action_fit.json",
+                      {"checkpoint": repo_relative(ckpt), "profile": profile.name,
+                       "rows": len(rows), "of": n, "dims": table})  # fmt: skip
+    print_table(table, as_json=args.json, title=f"{repo_relative(ckpt)}: {len(rows)} of {n} "
+                "training rows (first action of the chunk)")  # fmt: skip
+    return 0
