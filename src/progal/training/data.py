@@ -42,6 +42,11 @@ def demo_dirs(profile: Profile, suites: tuple[str, ...] = SUITE_NAMES) -> list[P
     return dirs
 
 
+def demo_count(profile: Profile) -> int:
+    """How many demonstrations the profile's training arrays are built from (every suite)."""
+    return sum(json.loads((d / "index.json").read_text())["episodes"] for d in demo_dirs(profile))
+
+
 def _key(dirs: list[Path], chunk: int) -> str:
     h = hashlib.sha256(f"{CACHE_FORMAT}:{chunk}".encode())
     for d in dirs:

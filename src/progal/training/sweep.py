@@ -135,6 +135,8 @@ def select(points: list[dict], budget: int) -> dict:
 @command("sweep-select", "pick a baseline's sweep point within the shared budget (best.json)",
          _configure_select, table=True)  # fmt: skip
 def sweep_select_cmd(args: argparse.Namespace) -> int:
+    from progal.training.data import demo_count
+
     profile = load_profile(args.profile)
     root = sweep_dir(profile, args.variant)
     missing = [p for p in grid(profile) if not (root / p / "point.json").exists()]
@@ -154,5 +156,8 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     atomic_write_json(root / "best.json", {
         "variant": args.variant, "point": best["point"], "lr": best["lr"],
         "width": best["width"], "budget_steps": profile.train.steps, "table": rows})  # fmt: skip
-    print_table(rows, as_json=args.json, title=f"{args.variant} sweep, profile {profile.name}")
+    print_table(rows, as_json=args.json, title=f"{args.variant} sweep, profile {profile.name}: "
+                f"{demo_count(profile)} demos ({points[0]['samples']} frames), batch "
+                f"{points[0]['batch_size']}, seed {profile.sweep.seed}, "
+                f"{profile.sweep.episodes_per_suite} validation scenes per suite")  # fmt: skip
     return 0
