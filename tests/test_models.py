@@ -275,3 +275,17 @@ def test_baselines_read_a_keypoint_token_and_retrieve_from_patches_only(name: st
         masks[:, 0] = True  # entity 0 covers the whole image: it gets all the patch mass
         mass = policy.entity_attention(batch, masks)
         assert mass.shape == (3, 2) and torch.all(mass[:, 1] == 0) and torch.all(mass[:, 0] <= 1)
+
+
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_first_action_of_every_policy_for_action_fit(name: str) -> None:
+    """``progal action-fit`` compares one (B, 7) action per row, whatever the policy class."""
+    from progal.training.commands import predicted_first_actions
+
+    policy = _make(name).eval()
+    batch = _batch(policy.config)
+    with torch.no_grad():
+        first = predicted_first_actions(policy, batch)
+    assert first.shape == (3, 7) and torch.isfinite(first).all()
+    if isinstance(policy.config, MonolithicConfig) and policy.config.policy == "base_oft":
+        assert torch.equal(first, policy.predict(batch)[:, 0])
