@@ -44,8 +44,11 @@ def test_point_off_the_grid_names_the_grid() -> None:
         sweep.parse_point(p, "lr0.01_w128_s100")
 
 
-def _point(name: str, rate: float, steps: int, lr: float = 1e-3, width: int = 128) -> dict:
-    return {"point": name, "validation_rate": rate, "steps": steps, "lr": lr, "width": width}
+def _point(
+    name: str, rate: float, steps: int, lr: float = 1e-3, width: int = 128, loss: float = 0.1
+) -> dict:
+    return {"point": name, "validation_rate": rate, "steps": steps, "lr": lr, "width": width,
+            "validation_loss": loss}  # fmt: skip
 
 
 def test_selection_stays_within_the_budget_and_breaks_ties_fixedly() -> None:
@@ -55,6 +58,16 @@ def test_selection_stays_within_the_budget_and_breaks_ties_fixedly() -> None:
     assert sweep.select(points, budget=200)["point"] == "b"
     with pytest.raises(ConfigError, match="budget"):
         sweep.select(points, budget=10)
+
+
+def test_equal_validation_success_goes_to_the_lower_validation_loss() -> None:
+    """All-zero validation success (the first default Base OFT sweep) is decided by the loss
+    on the validation demos, not by the fixed order alone."""
+    points = [_point("slow", 0.0, 50, lr=3e-4, loss=0.20), _point("fast", 0.0, 50, loss=0.12),
+              _point("long", 0.0, 100, loss=0.09)]  # fmt: skip
+    assert sweep.select(points, budget=100)["point"] == "long"
+    assert sweep.select(points, budget=50)["point"] == "fast"
+    assert sweep.select([*points, _point("good", 0.1, 50, loss=0.5)], 100)["point"] == "good"
 
 
 def test_training_a_swept_baseline_before_the_sweep_says_what_to_run(tmp_path) -> None:

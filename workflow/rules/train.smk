@@ -45,8 +45,20 @@ rule sweep_point:
         "--profile {CONFIGFILE} > {log} 2>&1"
 
 
+rule sweep_validation:
+    output:
+        f"{RESULTS}/sweep/validation_arrays.pt",
+    log:
+        f"{LOGS}/sweep/validation.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/sweep_validation.tsv"
+    shell:
+        "progal sweep-validation --profile {CONFIGFILE} > {log} 2>&1"
+
+
 rule sweep_select:
     input:
+        rules.sweep_validation.output,
         lambda wc: expand(rules.sweep_point.output, variant=wc.variant, point=sweep_grid()),
     output:
         f"{RESULTS}/sweep/{{variant}}/best.json",

@@ -7,12 +7,20 @@ width (``MonolithicConfig.dim``) and the gradient steps, swept one axis at a tim
 first value of each (:func:`grid`); each point trains on the sweep seed and is scored
 by nominal success on *validation* scenes (:data:`progal.evaluation.rollout.VALIDATION_SEED_BASE`,
 never the evaluation scenes the reported numbers come from). ``sweep-select`` picks the best
-point (ties go to the fewer steps, then the lower learning rate, then the smaller width) and
-writes ``best.json``; ``progal train`` applies its learning rate and width to every seed of
+point and writes ``best.json``: the highest validation success; ties go to the lowest
+*validation loss* (the baseline's own training objective on expert demonstrations recorded on
+those same validation scenes, ``sweep-validation``), then to the fewer steps, the lower
+learning rate and the smaller width. The loss tie-break was added after the default profile's
+first Base OFT sweep scored 0/20 at every point: the fixed order alone would have chosen lr 3e-4,
+the one point that had learned nothing at all (``progal action-fit``: R^2 <= 0.01 on every
+action dimension, the gripper included), before any seed had trained on it.
+``progal train`` applies its learning rate and width to every seed of
 that variant, for the shared budget ``train.steps`` (the steps axis is diagnostic: is the
 baseline still improving with more epochs?).
 
-Layout: ``results/<profile>/sweep/<variant>/<point>/`` holds the point's checkpoint,
+Layout: ``results/<profile>/sweep/validation_demos/<suite>/`` the validation demos and
+``results/<profile>/sweep/validation_arrays.pt`` their arrays;
+``results/<profile>/sweep/<variant>/<point>/`` holds the point's checkpoint,
 ``train.json``, ``run.json``, the validation ``<suite>.json`` files and ``point.json``;
 ``results/<profile>/sweep/<variant>/best.json`` the selection with the whole table.
 """
@@ -117,6 +125,72 @@ def sweep_point_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def validation_arrays_path(profile: Profile) -> Path:
+    return profile.results_dir / "sweep" / "validation_arrays.pt"
+
+
+def _configure_validation(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", default="default")
+
+
+@command("sweep-validation", "expert demos on the sweep's validation scenes, and their arrays",
+         _configure_validation, table=True)  # fmt: skip
+def sweep_validation_cmd(args: argparse.Namespace) -> int:
+    """Record the scripted expert on exactly the validation scenes the sweep rolls out on
+    (``episodes_per_suite`` seeds per suite from VALIDATION_SEED_BASE + 10,000 x sweep seed),
+    without executed-action noise, and cache their training arrays (images included): the
+    held-out set of :func:`validation_loss`. Resumes like ``progal demos``."""
+    import torch
+
+    from progal.config import repo_relative
+    from progal.envs.demos import DemoSettings, collect_demos
+    from progal.envs.episode import SUITE_NAMES
+    from progal.evaluation.rollout import VALIDATION_SEED_BASE
+    from progal.perception.dataset import build_training_arrays
+    from progal.training.commands import CHUNK
+    from progal.utils.io import atomic_save
+
+    profile = load_profile(args.profile)
+    sw = profile.sweep
+    if not sw.variants:
+        raise ConfigError(f"profile {profile.name!r} has no sweep section")
+    root = profile.results_dir / "sweep" / "validation_demos"
+    settings = DemoSettings(resolution=profile.render.resolution, noise_fraction=0.0)
+    offset = VALIDATION_SEED_BASE + 10_000 * sw.seed
+    rows = []
+    for suite in SUITE_NAMES:
+        index = collect_demos(suite, sw.episodes_per_suite, root, offset, settings)
+        rows.append({"suite": suite, "episodes": index["episodes"], "steps": index["steps"],
+                     "skipped": index["skipped"], "first seed": offset})  # fmt: skip
+    dirs = [root / s for s in SUITE_NAMES]
+    arrays = build_training_arrays(dirs, chunk=CHUNK, with_images=True)
+    arrays["source"] = repr({"demos": [repo_relative(d) for d in dirs], "seed_offset": offset})
+    atomic_save(validation_arrays_path(profile), lambda p: torch.save(arrays, p))
+    print_table(rows, as_json=args.json, title=f"validation demos in {repo_relative(root)}")
+    return 0
+
+
+def validation_loss(policy, arrays: dict, batch: int = 256) -> float:
+    """The policy's own training loss (Base OFT: L1 on the chunk; Base VLA: cross-entropy on
+    the 256 bins) averaged over every row of the validation demos, in eval mode."""
+    import torch
+
+    from progal.models.configuration import MonolithicConfig
+    from progal.training.data import policy_inputs
+
+    policy.eval()
+    if isinstance(policy.config, MonolithicConfig):
+        policy.set_instructions(arrays["instructions"])
+    data = policy_inputs(arrays, policy.config)
+    n = len(data["actions"])
+    total = 0.0
+    with torch.no_grad():
+        for i in range(0, n, batch):
+            loss, _ = policy({k: v[i : i + batch] for k, v in data.items()})
+            total += float(loss) * len(data["actions"][i : i + batch])
+    return total / n
+
+
 def _configure_select(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True)
     p.add_argument("--profile", default="default")
@@ -124,12 +198,13 @@ def _configure_select(p: argparse.ArgumentParser) -> None:
 
 def select(points: list[dict], budget: int) -> dict:
     """The best point within ``budget`` steps (profiles refuse points over it; this guards
-    hand-made files): highest validation success, ties to fewer steps, lower learning rate,
-    smaller width (a fixed, documented order)."""
+    hand-made files): highest validation success, ties to the lower validation loss, then
+    fewer steps, lower learning rate, smaller width (a fixed, documented order)."""
     eligible = [p for p in points if p["steps"] <= budget]
     if not eligible:
         raise ConfigError(f"no sweep point fits the training budget of {budget} steps")
-    return max(eligible, key=lambda p: (p["validation_rate"], -p["steps"], -p["lr"], -p["width"]))
+    return max(eligible, key=lambda p: (p["validation_rate"], -p["validation_loss"],
+                                        -p["steps"], -p["lr"], -p["width"]))  # fmt: skip
 
 
 @command("sweep-select", "pick a baseline's sweep point within the shared budget (best.json)",
@@ -142,7 +217,19 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     missing = [p for p in grid(profile) if not (root / p / "point.json").exists()]
     if missing:
         raise ConfigError(f"sweep points not run yet for {args.variant}: {', '.join(missing)}")
+    vpath = validation_arrays_path(profile)
+    if not vpath.exists():
+        raise ConfigError(f"{vpath} does not exist: run 'progal sweep-validation --profile "
+                          f"{profile.name}' (rule sweep_validation) first")  # fmt: skip
+    import torch
+
+    from progal.models.checkpoint import load_checkpoint
+
+    varrays = torch.load(vpath, weights_only=False)
     points = [read_json(root / p / "point.json") for p in grid(profile)]
+    for p in points:  # scored here, from each point's saved policy, for every point alike
+        p["validation_loss"] = validation_loss(load_checkpoint(root / p["point"] / "policy.pt")[0],
+                                               varrays)  # fmt: skip
     best = select(points, profile.train.steps)
 
     def mark(p: dict) -> str:
@@ -152,6 +239,7 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
 
     rows = [{"point": p["point"], "lr": p["lr"], "width": p["width"], "steps": p["steps"],
              "validation success": f"{p['validation_successes']}/{p['validation_episodes']}",
+             "validation loss": round(p["validation_loss"], 4),
              "train s": p["train_seconds"], "selected": mark(p)} for p in points]  # fmt: skip
     atomic_write_json(root / "best.json", {
         "variant": args.variant, "point": best["point"], "lr": best["lr"],
@@ -159,5 +247,6 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     print_table(rows, as_json=args.json, title=f"{args.variant} sweep, profile {profile.name}: "
                 f"{demo_count(profile)} demos ({points[0]['samples']} frames), batch "
                 f"{points[0]['batch_size']}, seed {profile.sweep.seed}, "
-                f"{profile.sweep.episodes_per_suite} validation scenes per suite")  # fmt: skip
+                f"{profile.sweep.episodes_per_suite} validation scenes per suite "
+                f"({len(varrays['actions'])} validation demo frames)")  # fmt: skip
     return 0
