@@ -139,3 +139,39 @@ def test_nominal_table_pools_seeds_and_lists_missing_variants(tmp_path, capsys) 
                            "object": "-", "goal": "-", "long": "-", "all": "-"}  # fmt: skip
     finally:
         shutil.rmtree(profile.results_dir, ignore_errors=True)
+
+
+def test_training_summary_reads_train_records_and_sweep_time(tmp_path) -> None:
+    """``progal train-summary`` rows: demos, frames, steps x batch and per-seed seconds from
+    ``train.json``; the sweep's summed seconds from ``best.json``; a variant sharing another's
+    network says whose, and an untrained one says so."""
+    import shutil
+
+    import yaml
+
+    from progal.training.commands import run_dir, training_summary
+    from progal.utils.io import atomic_write_json
+
+    name = f"test-summary-{tmp_path.name}"
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(yaml.safe_dump({"name": name, "seeds": [0, 1], "cores": 1, "device": "cpu",
+                                   "variants": ["progal", "entropy_only", "base_oft"],
+                                   "sweep": {"variants": ["base_oft"]}}))  # fmt: skip
+    profile = load_profile(cfg)
+    try:
+        for seed, secs in ((0, 10.0), (1, 12.4)):
+            atomic_write_json(run_dir(profile, "progal", seed) / "train.json",
+                              {"samples": 900, "demos": 30, "steps": 50, "batch_size": 8,
+                               "train_seconds": secs})  # fmt: skip
+        atomic_write_json(sweep.sweep_dir(profile, "base_oft") / "best.json",
+                          {"table": [{"train s": 3.2}, {"train s": 4.1}]})  # fmt: skip
+        rows = {r["variant"]: r for r in training_summary(profile)}
+        assert rows["progal"] == {"variant": "progal", "seeds": "0,1", "demos": 30,
+                                  "frames": 900, "steps x batch": "50 x 8",
+                                  "train s per seed": "10 / 12", "sweep points": "-",
+                                  "sweep train s": "-"}  # fmt: skip
+        assert rows["entropy_only"]["seeds"] == "progal's network"
+        assert rows["base_oft"]["seeds"] == "none yet"
+        assert (rows["base_oft"]["sweep points"], rows["base_oft"]["sweep train s"]) == (2, 7)
+    finally:
+        shutil.rmtree(profile.results_dir, ignore_errors=True)

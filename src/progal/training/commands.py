@@ -64,7 +64,8 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None, **over
                     train=dataclasses.asdict(tcfg), data=arrays["source"])  # fmt: skip
     n = len(data["actions"])
     summary = {"variant": variant, "seed": seed, "steps": result.steps,
-               "resumed_from": result.resumed_from, "samples": n, "lr": tcfg.lr,
+               "resumed_from": result.resumed_from, "samples": n,
+               "demos": int(arrays["episode"].max()) + 1, "lr": tcfg.lr,
                "batch_size": tcfg.batch_size, "final_losses": result.final_losses,
                "overrides": overrides, "train_seconds": round(result.seconds, 1),
                "wall_seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
@@ -249,6 +250,69 @@ def nominal_cmd(args: argparse.Namespace) -> int:
         rows.append({"suite": suite, "seeds": seeds, "success": f"{cell['successes']}/{cell['n']}",
                      "rate % [Wilson 95%]": str(cell["rate"]), "per seed": per_seed})  # fmt: skip
     print_table(rows, as_json=args.json, title=f"{args.variant}, profile {profile.name}, nominal")
+    return 0
+
+
+def _configure_summary(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", default="default")
+
+
+def training_summary(profile) -> list[dict]:
+    """One row per variant of the profile: the demos and frames it trained on, its gradient
+    steps x batch, the training seconds of each seed (``train.json``), and for a swept
+    baseline the sweep's points and their summed training seconds (``best.json``, or the
+    points' own ``train.json`` before selection). This is the fairness record of SPEC
+    section 4: every variant sees the same demos and the same step budget (a variant that
+    evaluates another's network, such as ``entropy_only``, says whose). Reads files only;
+    ``demos`` falls back to the profile's demo index for checkpoints written before
+    ``train.json`` recorded it."""
+    from progal.models.configuration import trained_as
+    from progal.training.data import demo_count
+    from progal.training.sweep import sweep_dir
+    from progal.utils.io import read_json
+
+    rows, fallback = [], None
+    for variant in profile.variants:
+        if trained_as(variant) != variant:
+            rows.append({"variant": variant, "seeds": f"{trained_as(variant)}'s network"})
+            continue
+        runs = {seed: read_json(f) for seed in profile.seeds
+                if (f := run_dir(profile, variant, seed) / "train.json").exists()}  # fmt: skip
+        row = {"variant": variant, "seeds": ",".join(map(str, runs)) or "none yet"}
+        first = next(iter(runs.values()), None)
+        if first is not None and "demos" not in first and fallback is None:
+            fallback = demo_count(profile)
+        row["demos"] = first.get("demos", fallback) if first else "-"
+        row["frames"] = first["samples"] if first else "-"
+        row["steps x batch"] = f"{first['steps']} x {first['batch_size']}" if first else "-"
+        row["train s per seed"] = (
+            " / ".join(f"{r['train_seconds']:.0f}" for r in runs.values()) or "-"
+        )
+        sdir = sweep_dir(profile, variant)
+        if variant in profile.sweep.variants and sdir.exists():
+            if (sdir / "best.json").exists():
+                table = read_json(sdir / "best.json")["table"]
+                points, secs = len(table), sum(p["train s"] for p in table)
+            else:
+                done = [read_json(f) for f in sorted(sdir.glob("*/train.json"))]
+                points, secs = len(done), sum(t["train_seconds"] for t in done)
+            row["sweep points"], row["sweep train s"] = points, round(secs)
+        else:
+            row["sweep points"], row["sweep train s"] = "-", "-"
+        rows.append(row)
+    return rows
+
+
+@command("train-summary", "demos, gradient steps and training seconds of every variant and seed",
+         _configure_summary, table=True)  # fmt: skip
+def train_summary_cmd(args: argparse.Namespace) -> int:
+    """Print :func:`training_summary` for a profile (reads ``train.json`` and ``best.json``)."""
+    profile = load_profile(args.profile)
+    print_table(
+        training_summary(profile),
+        as_json=args.json,
+        title=f"training record, profile {profile.name} (seconds on this machine)",
+    )
     return 0
 
 
