@@ -70,6 +70,17 @@ def test_resume_equals_an_unbroken_run(tmp_path) -> None:
         torch.testing.assert_close(p1, p2)
 
 
+def test_a_resumed_run_reports_the_seconds_and_losses_of_all_its_runs(tmp_path) -> None:
+    """The wall time in train.json is the whole cost of the weights: a run resumed from a part
+    (or rerun after it finished) adds to the state's seconds and keeps its last losses."""
+    _, part = _fit(tmp_path, name="p.pt", stop_at=22)
+    _, rest = _fit(tmp_path, name="p.pt")
+    assert rest.seconds > part.seconds > 0
+    _, again = _fit(tmp_path, name="p.pt")  # already finished: trains nothing
+    assert again.resumed_from == CFG.steps and again.seconds >= rest.seconds
+    assert again.final_losses == rest.final_losses and "action" in again.final_losses
+
+
 def test_missing_and_corrupt_checkpoints_say_what_to_do(tmp_path) -> None:
     with pytest.raises(CheckpointError, match="train it first"):
         load_train_state(tmp_path / "none.pt")

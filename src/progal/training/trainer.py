@@ -6,8 +6,9 @@ their own imitation losses. The loop knows nothing of the variant, so every mode
 same budget: the same demos, the same number of gradient steps and batch size (SPEC section 4,
 "a fair baseline").
 
-Resume: a training state (model, optimiser, scheduler, step) is written atomically every
-``checkpoint_every`` steps and at the end; rerunning the same command continues from it.
+Resume: a training state (model, optimiser, scheduler, step, the training seconds and last
+losses so far) is written atomically every ``checkpoint_every`` steps and at the end;
+rerunning the same command continues from it.
 Determinism: one seed fixes initialisation and batch order; the CPU path uses deterministic
 algorithms, so the same seed and config give the same weights.
 """
@@ -70,6 +71,9 @@ def lr_lambda(cfg: TrainConfig) -> Callable[[int], float]:
 
 @dataclass
 class TrainResult:
+    """``seconds`` is the training-loop time summed over every run that built these weights
+    (a resumed run adds its own to the state's), so a resumed run reports the full cost."""
+
     steps: int
     seconds: float
     final_losses: dict[str, float]
@@ -117,7 +121,7 @@ def train(
     ckpt_path = Path(ckpt_path)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_lambda(cfg))
-    start = 0
+    start, before, losses = 0, 0.0, {}
     if ckpt_path.exists():
         ckpt = load_train_state(ckpt_path)
         changed = [k for k in meta if k != "name" and ckpt.get(k) != meta[k]]
@@ -131,22 +135,29 @@ def train(
             opt.load_state_dict(ckpt["optimizer"])
             sched.load_state_dict(ckpt["scheduler"])
         start = int(ckpt["step"])
+        before, losses = float(ckpt.get("seconds", 0.0)), dict(ckpt.get("losses", {}))
     it = batches(data, cfg.batch_size, seed)
     for _ in range(start):  # replay the batch order so a resumed run equals an unbroken one
         next(it)
 
-    def save(step: int) -> None:
+    def seconds() -> float:
+        return before + time.perf_counter() - t0
+
+    def save(step: int) -> float:
+        spent = seconds()
         state = {
             "model": model.state_dict(),
             "optimizer": opt.state_dict(),
             "scheduler": sched.state_dict(),
             "step": step,
+            "seconds": spent,
+            "losses": losses,
             **meta,
         }
         atomic_save(ckpt_path, lambda p: torch.save(state, p))
+        return spent
 
     t0 = time.perf_counter()
-    losses: dict[str, float] = {}
     model.train()
     bar = tqdm(
         range(start, cfg.steps),
@@ -159,8 +170,7 @@ def train(
     )
     for step in bar:
         if stop_at is not None and step >= stop_at:
-            save(step)
-            return TrainResult(step, time.perf_counter() - t0, losses, start)
+            return TrainResult(step, save(step), losses, start)
         batch = next(it)
         loss, loss_dict = model(batch)
         opt.zero_grad(set_to_none=True)
@@ -172,6 +182,6 @@ def train(
         bar.set_postfix({k: f"{v:.3g}" for k, v in losses.items()}, refresh=False)
         if (step + 1) % cfg.checkpoint_every == 0 and step + 1 < cfg.steps:
             save(step + 1)
-    save(cfg.steps)
+    spent = save(cfg.steps)
     model.eval()
-    return TrainResult(cfg.steps, time.perf_counter() - t0, losses, start)
+    return TrainResult(cfg.steps, spent, losses, start)
