@@ -175,3 +175,9 @@ def test_training_summary_reads_train_records_and_sweep_time(tmp_path) -> None:
         assert (rows["base_oft"]["sweep points"], rows["base_oft"]["sweep train s"]) == (2, 7)
     finally:
         shutil.rmtree(profile.results_dir, ignore_errors=True)
+
+
+def test_held_out_action_fit_without_validation_demos_names_the_command(tmp_path) -> None:
+    p = dataclasses.replace(_profile(), name=f"novalidation-{tmp_path.name}")
+    with pytest.raises(ConfigError, match="progal sweep-validation"):
+        sweep.load_validation_arrays(p)

@@ -387,33 +387,41 @@ def predicted_first_actions(policy: torch.nn.Module, batch: dict[str, torch.Tens
 def _configure_fit(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True, help="a policy.pt")
     p.add_argument("--profile", default="default", help="profile whose training arrays to read")
-    p.add_argument("--rows", type=int, default=3000, help="random training rows (seeded)")
+    p.add_argument("--rows", type=int, default=3000, help="random rows (seeded)")
+    p.add_argument("--split", choices=("train", "validation"), default="train",
+                   help="the training arrays, or the sweep's held-out validation demos "
+                        "(progal sweep-validation)")  # fmt: skip
 
 
-@command("action-fit", "how well a trained policy fits its training actions (R^2 per dim)",
+@command("action-fit", "how well a policy fits demo actions, training or held-out (R^2 per dim)",
          _configure_fit, table=True)  # fmt: skip
 def action_fit_cmd(args: argparse.Namespace) -> int:
     """R^2 (sklearn ``r2_score``) and mean absolute error of the first predicted action against
-    the demonstrations' action, per action dimension, on ``--rows`` random training rows.
+    the demonstrations' action, per action dimension, on ``--rows`` random rows of the
+    training arrays or (``--split validation``) of the expert demos on the sweep's held-out
+    validation scenes. The two together separate "has not learned the actions" (low R^2 on
+    both) from "memorised the training scenes" (high on train, low on validation).
 
     The offline check behind the baselines' keypoint token: an R^2 near 0 on a translation
     dimension means the policy predicts no better than a constant there, i.e. it has not
     learned where to move (the rotation dimensions other than yaw are constant in the demos,
     so their R^2 is undefined and printed as NaN). Writes ``action_fit.json`` beside the
-    checkpoint."""
+    checkpoint (``action_fit_validation.json`` for the validation split)."""
     import numpy as np
     from sklearn.metrics import mean_absolute_error, r2_score
 
     from progal.models.checkpoint import load_checkpoint
     from progal.models.configuration import MonolithicConfig
     from progal.training.data import policy_inputs, training_arrays
+    from progal.training.sweep import load_validation_arrays
 
     profile = load_profile(args.profile)
     torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
     ckpt = Path(args.checkpoint)
     policy, _ = load_checkpoint(ckpt)
     policy.eval()
-    arrays = training_arrays(profile, chunk=CHUNK)
+    train = args.split == "train"
+    arrays = training_arrays(profile, chunk=CHUNK) if train else load_validation_arrays(profile)
     if isinstance(policy.config, MonolithicConfig):
         policy.set_instructions(arrays["instructions"])
     data = policy_inputs(arrays, policy.config)
@@ -432,9 +440,10 @@ def action_fit_cmd(args: argparse.Namespace) -> int:
                       "r2": round(float(r2_score(true[:, j], pred[:, j])), 4) if varies else None,
                       "mae": round(float(mean_absolute_error(true[:, j], pred[:, j])), 4),
                       "target_std": round(float(true[:, j].std()), 4)})  # fmt: skip
-    atomic_write_json(ckpt.parent / "action_fit.json",
+    name = "action_fit.json" if train else "action_fit_validation.json"
+    atomic_write_json(ckpt.parent / name,
                       {"checkpoint": repo_relative(ckpt), "profile": profile.name,
-                       "rows": len(rows), "of": n, "dims": table})  # fmt: skip
+                       "split": args.split, "rows": len(rows), "of": n, "dims": table})  # fmt: skip
     print_table(table, as_json=args.json, title=f"{repo_relative(ckpt)}: {len(rows)} of {n} "
-                "training rows (first action of the chunk)")  # fmt: skip
+                f"{args.split} rows (first action of the chunk)")  # fmt: skip
     return 0

@@ -129,6 +129,17 @@ def validation_arrays_path(profile: Profile) -> Path:
     return profile.results_dir / "sweep" / "validation_arrays.pt"
 
 
+def load_validation_arrays(profile: Profile) -> dict:
+    """The cached arrays of the validation demos, or an error that names the command."""
+    import torch
+
+    vpath = validation_arrays_path(profile)
+    if not vpath.exists():
+        raise ConfigError(f"{vpath} does not exist: run 'progal sweep-validation --profile "
+                          f"{profile.name}' (rule sweep_validation) first")  # fmt: skip
+    return torch.load(vpath, weights_only=False)
+
+
 def _configure_validation(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", default="default")
 
@@ -217,15 +228,9 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     missing = [p for p in grid(profile) if not (root / p / "point.json").exists()]
     if missing:
         raise ConfigError(f"sweep points not run yet for {args.variant}: {', '.join(missing)}")
-    vpath = validation_arrays_path(profile)
-    if not vpath.exists():
-        raise ConfigError(f"{vpath} does not exist: run 'progal sweep-validation --profile "
-                          f"{profile.name}' (rule sweep_validation) first")  # fmt: skip
-    import torch
-
     from progal.models.checkpoint import load_checkpoint
 
-    varrays = torch.load(vpath, weights_only=False)
+    varrays = load_validation_arrays(profile)
     points = [read_json(root / p / "point.json") for p in grid(profile)]
     for p in points:  # scored here, from each point's saved policy, for every point alike
         p["validation_loss"] = validation_loss(load_checkpoint(root / p["point"] / "policy.pt")[0],
