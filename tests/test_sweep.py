@@ -181,3 +181,36 @@ def test_held_out_action_fit_without_validation_demos_names_the_command(tmp_path
     p = dataclasses.replace(_profile(), name=f"novalidation-{tmp_path.name}")
     with pytest.raises(ConfigError, match="progal sweep-validation"):
         sweep.load_validation_arrays(p)
+
+
+def test_showing_the_sweep_table_writes_nothing(tmp_path, capsys) -> None:
+    """``sweep-select --show`` prints best.json and leaves it (and its mtime) alone: a rewrite
+    would make the workflow retrain every seed of the baseline."""
+    import argparse
+    import json
+    import os
+
+    import yaml
+
+    from progal.utils.io import atomic_write_json
+
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(yaml.safe_dump({"name": f"show-{tmp_path.name}", "seeds": [0], "cores": 1,
+                                   "device": "cpu", "variants": ["base_oft"]}))  # fmt: skip
+    p = load_profile(cfg)
+    args = argparse.Namespace(variant="base_oft", profile=str(cfg), show=True, json=True)
+    with pytest.raises(ConfigError, match="run 'progal sweep-select"):
+        sweep.sweep_select_cmd(args)
+    row = {"point": "lr0.001_w64_s50", "lr": 1e-3, "width": 64, "steps": 50, "selected": "yes",
+           "validation success": "1/4", "validation loss": 0.5, "train s": 2.0}  # fmt: skip
+    path = sweep.sweep_dir(p, "base_oft") / "best.json"
+    try:
+        atomic_write_json(path, {"budget_steps": 50, "table": [row]})
+        os.utime(path, (1_000_000, 1_000_000))
+        assert sweep.sweep_select_cmd(args) == 0
+        assert json.loads(capsys.readouterr().out) == [row]
+        assert path.stat().st_mtime == 1_000_000
+    finally:
+        import shutil
+
+        shutil.rmtree(p.results_dir, ignore_errors=True)

@@ -33,7 +33,7 @@ import re
 from pathlib import Path
 
 from progal.cli import command
-from progal.config import ConfigError, Profile, load_profile
+from progal.config import ConfigError, Profile, load_profile, repo_relative
 from progal.utils.io import atomic_write_json, read_json
 from progal.utils.tables import print_table
 
@@ -153,7 +153,6 @@ def sweep_validation_cmd(args: argparse.Namespace) -> int:
     held-out set of :func:`validation_loss`. Resumes like ``progal demos``."""
     import torch
 
-    from progal.config import repo_relative
     from progal.envs.demos import DemoSettings, collect_demos
     from progal.envs.episode import SUITE_NAMES
     from progal.evaluation.rollout import VALIDATION_SEED_BASE
@@ -202,9 +201,16 @@ def validation_loss(policy, arrays: dict, batch: int = 256) -> float:
     return total / n
 
 
+TABLE_COLUMNS = ("point", "lr", "width", "steps", "validation success", "validation loss",
+                 "train s", "selected")  # fmt: skip
+
+
 def _configure_select(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True)
     p.add_argument("--profile", default="default")
+    p.add_argument("--show", action="store_true",
+                   help="print the recorded best.json table and write nothing (rewriting "
+                        "best.json makes the workflow retrain the variant's seeds)")  # fmt: skip
 
 
 def select(points: list[dict], budget: int) -> dict:
@@ -221,10 +227,25 @@ def select(points: list[dict], budget: int) -> dict:
 @command("sweep-select", "pick a baseline's sweep point within the shared budget (best.json)",
          _configure_select, table=True)  # fmt: skip
 def sweep_select_cmd(args: argparse.Namespace) -> int:
+    """Score every sweep point of ``--variant`` on the validation demos, select one
+    (:func:`select`) and write ``best.json`` with the sweep table; ``--show`` only prints
+    the table recorded there (the workflow retrains a baseline whose best.json is newer than
+    its checkpoints, so a look at the table must not rewrite it)."""
     from progal.training.data import demo_count
 
     profile = load_profile(args.profile)
     root = sweep_dir(profile, args.variant)
+    if args.show:
+        path = root / "best.json"
+        if not path.exists():
+            raise ConfigError(f"{path} does not exist: run 'progal sweep-select --variant "
+                              f"{args.variant} --profile {profile.name}' first")  # fmt: skip
+        best = read_json(path)
+        rows = [{k: row[k] for k in TABLE_COLUMNS} for row in best["table"]]
+        print_table(rows, as_json=args.json,
+                    title=f"{args.variant} sweep, profile {profile.name}, recorded in "
+                    f"{repo_relative(path)} (budget {best['budget_steps']} steps)")  # fmt: skip
+        return 0
     missing = [p for p in grid(profile) if not (root / p / "point.json").exists()]
     if missing:
         raise ConfigError(f"sweep points not run yet for {args.variant}: {', '.join(missing)}")
