@@ -66,8 +66,8 @@ def test_alignment_pairs_equal_the_true_targets(demo_files) -> None:
 
 def test_training_arrays_shapes_determinism_and_a_policy_step(demo_files) -> None:
     cfg = ProgalConfig()
-    a = build_training_arrays(demo_files, chunk=cfg.chunk)
-    b = build_training_arrays(demo_files, chunk=cfg.chunk)
+    a = build_training_arrays(demo_files, chunk=cfg.chunk, detector="oracle")
+    b = build_training_arrays(demo_files, chunk=cfg.chunk, detector="oracle")
     n = len(a["q"])
     assert a["entity_feats"].shape == (n, 16, ENTITY_FEATURE_DIM)
     assert a["entity_mask"].shape == (n, 16) and a["entity_mask"].any(1).all()

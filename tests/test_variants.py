@@ -41,7 +41,10 @@ def demo(tmp_path_factory):
     env = make_demo_env("object", SETTINGS)
     rec = write_shard("object", 0, [0], out, SETTINGS, env=env)
     assert len(rec["episodes"]) == 1, rec["skipped_seeds"]
-    yield env, build_training_arrays([out / "shard_0000.h5"], chunk=8, with_images=True)
+    arrays = build_training_arrays(
+        [out / "shard_0000.h5"], chunk=8, with_images=True, detector="oracle"
+    )
+    yield env, arrays
     env.close()
 
 
@@ -106,12 +109,13 @@ def test_variant_trains_saves_loads_and_acts(name: str, demo, tmp_path) -> None:
 
 
 @pytest.mark.parametrize("name", ["no_gsm", "cond_L"])
-def test_agent_acts_in_the_real_scene(name: str, demo) -> None:
-    """The agent paths this change touched: frames for no_gsm, no H_t without SACA."""
+def test_agent_acts_in_the_real_scene(name: str, demo, tiny_backbone) -> None:
+    """The agent paths this change touched: frames for no_gsm, no H_t without SACA (cond_L
+    perceives through the learned detector, here an untrained backbone)."""
     from progal.evaluation.agents import make_agent
 
     env, _ = demo
-    agent = make_agent(make_policy(variant_config(name)), name)
+    agent = make_agent(make_policy(variant_config(name)), name, backbone=tiny_backbone)
     env.reset(seed=0)
     agent.reset(env)
     step = agent.act(env.unwrapped.observe())

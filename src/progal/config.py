@@ -76,6 +76,62 @@ class EvalConfig:
 
 
 @dataclass(frozen=True)
+class BackboneConfig:
+    """The shared visual backbone's pretraining (:mod:`progal.perception.backbone`):
+    architecture, labels, augmentation and optimisation.
+
+    Args:
+        channels: U-Net widths at full, 1/2 and 1/4 resolution.
+        steps: gradient steps of pretraining (AdamW, warm-up then cosine).
+        batch_size: random crops per step.
+        crop: crop side in pixels (the network is fully convolutional: it runs on full frames).
+        lr: peak learning rate.
+        frame_stride: every ``frame_stride``-th stored demo frame is a training frame.
+        max_frames: at most this many training frames (evenly spaced over the demos).
+        centre_sigma: the centre heatmap's Gaussian width in pixels.
+        min_pixels: instances with fewer visible pixels get no centre peak (too small to
+            detect reliably; the detector evaluation counts them apart).
+        brightness / contrast / saturation: jitter factors drawn from [1 - x, 1 + x].
+        noise_std: the largest Gaussian pixel-noise sigma (on [0, 1] intensities).
+        seed: initialisation, frame sampling and augmentation.
+    """
+
+    channels: tuple[int, int, int] = (16, 32, 64)
+    steps: int = 3000
+    batch_size: int = 16
+    crop: int = 64
+    lr: float = 3e-3
+    frame_stride: int = 4
+    max_frames: int = 6000
+    centre_sigma: float = 1.5
+    min_pixels: int = 15
+    brightness: float = 0.4
+    contrast: float = 0.4
+    saturation: float = 0.4
+    noise_std: float = 0.03
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if len(self.channels) != 3 or min(self.channels) < 4:
+            raise ConfigError(f"backbone.channels={self.channels!r}: three widths, each >= 4")
+        for key in ("steps", "batch_size", "frame_stride", "max_frames", "min_pixels"):
+            if getattr(self, key) < 1:
+                raise ConfigError(f"backbone.{key}={getattr(self, key)!r} must be >= 1")
+        if self.crop < 16 or self.crop % 4:
+            raise ConfigError(f"backbone.crop={self.crop!r}: a multiple of 4, at least 16")
+        for key in ("brightness", "contrast", "saturation"):
+            if not 0.0 <= getattr(self, key) < 1.0:
+                raise ConfigError(f"backbone.{key}={getattr(self, key)!r} must be in [0, 1)")
+        if not 0.0 <= self.noise_std <= 0.5:
+            raise ConfigError(f"backbone.noise_std={self.noise_std!r} must be in [0, 0.5]")
+        if not self.centre_sigma > 0 or not self.lr > 0:
+            raise ConfigError("backbone.centre_sigma and backbone.lr must be > 0")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
 class SweepConfig:
     """The recorded hyperparameter sweep of the monolithic baselines (SPEC section 4: "tuned
     until its nominal success is reported and reasonable").
@@ -125,6 +181,7 @@ class Profile:
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     sweep: SweepConfig = field(default_factory=SweepConfig)
+    backbone: BackboneConfig = field(default_factory=BackboneConfig)
 
     def __post_init__(self) -> None:
         from progal.models.configuration import VARIANTS

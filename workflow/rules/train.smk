@@ -1,21 +1,44 @@
 # Behaviour cloning of every (variant, seed) of the profile on the same demos and budget
-# (progal.training). The GSM runs once over the demos (build_arrays); each train job resumes
-# from its train_state.pt when rerun. Training jobs take both cores (threads: 2); rollouts,
-# bound by the single-threaded renderer, take one each.
-from progal.models.configuration import trained_as
+# (progal.training). The shared visual backbone is pretrained once on the demo frames
+# (pretrain_backbone); the GSM runs once over the demos per detector (build_arrays: learned,
+# and oracle where a control variant needs it); each train job resumes from its
+# train_state.pt when rerun. Training jobs take both cores (threads: 2); rollouts, bound by
+# the single-threaded renderer, take one each.
+from progal.models.configuration import detector_of, trained_as, variant_config
+
+
+rule pretrain_backbone:
+    input:
+        rules.demos.input,
+    output:
+        f"{RESULTS}/checkpoints/backbone/backbone.pt",
+    log:
+        f"{LOGS}/pretrain_backbone.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/pretrain_backbone.tsv"
+    threads: 2
+    shell:
+        "OMP_NUM_THREADS={threads} progal pretrain-backbone --profile {CONFIGFILE} > {log} 2>&1"
 
 
 rule build_arrays:
     input:
         rules.demos.input,
+        lambda wc: rules.pretrain_backbone.output if wc.detector == "learned" else [],
     output:
-        f"{RESULTS}/cache/train_arrays.pt",
+        f"{RESULTS}/cache/train_arrays_{{detector}}.pt",
     log:
-        f"{LOGS}/build_arrays.log",
+        f"{LOGS}/build_arrays_{{detector}}.log",
     benchmark:
-        f"{RESULTS}/benchmarks/build_arrays.tsv"
+        f"{RESULTS}/benchmarks/build_arrays_{{detector}}.tsv"
     shell:
-        "progal arrays --profile {CONFIGFILE} > {log} 2>&1"
+        "progal arrays --profile {CONFIGFILE} --detector {wildcards.detector} > {log} 2>&1"
+
+
+def variant_arrays(wc):
+    """The training arrays of the detector the variant perceives through."""
+    detector = detector_of(variant_config(wc.variant))
+    return expand(rules.build_arrays.output, detector=detector)
 
 
 SWEEP = config.get("sweep", {})
@@ -32,7 +55,7 @@ def sweep_grid():
 
 rule sweep_point:
     input:
-        rules.build_arrays.output,
+        variant_arrays,
     output:
         f"{RESULTS}/sweep/{{variant}}/{{point}}/point.json",
     log:
@@ -70,7 +93,7 @@ rule sweep_select:
 
 rule train_policy:
     input:
-        rules.build_arrays.output,
+        variant_arrays,
         lambda wc: (
             [f"{RESULTS}/sweep/{wc.variant}/best.json"] if wc.variant in SWEPT else []
         ),
@@ -95,6 +118,7 @@ def trained_policy(wc):
 rule rollout_nominal:
     input:
         trained_policy,
+        rules.pretrain_backbone.output,
     output:
         f"{RESULTS}/rollouts/{{variant}}/seed{{seed}}/nominal.json",
     params:
@@ -104,7 +128,7 @@ rule rollout_nominal:
     benchmark:
         f"{RESULTS}/benchmarks/rollout_nominal_{{variant}}_seed{{seed}}.tsv"
     shell:
-        "progal rollout --variant {wildcards.variant} --seed {wildcards.seed} "
+        "progal rollout --variant {wildcards.variant} --seed {wildcards.seed} --split evaluation "
         "--profile {CONFIGFILE} --suite all --out {params.out} --json "
         "> {output}.part 2> {log} && mv {output}.part {output}"
 

@@ -308,10 +308,15 @@ def collect_demos(
     env_id(suite)  # a clear error for an unknown suite
     if episodes < 1:
         raise ValueError(f"episodes={episodes!r}: at least 1")
+    from progal.evaluation.seeds import block_of, check_scene_seeds
+
     settings = settings or DemoSettings()
+    plan = shard_seeds(episodes, seed_offset, settings.episodes_per_shard)
+    # demos come from the demonstration block (the sweep's held-out demos from validation);
+    # the evaluation and retired blocks are refused
+    check_scene_seeds([s for seeds in plan for s in seeds], block_of(seed_offset))
     out = Path(out_dir) / suite
     out.mkdir(parents=True, exist_ok=True)
-    plan = shard_seeds(episodes, seed_offset, settings.episodes_per_shard)
     jobs = [
         (suite, k, seeds, str(out), settings)
         for k, seeds in enumerate(plan)

@@ -19,6 +19,7 @@ hooks have already acted on them: joint drift and jitter move both).
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -46,7 +47,13 @@ def camera_frame(obs: dict[str, Any], size: int) -> torch.Tensor:
 class ProgalAgent:
     """pi_slow -> GSM -> SACA -> pi_fast, the full model and its ablations."""
 
-    def __init__(self, policy: torch.nn.Module, name: str, recalibrated: bool = False) -> None:
+    def __init__(
+        self,
+        policy: torch.nn.Module,
+        name: str,
+        recalibrated: bool = False,
+        backbone: str | Path | None = None,
+    ) -> None:
         from progal.planning.planner import default_planner
 
         if not isinstance(policy.config, ProgalConfig):
@@ -54,12 +61,13 @@ class ProgalAgent:
         self.policy = policy.eval()
         self.name = name
         self.recalibrated = recalibrated
+        self.backbone = backbone
         self.planner = default_planner()
         self.gsm = None
 
     def reset(self, env: Any) -> None:
         from progal.models.modeling import template_tokens
-        from progal.perception.detector import DetectorNoise, SimDetector, labels_from_env
+        from progal.perception.detector import labels_from_env, make_detector
         from progal.perception.gsm import GroundedStateModule
         from progal.planning.planner import instruction_embedding
         from progal.planning.scheduler import SubgoalScheduler
@@ -67,7 +75,10 @@ class ProgalAgent:
         u = env.unwrapped
         self.env = env
         self.calib = u.policy_camera_params(recalibrated=self.recalibrated)
-        self.gsm = GroundedStateModule(SimDetector(labels_from_env(env), DetectorNoise()))
+        oracle = self.policy.config.detector == "oracle"  # the id table is the oracle's only
+        detector = make_detector(self.policy.config.detector, backbone=self.backbone,
+                                 labels=labels_from_env(env) if oracle else None)  # fmt: skip
+        self.gsm = GroundedStateModule(detector)
         self.gsm.reset(int(u._episode_seed[0]) if hasattr(u, "_episode_seed") else 0)
         self.plan = self.planner.plan(u.instruction)
         self.tokens = [template_tokens(g) for g in self.plan.subgoals] if self.plan.ok else []
@@ -128,8 +139,14 @@ class MonolithicAgent:
         )
 
 
-def make_agent(policy: torch.nn.Module, name: str, recalibrated: bool = False):
-    """The agent class a policy's config calls for."""
+def make_agent(
+    policy: torch.nn.Module,
+    name: str,
+    recalibrated: bool = False,
+    backbone: str | Path | None = None,
+):
+    """The agent class a policy's config calls for; ``backbone``: the pretrained backbone the
+    learned detector reads through (the profile's)."""
     if isinstance(policy.config, ProgalConfig):
-        return ProgalAgent(policy, name, recalibrated)
+        return ProgalAgent(policy, name, recalibrated, backbone)
     return MonolithicAgent(policy, name)

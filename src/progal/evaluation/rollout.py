@@ -9,8 +9,10 @@ to an image-mode env; FACTS.md), executes the chunk open-loop, and stops at succ
 suite's step limit. The outcome label (success / grounding / grasp / planning fail) is the
 env's own (``env.unwrapped.outcome()``).
 
-Evaluation seeds start at :data:`EVAL_SEED_BASE`, disjoint from the demonstration seeds, so no
-evaluation scene was seen in training (the Goal suite's layouts included).
+Scene seeds come from the blocks of :mod:`progal.evaluation.seeds`: validation scenes for every
+choice made during development, the evaluation block only for the final evaluation
+(``final=True``), both disjoint from the demonstration seeds, so no evaluated scene was seen in
+training (the Goal suite's layouts included).
 """
 
 from __future__ import annotations
@@ -22,9 +24,14 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm.auto import tqdm
 
-EVAL_SEED_BASE = 1_000_000
-#: Validation scenes (model selection: the baseline sweep), disjoint from demos and evaluation.
-VALIDATION_SEED_BASE = 2_000_000
+from progal.evaluation.seeds import (
+    EVAL_SEED_BASE,
+    VALIDATION_SEED_BASE,
+    block_of,
+    check_scene_seeds,
+)
+
+__all__ = ["EVAL_SEED_BASE", "VALIDATION_SEED_BASE", "evaluate", "run_episode"]
 
 
 @dataclass
@@ -172,14 +179,17 @@ def evaluate(
     perturbation: Any = None,
     progress: bool = True,
     execute: int | None = None,
-    seed_base: int = EVAL_SEED_BASE,
+    seed_base: int = VALIDATION_SEED_BASE,
+    final: bool = False,
 ) -> list[EpisodeResult]:
-    """``episodes`` rollouts on seeds ``seed_base + 10_000 * seed + i`` (evaluation seeds by
-    default; :data:`VALIDATION_SEED_BASE` for model selection)."""
+    """``episodes`` rollouts on seeds ``seed_base + 10_000 * seed + i``: validation scenes by
+    default; :data:`EVAL_SEED_BASE` only with ``final=True``, the final evaluation's call
+    (:func:`progal.evaluation.seeds.check_scene_seeds`)."""
+    seeds = [seed_base + 10_000 * seed + i for i in range(episodes)]
+    check_scene_seeds(seeds, block_of(seed_base), final=final)
     env = make_eval_env(suite, resolution, perturbation)
     results = []
     try:
-        seeds = [seed_base + 10_000 * seed + i for i in range(episodes)]
         for s in tqdm(seeds, desc=f"{agent.name} {suite}", disable=not progress, leave=False):
             results.append(run_episode(env, agent, s, execute=execute))
     finally:

@@ -37,13 +37,22 @@ ACTION_DIM = 7
 N_BINS = 256
 
 
+#: Bin k decodes to (k - ZERO_BIN) / ZERO_BIN: a step of 1/128, zero exactly representable.
+ZERO_BIN = N_BINS // 2
+
+
 def to_bins(actions: torch.Tensor) -> torch.Tensor:
-    """Continuous actions in [-1, 1] -> bin indices 0..255 (uniform bins)."""
-    return ((actions.clamp(-1, 1) + 1) / 2 * (N_BINS - 1)).round().long()
+    """Continuous actions in [-1, 1] -> bin indices 0..255 (uniform bins, 1/128 apart).
+
+    Bin 128 is exactly 0: 256 centres spaced evenly from -1 to +1 inclusive would put 0
+    between two bins (the nearest decodes to +0.0039, a constant roll/pitch drift of several
+    degrees over an episode), so the centres are (k - 128) / 128, from -1 to 127/128;
+    +1 (the gripper's open command) decodes to 127/128, which the rollout binarises."""
+    return (actions.clamp(-1, 1) * ZERO_BIN).round().long().add(ZERO_BIN).clamp(0, N_BINS - 1)
 
 
 def from_bins(bins: torch.Tensor) -> torch.Tensor:
-    return bins.float() / (N_BINS - 1) * 2 - 1
+    return (bins.float() - ZERO_BIN) / ZERO_BIN
 
 
 class _Backbone(nn.Module):

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from progal.config import ConfigError
+from progal.perception.detector import DETECTOR_KINDS
 from progal.perception.features import ENTITY_FEATURE_DIM
 
 QUERY_SOURCES = ("template", "instruction")
@@ -45,6 +46,9 @@ class ProgalConfig:
     ``reference_hop`` (on in the full model; :class:`progal.models.modeling.ReferenceHop`):
     the entity keys carry each entity's offset from the template's reference entity, found by
     a first attention over E_t; it only acts where SACA reads GSM entities.
+    ``detector``: what the GSM perceives through (:func:`progal.perception.detector.
+    make_detector`): ``learned`` (RGB-D pixels through the pretrained backbone; every main row)
+    or ``oracle`` (the simulator's segmentation; the labelled "oracle perception" rows).
     """
 
     name: str = "progal"
@@ -69,6 +73,7 @@ class ProgalConfig:
     image_size: int = 64
     fast_condition: str = "g"
     clarify_gate: str = "calibrated"
+    detector: str = "learned"
 
     def __post_init__(self) -> None:
         for key in ("d", "hidden", "entity_dim", "q_dim", "action_dim", "chunk"):
@@ -91,6 +96,7 @@ class ProgalConfig:
             ("key_source", KEY_SOURCES),
             ("fast_condition", FAST_CONDITIONS),
             ("clarify_gate", CLARIFY_GATES),
+            ("detector", DETECTOR_KINDS),
         ):
             if getattr(self, key) not in choices:
                 raise ConfigError(
@@ -188,10 +194,21 @@ CONFIG_CLASSES: dict[str, type] = {
 
 
 def config_from_dict(data: dict[str, Any]) -> VariantConfig:
+    """Rebuild a stored config. A ProGAL config stored before the ``detector`` field existed
+    was trained and evaluated through the oracle detector (the only one there was), so it
+    rebuilds as ``detector="oracle"``, never as the learned default."""
     policy = data.get("policy", "progal")
     if policy not in CONFIG_CLASSES:
         raise ConfigError(f"unknown policy {policy!r}: choose one of {', '.join(CONFIG_CLASSES)}")
+    if CONFIG_CLASSES[policy] is ProgalConfig and "detector" not in data:
+        data = {**data, "detector": "oracle"}
     return CONFIG_CLASSES[policy](**data)
+
+
+def detector_of(cfg: VariantConfig) -> str:
+    """The detector whose training arrays ``cfg`` trains on (the image baselines read the
+    frames of the default, learned-detector arrays)."""
+    return cfg.detector if isinstance(cfg, ProgalConfig) else "learned"
 
 
 #: O_t for the fig:success_LI variants: a DeepSets encoding of E_t of this width.
@@ -211,6 +228,7 @@ VARIANTS: dict[str, Callable[[], VariantConfig]] = {
     ),
     "cond_g": lambda: ProgalConfig(name="cond_g", **OBS_FEATURES),
     "entropy_only": lambda: ProgalConfig(name="entropy_only", clarify_gate="entropy"),
+    "progal_oracle": lambda: ProgalConfig(name="progal_oracle", detector="oracle"),
     "base_vla": lambda: MonolithicConfig(
         name="base_vla", policy="base_vla", chunk=1, keypoints=True
     ),
@@ -276,6 +294,11 @@ VARIANT_INFO: dict[str, VariantInfo] = {
         "the full model's trained network (its checkpoint; trains nothing); the clarify gate "
         "thresholds H_t alone (no calibration)",
         "Table tab:cab-ambiguity: ProGAL (entropy-only)",
+    ),
+    "progal_oracle": VariantInfo(
+        "the GSM perceives through the oracle detector (the simulator's instance segmentation "
+        "and id table) instead of the learned one: a control, reported as 'oracle perception'",
+        "none (a control: the paper's GSM uses pretrained detectors)",
     ),
     "base_vla": VariantInfo(
         "monolithic image + instruction-token policy (patch tokens + a spatial-softmax "

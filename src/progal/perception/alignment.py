@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from progal.perception.detector import DetectorNoise, Frame, SimDetector, labels_from_demo
+from progal.perception.detector import DetectorNoise, Frame, labels_from_demo, make_detector
 from progal.perception.features import SLICES
 from progal.perception.gsm import EntityState, GroundedStateModule, GSMConfig
 
@@ -84,10 +84,15 @@ def track_demo(
     traj: Any,
     config: GSMConfig | None = None,
     noise: DetectorNoise | None = None,
+    detector: str = "oracle",
+    backbone: str | Path | None = None,
 ) -> list[EntityState]:
-    """E_t for every stored frame of a demo, with the nominal calibration of its json."""
-    detector = SimDetector(labels_from_demo(meta), noise, seed=int(meta["episode_seed"]))
-    gsm = GroundedStateModule(detector, config)
+    """E_t for every stored frame of a demo, with the nominal calibration of its json, through
+    the ``detector`` of :func:`progal.perception.detector.make_detector` (the oracle reads the
+    demo's segmentation-id table; the learned one, the pixels through ``backbone``)."""
+    det = make_detector(detector, labels=labels_from_demo(meta), backbone=backbone, noise=noise,
+                        seed=int(meta["episode_seed"]))  # fmt: skip
+    gsm = GroundedStateModule(det, config)
     gsm.reset(int(meta["episode_seed"]))
     calib = {k: np.asarray(v) for k, v in meta["nominal_camera"].items()}
     n = traj["obs"]["sensor_data"]["base_camera"]["rgb"].shape[0]

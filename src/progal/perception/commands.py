@@ -1,4 +1,6 @@
-"""CLI: ``progal gsm-error`` (GSM centroid error and attribute accuracy on nominal scenes) and
+"""CLI: ``progal pretrain-backbone`` (the shared visual backbone, once per profile),
+``progal detector-eval`` (learned against oracle detector on validation scenes),
+``progal gsm-error`` (GSM centroid error and attribute accuracy on nominal scenes) and
 ``progal alignment-accuracy`` (alignment pairs against the demos' stored targets)."""
 
 from __future__ import annotations
@@ -120,5 +122,107 @@ def alignment_accuracy_cmd(args: argparse.Namespace) -> int:
         f"alignment pairs ({r['episodes']} demos, "
         f"{r['episodes_with_one_event_per_subgoal']} with one event per sub-goal)"
     )
+    print_table(rows, as_json=args.json, title=title)
+    return 0
+
+
+def _configure_pretrain(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+
+
+@command("pretrain-backbone", "pretrain the shared visual backbone on the profile's demo frames "
+         "(dense labels of every object; resumes)", _configure_pretrain)  # fmt: skip
+def pretrain_backbone_cmd(args: argparse.Namespace) -> int:
+    """Writes ``results/<profile>/checkpoints/backbone/``: ``backbone.pt`` (the weights with
+    their config and provenance), ``train_state.pt`` (resume), ``pretrain.json`` (frames,
+    steps, seconds, the last losses) and ``run.json``."""
+    import dataclasses
+
+    import torch
+
+    from progal.config import TrainConfig, load_profile, repo_relative, write_run_record
+    from progal.perception.backbone import (
+        BackbonePretraining,
+        class_weights,
+        pretraining_frames,
+        save_backbone,
+    )
+    from progal.training.data import backbone_path, demo_dirs
+    from progal.training.trainer import seed_everything, train
+    from progal.utils.io import atomic_write_json
+
+    profile = load_profile(args.profile)
+    cfg = profile.backbone
+    out = backbone_path(profile).parent
+    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+    dirs = demo_dirs(profile)
+    t0 = time.perf_counter()
+    frames = pretraining_frames(dirs, cfg)
+    load_s = time.perf_counter() - t0
+    print(f"[progal] {len(frames['rgb'])} pretraining frames from {len(dirs)} suites "
+          f"({load_s:.0f} s)")  # fmt: skip
+    seed_everything(cfg.seed)
+    model = BackbonePretraining(cfg, class_weights(frames["class"]))
+    tcfg = TrainConfig(steps=cfg.steps, batch_size=cfg.batch_size, lr=cfg.lr,
+                       warmup_steps=min(100, cfg.steps), checkpoint_every=500)  # fmt: skip
+    source = {"demos": [repo_relative(d) for d in dirs], "frames": len(frames["rgb"])}
+    meta = {"config": cfg.to_dict(), "name": "backbone", "data": source}
+    result = train(model, frames, tcfg, cfg.seed, out / "train_state.pt", meta)
+    save_backbone(backbone_path(profile), model.net, cfg, {"data": source})
+    summary = {"frames": len(frames["rgb"]), "steps": result.steps, "batch_size": cfg.batch_size,
+               "resumed_from": result.resumed_from, "final_losses": result.final_losses,
+               "frame_load_seconds": round(load_s, 1),
+               "train_seconds": round(result.seconds, 1),
+               "parameters": sum(p.numel() for p in model.net.parameters())}  # fmt: skip
+    atomic_write_json(out / "pretrain.json", summary)
+    write_run_record(out, cfg, profile=profile.to_dict(), train=dataclasses.asdict(tcfg))
+    print(f"[progal] backbone: {result.steps} steps in {result.seconds:.0f} s; "
+          f"losses {result.final_losses}")  # fmt: skip
+    return 0
+
+
+def _configure_detector_eval(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--backbone", help="a backbone.pt (default: the profile's pretrained one)")
+    p.add_argument("--perturbation", help="a perturbation NAME:LEVEL, e.g. sensor/gaussian:5")
+    p.add_argument("--suite", default="all", help="a suite, a comma list, or 'all'")
+    p.add_argument("--episodes", type=int, default=10, help="validation scenes per suite")
+    p.add_argument("--frames", type=int, default=4, help="frames per scene")
+    p.add_argument("--stride", type=int, default=12, help="expert steps between frames")
+    p.add_argument("--out", help="also write the rows to this JSON file (atomically)")
+
+
+@command("detector-eval", "learned against oracle detector on validation scenes: precision, "
+         "recall, attributes, centroid error", _configure_detector_eval, table=True)  # fmt: skip
+def detector_eval_cmd(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from progal.config import load_profile, repo_relative
+    from progal.envs.commands import _suites
+    from progal.envs.perturbations import make_perturbation
+    from progal.perception.detector import labels_from_env, make_detector
+    from progal.perception.detector_eval import evaluate_detectors, summarise
+    from progal.training.data import backbone_path
+    from progal.utils.io import atomic_write_json
+
+    profile = load_profile(args.profile)
+    backbone = Path(args.backbone) if args.backbone else backbone_path(profile)
+    learned = make_detector("learned", backbone=backbone)  # a clear error when it is missing
+    detectors = {
+        "learned": lambda env: learned,
+        "oracle": lambda env: make_detector("oracle", labels=labels_from_env(env)),
+    }
+    perturbation = make_perturbation(args.perturbation) if args.perturbation else None
+    pooled = evaluate_detectors(detectors, _suites(args.suite), args.episodes, args.frames,
+                                args.stride, profile.render.resolution, perturbation)  # fmt: skip
+    rows = [{"detector": name, "perturbation": args.perturbation or "nominal", **summarise(p)}
+            for name, p in pooled.items()]  # fmt: skip
+    if args.out:
+        atomic_write_json(args.out, {"backbone": repo_relative(backbone), "suite": args.suite,
+                                     "episodes_per_suite": args.episodes, "frames": args.frames,
+                                     "stride": args.stride, "split": "validation",
+                                     "rows": rows})  # fmt: skip
+    title = (f"detectors on validation scenes ({args.suite}, {args.episodes} scenes x "
+             f"{args.frames} frames), {args.perturbation or 'nominal'}")  # fmt: skip
     print_table(rows, as_json=args.json, title=title)
     return 0

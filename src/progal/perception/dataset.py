@@ -89,8 +89,12 @@ def build_training_arrays(
     config: GSMConfig | None = None,
     noise: DetectorNoise | None = None,
     with_images: bool = False,
+    *,
+    detector: str,
+    backbone: str | Path | None = None,
 ) -> dict[str, torch.Tensor | list[str]]:
-    """Training tensors for ProgalPolicy from demo shards or suite directories (module doc)."""
+    """Training tensors for ProgalPolicy from demo shards or suite directories (module doc);
+    E_t through ``detector`` (``learned`` with the ``backbone`` path, or ``oracle``)."""
     from progal.models.modeling import template_tokens
     from progal.planning.planner import instruction_embedding
 
@@ -102,7 +106,7 @@ def build_training_arrays(
                                              "instr_id")}  # fmt: skip
     instructions: list[str] = []
     for ep, (meta, traj) in enumerate(iter_demo_files(demo_paths)):
-        states = track_demo(meta, traj, config, noise)
+        states = track_demo(meta, traj, config, noise, detector, backbone)
         pairs = {p.subgoal: p for p in alignment_pairs(meta, traj, states)}
         actions = np.asarray(traj["expert_actions"], np.float32)
         events = gripper_events(np.asarray(traj["actions"]))

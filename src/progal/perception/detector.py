@@ -1,23 +1,30 @@
-"""The Detector interface, the default :class:`SimDetector` and its noise model (SPEC section 4).
+"""The Detector interface, the oracle :class:`SimDetector`, its noise model, and the factory.
 
 The paper's GSM runs YOLO-World "as released" on each frame and lifts the boxes with
-Metric3D depth (section 3, "Grounded State Module"). Here the detector reads the simulator's
-instance segmentation: every actor has its own id, and the env says which ids are scene
-objects or plates and what category each is (``env.unwrapped.entities()``, or the
-``entities`` list of a demo's json). That id -> category table is the detector's privilege,
-as YOLO-World's class vocabulary is; colour and size are never given: the GSM perceives them
-from pixels and depth (:mod:`progal.perception.attributes`). Table, ground and robot links
-are not in the table, so they are never detected. The same detector serves every model.
+Metric3D depth (section 3, "Grounded State Module"). Two detectors stand behind one interface:
 
-:class:`DetectorNoise` degrades it, seeded: misses, false positives (random blobs, or a true
-mask with a wrong label), mask erosion, label flips and confidence noise. The default is no
-noise: a perfect detector, so that the robustness tables measure the policy, not a detector
-we made up; the noise knobs exist for the detector-noise ablation and the tests.
+- ``learned`` (the default of every GSM-reading variant):
+  :class:`progal.perception.learned_detector.LearnedDetector`, instances from RGB-D pixels only
+  through the backbone pretrained once per profile (:mod:`progal.perception.backbone`).
+- ``oracle``: :class:`SimDetector` reads the simulator's instance segmentation: every actor has
+  its own id, and the env says which ids are scene objects or plates and what category each is
+  (``env.unwrapped.entities()``, or the ``entities`` list of a demo's json). It is a labelled
+  control ("oracle perception" rows), never the main rows: with it, the detections ignore every
+  Light, Background and Sensor perturbation.
+
+Colour and size are never the detector's: the GSM perceives them from pixels and depth
+(:mod:`progal.perception.attributes`) whichever detector runs. Table, ground and robot links
+are background for both.
+
+:class:`DetectorNoise` degrades the oracle, seeded: misses, false positives (random blobs, or
+a true mask with a wrong label), mask erosion, label flips and confidence noise. The default
+is no noise; the knobs exist for the detector-noise ablation and the tests.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -26,6 +33,8 @@ from progal.config import ConfigError
 from progal.perception.features import ENTITY_CATEGORIES
 
 FP_KINDS = ("blob", "relabel")
+#: The detectors a GSM can run (module docstring); ``learned`` is the default.
+DETECTOR_KINDS = ("learned", "oracle")
 # A true detection's confidence before noise; below 1 so that noise can move it both ways.
 BASE_CONFIDENCE = 0.95
 
@@ -131,7 +140,7 @@ def mask_box(mask: np.ndarray) -> tuple[int, int, int, int]:
 
 
 class SimDetector:
-    """The default detector: instance masks from the simulator's segmentation (module doc).
+    """The oracle detector: instance masks from the simulator's segmentation (module doc).
 
     ``labels`` maps a segmentation id to its category (objects and plates only); build it with
     :func:`labels_from_env` or :func:`labels_from_demo`. Detections come out in increasing
@@ -209,3 +218,33 @@ def labels_from_env(env: Any) -> dict[int, str]:
 def labels_from_demo(meta: dict[str, Any]) -> dict[int, str]:
     """The same table from a demo episode's json (``entities``, progal.envs.demos)."""
     return {int(e["segmentation_id"]): e["category"] for e in meta["entities"]}
+
+
+def make_detector(
+    kind: str,
+    *,
+    labels: dict[int, str] | None = None,
+    backbone: str | Path | None = None,
+    noise: DetectorNoise | None = None,
+    seed: int = 0,
+) -> Detector:
+    """The detector ``kind`` (:data:`DETECTOR_KINDS`): ``oracle`` needs the scene's id table
+    ``labels``; ``learned`` needs the path of the profile's pretrained ``backbone`` and reads
+    pixels only. Noise knobs degrade the oracle only."""
+    if kind == "oracle":
+        if labels is None:
+            raise ConfigError("the oracle detector needs the scene's segmentation-id table")
+        return SimDetector(labels, noise, seed=seed)
+    if kind != "learned":
+        raise ConfigError(f"detector={kind!r}: choose one of {DETECTOR_KINDS}")
+    if noise is not None and noise.active:
+        raise ConfigError("DetectorNoise degrades the oracle detector only (detector: oracle)")
+    if backbone is None:
+        raise ConfigError(
+            "the learned detector needs the profile's pretrained backbone: run "
+            "`progal pretrain-backbone --profile ...` and pass its path"
+        )
+    from progal.perception.backbone import load_backbone
+    from progal.perception.learned_detector import LearnedDetector
+
+    return LearnedDetector(load_backbone(backbone))

@@ -42,7 +42,7 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None, **over
     import dataclasses
 
     from progal.models.checkpoint import save_checkpoint
-    from progal.models.configuration import MonolithicConfig, variant_config
+    from progal.models.configuration import MonolithicConfig, detector_of, variant_config
     from progal.models.modeling import make_policy
     from progal.training.data import policy_inputs, training_arrays
     from progal.training.trainer import seed_everything, train
@@ -50,7 +50,7 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None, **over
     cfg = variant_config(variant, **overrides)
     tcfg = tcfg or profile.train
     torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
-    arrays = training_arrays(profile, chunk=CHUNK)
+    arrays = training_arrays(profile, chunk=CHUNK, detector=detector_of(cfg))
     data = policy_inputs(arrays, cfg)
     seed_everything(seed)
     policy = make_policy(cfg)
@@ -103,7 +103,15 @@ def train_cmd(args: argparse.Namespace) -> int:
 
 
 def _configure_arrays(p: argparse.ArgumentParser) -> None:
+    from progal.perception.detector import DETECTOR_KINDS
+
     p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument(
+        "--detector",
+        default="learned",
+        choices=DETECTOR_KINDS,
+        help="what the GSM perceives through (learned: the pretrained backbone)",
+    )
 
 
 @command("arrays", "build the profile's training arrays from its demos (GSM on every frame)",
@@ -113,9 +121,10 @@ def arrays_cmd(args: argparse.Namespace) -> int:
 
     profile = load_profile(args.profile)
     t0 = time.perf_counter()
-    arrays = training_arrays(profile, chunk=CHUNK)
+    arrays = training_arrays(profile, chunk=CHUNK, detector=args.detector)
+    where = arrays_path(profile, args.detector)
     print(f"[progal] {len(arrays['actions'])} samples from {arrays['episode'].max() + 1} episodes "
-          f"in {arrays_path(profile)} ({time.perf_counter() - t0:.0f} s)")  # fmt: skip
+          f"in {where} ({time.perf_counter() - t0:.0f} s)")  # fmt: skip
     return 0
 
 
@@ -128,6 +137,13 @@ def _configure_rollout(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=int, help="per suite (default: the profile's eval size)")
     p.add_argument("--out", help="write the episodes and rates here (a directory)")
     p.add_argument("--execute", type=int, help="actions run per predicted chunk (default: all)")
+    p.add_argument(
+        "--split",
+        default="validation",
+        choices=("validation", "evaluation"),
+        help="scene seeds: validation (every development choice) or evaluation (the final "
+        "evaluation only; the workflow's nominal rollouts)",
+    )
 
 
 @command("rollout", "closed-loop nominal rollouts of a trained policy, success per suite",
@@ -144,28 +160,31 @@ def rollout_cmd(args: argparse.Namespace) -> int:
     episodes = args.episodes or profile.eval.episodes_per_cell
     out = Path(args.out) if args.out else None
     rows = rollout_suites(profile, args.variant, args.seed, ckpt, suites, episodes, out=out,
-                          execute=args.execute)  # fmt: skip
+                          execute=args.execute, split=args.split)  # fmt: skip
     print_table(rows, as_json=args.json)
     return 0
 
 
 def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episodes: int,
                    out: Path | None = None, execute: int | None = None,
-                   seed_base: int | None = None) -> list[dict]:  # fmt: skip
+                   split: str = "validation") -> list[dict]:  # fmt: skip
     """Nominal rollouts of checkpoint ``ckpt`` per suite: a table row per suite and the pooled
     ``all`` row; with ``out``, one ``<suite>.json`` each (episodes, rate, Wilson interval).
-    ``seed_base``: the first scene seed (default: the evaluation seeds)."""
+    ``split``: the scene seeds (:mod:`progal.evaluation.seeds`); ``evaluation`` is the final
+    evaluation's, and only the workflow's final rollouts ask for it."""
     from progal.evaluation.agents import make_agent
-    from progal.evaluation.rollout import EVAL_SEED_BASE, evaluate
+    from progal.evaluation.rollout import evaluate
+    from progal.evaluation.seeds import split_base
     from progal.models.checkpoint import load_checkpoint
+    from progal.training.data import backbone_path
 
     policy, _ = load_checkpoint(ckpt)
     torch.set_num_threads(1)
-    agent = make_agent(policy, variant)
+    agent = make_agent(policy, variant, backbone=backbone_path(profile))
     rows, total_s, total_n = [], 0, 0
     for suite in suites:
-        base = EVAL_SEED_BASE if seed_base is None else seed_base
-        results = evaluate(agent, suite, episodes, seed=seed, seed_base=base,
+        results = evaluate(agent, suite, episodes, seed=seed, seed_base=split_base(split),
+                           final=split == "evaluation",
                            resolution=profile.render.resolution, execute=execute)  # fmt: skip
         rate = wilson(sum(r.success for r in results), len(results))
         total_s, total_n = total_s + rate.successes, total_n + rate.n
@@ -177,7 +196,7 @@ def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episode
                      "rate % [Wilson 95%]": str(rate), **outcomes})  # fmt: skip
         if out is not None:
             atomic_write_json(out / f"{suite}.json", {
-                "variant": variant, "seed": seed, "checkpoint": repo_relative(ckpt),
+                "variant": variant, "seed": seed, "checkpoint": repo_relative(ckpt), "split": split,
                 "successes": rate.successes, "n": rate.n, "rate": rate.rate,
                 "wilson95": [rate.low, rate.high],
                 "episodes": [r.to_dict() for r in results]})  # fmt: skip

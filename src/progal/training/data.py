@@ -3,8 +3,9 @@
 Every variant of a profile trains on the same arrays, built once from the same demos by
 :func:`progal.perception.dataset.build_training_arrays` (the GSM run over every stored frame,
 plus the frames and instruction ids the image baselines read), so no model sees other data.
-The cache is keyed by the demos' index files and the chunk length; a stale or corrupt cache
-is rebuilt, never silently reused.
+There is one cache per detector (``learned``, the default, or the ``oracle`` control), keyed by
+the demos' index files, the chunk length and, for the learned detector, the pretrained
+backbone's bytes; a stale or corrupt cache is rebuilt, never silently reused.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from progal.envs.episode import SUITE_NAMES
 from progal.models.configuration import MonolithicConfig, VariantConfig
 from progal.utils.io import atomic_save
 
-CACHE_FORMAT = 2  # 2: chunks cut at sub-goal ends, positive_uv, yaw features
+CACHE_FORMAT = 3  # 3: one cache per detector; 2: chunks cut at sub-goal ends, positive_uv
 
 
 def demo_root(profile: Profile) -> Path:
@@ -47,24 +48,49 @@ def demo_count(profile: Profile) -> int:
     return sum(json.loads((d / "index.json").read_text())["episodes"] for d in demo_dirs(profile))
 
 
-def _key(dirs: list[Path], chunk: int) -> str:
-    h = hashlib.sha256(f"{CACHE_FORMAT}:{chunk}".encode())
+def backbone_path(profile: Profile) -> Path:
+    """Where the workflow's ``pretrain_backbone`` rule writes the profile's backbone."""
+    return profile.results_dir / "checkpoints" / "backbone" / "backbone.pt"
+
+
+def file_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _key(dirs: list[Path], chunk: int, detector: str, backbone: Path | None) -> str:
+    h = hashlib.sha256(f"{CACHE_FORMAT}:{chunk}:{detector}".encode())
     for d in dirs:
         h.update((d / "index.json").read_bytes())
+    if backbone is not None:
+        h.update(file_digest(backbone).encode())
     return h.hexdigest()[:16]
 
 
-def arrays_path(profile: Profile) -> Path:
-    return profile.results_dir / "cache" / "train_arrays.pt"
+def arrays_path(profile: Profile, detector: str = "learned") -> Path:
+    return profile.results_dir / "cache" / f"train_arrays_{detector}.pt"
 
 
-def training_arrays(profile: Profile, chunk: int, progress: bool = True) -> dict[str, Any]:
-    """The profile's training arrays (with images), from the cache or built and cached."""
+def training_arrays(
+    profile: Profile, chunk: int, detector: str = "learned", progress: bool = True
+) -> dict[str, Any]:
+    """The profile's training arrays (with images) with E_t from ``detector``, from the cache
+    or built and cached. The learned detector needs the profile's pretrained backbone."""
+    from progal.models.checkpoint import CheckpointError
     from progal.perception.dataset import build_training_arrays
 
     dirs = demo_dirs(profile)
-    key = _key(dirs, chunk)
-    path = arrays_path(profile)
+    backbone = backbone_path(profile) if detector == "learned" else None
+    if backbone is not None and not backbone.exists():
+        raise CheckpointError(
+            f"no pretrained backbone at {repo_relative(backbone)}: run `progal pretrain-backbone "
+            f"--profile {profile.name}` (the workflow's pretrain_backbone rule) first"
+        )
+    key = _key(dirs, chunk, detector, backbone)
+    path = arrays_path(profile, detector)
     if path.exists():
         try:
             arrays = torch.load(path, weights_only=False)
@@ -75,10 +101,15 @@ def training_arrays(profile: Profile, chunk: int, progress: bool = True) -> dict
             print(f"[progal] rebuilding unreadable cache {path} ({type(err).__name__})")
     if progress:
         print(f"[progal] building training arrays from {len(dirs)} suites (GSM on every frame)")
-    arrays = build_training_arrays(dirs, chunk=chunk, with_images=True)
-    arrays["source"] = json.dumps(
-        {"demos": [repo_relative(d) for d in dirs], "chunk": chunk, "key": key}
+    arrays = build_training_arrays(
+        dirs, chunk=chunk, with_images=True, detector=detector, backbone=backbone
     )
+    arrays["source"] = json.dumps({
+        "demos": [repo_relative(d) for d in dirs], "chunk": chunk, "key": key,
+        "detector": detector,
+        "backbone": None if backbone is None else {"path": repo_relative(backbone),
+                                                   "sha256": file_digest(backbone)},
+    })  # fmt: skip
     atomic_save(path, lambda p: torch.save(arrays, p))
     return arrays
 

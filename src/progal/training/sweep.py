@@ -5,7 +5,7 @@ full model, "tuned until [their] nominal success is reported and reasonable". A 
 ``sweep`` section (:class:`progal.config.SweepConfig`) names values of the learning rate, the
 width (``MonolithicConfig.dim``) and the gradient steps, swept one axis at a time around the
 first value of each (:func:`grid`); each point trains on the sweep seed and is scored
-by nominal success on *validation* scenes (:data:`progal.evaluation.rollout.VALIDATION_SEED_BASE`,
+by nominal success on *validation* scenes (:data:`progal.evaluation.seeds.VALIDATION_SEED_BASE`,
 never the evaluation scenes the reported numbers come from). ``sweep-select`` picks the best
 point and writes ``best.json``: the highest validation success; ties go to the lowest
 *validation loss* (the baseline's own training objective on expert demonstrations recorded on
@@ -97,7 +97,6 @@ def _configure_point(p: argparse.ArgumentParser) -> None:
          _configure_point, table=True)  # fmt: skip
 def sweep_point_cmd(args: argparse.Namespace) -> int:
     from progal.envs.episode import SUITE_NAMES
-    from progal.evaluation.rollout import VALIDATION_SEED_BASE
     from progal.training.commands import rollout_suites, train_variant
 
     profile = load_profile(args.profile)
@@ -109,9 +108,15 @@ def sweep_point_cmd(args: argparse.Namespace) -> int:
     tcfg = dataclasses.replace(profile.train, lr=lr, steps=steps,
                                warmup_steps=min(profile.train.warmup_steps, steps))  # fmt: skip
     summary = train_variant(profile, args.variant, seed, out, tcfg, dim=width)
-    rows = rollout_suites(profile, args.variant, seed, out / "policy.pt", SUITE_NAMES,
-                          profile.sweep.episodes_per_suite, out=out,
-                          seed_base=VALIDATION_SEED_BASE)  # fmt: skip
+    rows = rollout_suites(
+        profile,
+        args.variant,
+        seed,
+        out / "policy.pt",
+        SUITE_NAMES,
+        profile.sweep.episodes_per_suite,
+        out=out,
+    )  # fmt: skip (validation)
     files = [read_json(out / f"{s}.json") for s in SUITE_NAMES]
     successes, n = sum(f["successes"] for f in files), sum(f["n"] for f in files)
     atomic_write_json(out / "point.json", {
@@ -155,7 +160,7 @@ def sweep_validation_cmd(args: argparse.Namespace) -> int:
 
     from progal.envs.demos import DemoSettings, collect_demos
     from progal.envs.episode import SUITE_NAMES
-    from progal.evaluation.rollout import VALIDATION_SEED_BASE
+    from progal.evaluation.seeds import VALIDATION_SEED_BASE
     from progal.perception.dataset import build_training_arrays
     from progal.training.commands import CHUNK
     from progal.utils.io import atomic_save
@@ -173,7 +178,9 @@ def sweep_validation_cmd(args: argparse.Namespace) -> int:
         rows.append({"suite": suite, "episodes": index["episodes"], "steps": index["steps"],
                      "skipped": index["skipped"], "first seed": offset})  # fmt: skip
     dirs = [root / s for s in SUITE_NAMES]
-    arrays = build_training_arrays(dirs, chunk=CHUNK, with_images=True)
+    # the baselines' validation loss reads only the frames, q_t and actions of these arrays;
+    # their E_t (unused) comes from the oracle so that this rule needs no backbone
+    arrays = build_training_arrays(dirs, chunk=CHUNK, with_images=True, detector="oracle")
     arrays["source"] = repr({"demos": [repo_relative(d) for d in dirs], "seed_offset": offset})
     atomic_save(validation_arrays_path(profile), lambda p: torch.save(arrays, p))
     print_table(rows, as_json=args.json, title=f"validation demos in {repo_relative(root)}")

@@ -107,6 +107,28 @@ properties:
         minimum: 1
         default: 500
         description: Save a resumable checkpoint every this many steps.
+  backbone:
+    type: object
+    additionalProperties: false
+    description: >
+      Pretraining of the shared visual backbone on the profile's demo frames
+      (progal.perception.backbone.BackboneConfig, whose docstring gives each key's meaning
+      and default; the dataclass checks the ranges).
+    properties:
+      channels: {type: array, items: {type: integer, minimum: 4}, minItems: 3, maxItems: 3}
+      steps: {type: integer, minimum: 1}
+      batch_size: {type: integer, minimum: 1}
+      crop: {type: integer, minimum: 16}
+      lr: {type: number, exclusiveMinimum: 0}
+      frame_stride: {type: integer, minimum: 1}
+      max_frames: {type: integer, minimum: 1}
+      centre_sigma: {type: number, exclusiveMinimum: 0}
+      min_pixels: {type: integer, minimum: 1}
+      brightness: {type: number, minimum: 0, exclusiveMaximum: 1}
+      contrast: {type: number, minimum: 0, exclusiveMaximum: 1}
+      saturation: {type: number, minimum: 0, exclusiveMaximum: 1}
+      noise_std: {type: number, minimum: 0, maximum: 0.5}
+      seed: {type: integer, minimum: 0}
   eval:
     type: object
     additionalProperties: false

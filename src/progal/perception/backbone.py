@@ -1,0 +1,294 @@
+"""The shared visual backbone: a small dense network pretrained once per profile.
+
+The paper's models all perceive through pretrained networks: the GSM through YOLO-World and
+Metric3D "as released" (section 3), OpenVLA through SigLIP and DINOv2. No model hub is
+reachable here, so every model gets the same stand-in: a small U-Net over RGB-D, pretrained
+once per profile on rendered frames of *training* scenes (the stored demo frames) with dense
+labels derived from the stored segmentation and entity table, for every object in the frame:
+
+- per-pixel class: background, then :data:`progal.perception.features.ENTITY_CATEGORIES`
+  (block, mug, bottle, fruit, plate);
+- per-pixel colour (objects and plates) and size (objects), ignored elsewhere;
+- an object-centre heatmap: a Gaussian of width ``centre_sigma`` px at the pixel mean of each
+  instance's visible mask (CenterNet's target, Zhou et al. 2019), which lets the detector split
+  touching objects of one class.
+
+Never which object an instruction names: the labels are the same for every instruction.
+Augmentation is one generic recipe (random crops and horizontal flips; brightness, contrast and
+saturation jitter; Gaussian pixel noise), chosen before any robustness number was measured; the
+evaluation's perturbation generators are never used in training. Hue is not jittered: it is what
+a colour word means.
+
+Who reads it: :class:`progal.perception.learned_detector.LearnedDetector` (the default detector
+of every GSM-reading variant) and the image baselines and ``no_gsm``, whose patch tokens start
+from :meth:`DenseBackbone.tokens` (:mod:`progal.models.vision`).
+Departure (paper/departures.md): a 120k-parameter U-Net trained on our own frames stands in for
+open-vocabulary detectors and web-scale encoders; it knows only this benchmark's categories.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from progal.config import BackboneConfig
+from progal.envs.vocabulary import COLOURS, SIZES
+from progal.perception.features import ENTITY_CATEGORIES
+
+#: The per-pixel classes: 0 is background, then the entity categories in their feature order.
+CLASSES: tuple[str, ...] = ("background", *ENTITY_CATEGORIES)
+IGNORE = -1
+#: Depth enters as metres minus this offset (the tabletop lies about 0.5-1.2 m away).
+DEPTH_OFFSET_M = 1.0
+
+
+def _block(cin: int, cout: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(cin, cout, 3, padding=1), nn.GroupNorm(4, cout), nn.ReLU(),
+        nn.Conv2d(cout, cout, 3, padding=1), nn.GroupNorm(4, cout), nn.ReLU(),
+    )  # fmt: skip
+
+
+def backbone_input(rgb: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
+    """RGB (B, H, W, 3) uint8 and depth (B, H, W) int16 millimetres -> (B, 4, H, W) float:
+    intensities in [0, 1] and depth in metres minus :data:`DEPTH_OFFSET_M` (missing depth,
+    0 mm, becomes -1)."""
+    x = rgb.permute(0, 3, 1, 2).float() / 255.0
+    d = depth.float()[:, None] / 1000.0 - DEPTH_OFFSET_M
+    return torch.cat([x, d], 1)
+
+
+class DenseBackbone(nn.Module):
+    """A three-level U-Net (GroupNorm, so a frame's output does not depend on its batch) with
+    four 1x1 heads: class, colour, size and centre logits, at the input's resolution."""
+
+    HEADS: ClassVar[dict[str, int]] = {
+        "class": len(CLASSES),
+        "colour": len(COLOURS),
+        "size": len(SIZES),
+        "centre": 1,
+    }
+
+    def __init__(self, channels: tuple[int, int, int] = (16, 32, 64)) -> None:
+        super().__init__()
+        c1, c2, c3 = channels
+        self.channels = tuple(channels)
+        self.enc1, self.enc2, self.enc3 = _block(4, c1), _block(c1, c2), _block(c2, c3)
+        self.up2, self.dec2 = nn.ConvTranspose2d(c3, c2, 2, stride=2), _block(2 * c2, c2)
+        self.up1, self.dec1 = nn.ConvTranspose2d(c2, c1, 2, stride=2), _block(2 * c1, c1)
+        self.head = nn.Conv2d(c1, sum(self.HEADS.values()), 1)
+
+    def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The encoder's maps at 1, 1/2 and 1/4 resolution (input sides: multiples of 4)."""
+        f1 = self.enc1(x)
+        f2 = self.enc2(F.max_pool2d(f1, 2))
+        return f1, f2, self.enc3(F.max_pool2d(f2, 2))
+
+    def decode(self, f1: torch.Tensor, f2: torch.Tensor, f3: torch.Tensor) -> torch.Tensor:
+        """The last decoder map (B, c1, H, W), before the heads."""
+        d2 = self.dec2(torch.cat([self.up2(f3), f2], 1))
+        return self.dec1(torch.cat([self.up1(d2), f1], 1))
+
+    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        out = self.head(self.decode(*self.encode(x)))
+        return dict(zip(self.HEADS, out.split(list(self.HEADS.values()), 1), strict=True))
+
+    @property
+    def token_dim(self) -> int:
+        """Channels of :meth:`tokens`: the bottleneck plus the four heads' outputs."""
+        return self.channels[2] + sum(self.HEADS.values())
+
+    def tokens(self, x: torch.Tensor, grid: int) -> torch.Tensor:
+        """(B, grid * grid, token_dim) patch tokens for the image policies: the 1/4-resolution
+        bottleneck and the heads' logits, each average-pooled to a ``grid`` x ``grid`` grid.
+        The heads' channels carry what pretraining made explicit (class, colour, size, centre);
+        the bottleneck carries the rest."""
+        f1, f2, f3 = self.encode(x)
+        heads = self.head(self.decode(f1, f2, f3))
+        maps = [F.adaptive_avg_pool2d(f3, grid), F.adaptive_avg_pool2d(heads, grid)]
+        return torch.cat(maps, 1).flatten(2).transpose(1, 2)
+
+
+def dense_targets(
+    segmentation: np.ndarray, entities: Iterable[dict[str, Any]], sigma: float, min_pixels: int
+) -> dict[str, np.ndarray]:
+    """Per-pixel labels of one frame from its segmentation ids and the demo's entity table
+    (``meta["entities"]``: segmentation_id, category, colour, size).
+
+    Returns ``class`` (H, W) uint8, ``colour`` and ``size`` (H, W) int8 with :data:`IGNORE`
+    where undefined (background; plates have no size), ``centre`` (H, W) uint8 (the heatmap
+    x 255: the maximum over instances of exp(-r^2 / 2 sigma^2)). Robot, table and ground are
+    not in the entity table, so they are background.
+    """
+    h, w = segmentation.shape
+    cls = np.zeros((h, w), np.uint8)
+    colour = np.full((h, w), IGNORE, np.int8)
+    size = np.full((h, w), IGNORE, np.int8)
+    heat = np.zeros((h, w), np.float32)
+    vv, uu = np.mgrid[0:h, 0:w]
+    for e in entities:
+        mask = segmentation == int(e["segmentation_id"])
+        n = int(mask.sum())
+        if not n:
+            continue
+        cls[mask] = CLASSES.index(e["category"])
+        colour[mask] = COLOURS.index(e["colour"])
+        if e["category"] != "plate" and e.get("size") in SIZES:
+            size[mask] = SIZES.index(e["size"])
+        if n >= min_pixels:
+            cv, cu = np.argwhere(mask).mean(0)
+            heat = np.maximum(heat, np.exp(-((vv - cv) ** 2 + (uu - cu) ** 2) / (2 * sigma**2)))
+    return {"class": cls, "colour": colour, "size": size,
+            "centre": np.round(heat * 255).astype(np.uint8)}  # fmt: skip
+
+
+def pretraining_frames(
+    demo_paths: list[str | Path], cfg: BackboneConfig
+) -> dict[str, torch.Tensor]:
+    """Every ``frame_stride``-th stored frame of the demos with its dense labels (at most
+    ``max_frames``, evenly thinned): ``rgb`` (N, H, W, 3) uint8, ``depth`` (N, H, W) int16,
+    ``class`` / ``colour`` / ``size`` / ``centre`` as :func:`dense_targets`. Deterministic."""
+    from progal.perception.alignment import iter_demo_files
+
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("rgb", "depth", "class", "colour",
+                                                         "size", "centre")}  # fmt: skip
+    for meta, traj in iter_demo_files(demo_paths):
+        cam = traj["obs"]["sensor_data"]["base_camera"]
+        step = cfg.frame_stride
+        rgb, depth = np.asarray(cam["rgb"][::step]), np.asarray(cam["depth"][::step])
+        seg = np.asarray(cam["segmentation"][::step])
+        for i in range(len(rgb)):
+            lab = dense_targets(seg[i, ..., 0], meta["entities"], cfg.centre_sigma, cfg.min_pixels)
+            cols["rgb"].append(rgb[i].astype(np.uint8))
+            cols["depth"].append(depth[i, ..., 0].astype(np.int16))
+            for k, v in lab.items():
+                cols[k].append(v)
+    if not cols["rgb"]:
+        raise ValueError(f"no demo frames in {[str(p) for p in demo_paths]}: make the demos first")
+    keep = np.arange(len(cols["rgb"]))
+    if len(keep) > cfg.max_frames:
+        keep = np.linspace(0, len(keep) - 1, cfg.max_frames).round().astype(int)
+    return {k: torch.from_numpy(np.stack([v[i] for i in keep])) for k, v in cols.items()}
+
+
+def class_weights(cls: torch.Tensor) -> torch.Tensor:
+    """Square-root inverse-frequency weights of the pixel classes, mean 1 over the classes
+    present (background is 85-90% of the pixels; an object class 1-2%)."""
+    counts = torch.bincount(cls.flatten().long(), minlength=len(CLASSES)).double()
+    w = torch.where(counts > 0, counts.sum() / counts.clamp(min=1), torch.zeros_like(counts))
+    w = w.sqrt()
+    return (w / w[counts > 0].mean()).float()
+
+
+def centre_focal_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """CenterNet's penalty-reduced focal loss (alpha 2, beta 4) on a Gaussian heatmap target,
+    normalised by the number of peaks (pixels where the target is 1)."""
+    p = torch.sigmoid(logits).clamp(1e-4, 1 - 1e-4)
+    pos = target >= 0.999
+    pos_loss = -(torch.log(p) * (1 - p) ** 2)[pos].sum()
+    neg_loss = -(torch.log(1 - p) * p**2 * (1 - target) ** 4)[~pos].sum()
+    return (pos_loss + neg_loss) / pos.sum().clamp(min=1)
+
+
+class BackbonePretraining(nn.Module):
+    """The pretraining objective around a :class:`DenseBackbone`, in the trainer's protocol
+    (``forward(batch) -> (loss, loss_dict)``, :func:`progal.training.trainer.train`).
+
+    A batch holds full stored frames; the random crop, flip and photometric jitter are drawn
+    here from a generator seeded by (config seed, step), the step kept as a buffer in the
+    state dict, so a resumed pretraining equals an unbroken one.
+    Loss = class CE (sqrt inverse-frequency weights) + colour CE + size CE + centre focal loss.
+    """
+
+    def __init__(self, cfg: BackboneConfig, weights: torch.Tensor) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.net = DenseBackbone(cfg.channels)
+        self.register_buffer("weights", weights.float())
+        self.register_buffer("step", torch.zeros((), dtype=torch.long))
+
+    def augment(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+        cfg = self.cfg
+        g = torch.Generator().manual_seed(cfg.seed * 1_000_003 + int(self.step))
+        x = backbone_input(batch["rgb"], batch["depth"])
+        b, _, h, w = x.shape
+        c = min(cfg.crop, h, w)
+        v0 = torch.randint(0, h - c + 1, (b,), generator=g)
+        u0 = torch.randint(0, w - c + 1, (b,), generator=g)
+        flip = torch.rand(b, generator=g) < 0.5
+
+        def crop(t: torch.Tensor) -> torch.Tensor:
+            out = torch.stack([t[i, ..., v0[i] : v0[i] + c, u0[i] : u0[i] + c] for i in range(b)])
+            return torch.where(flip.view(-1, *[1] * (out.dim() - 1)), out.flip(-1), out)
+
+        x = crop(x)
+        rgb, depth = x[:, :3], x[:, 3:]
+        jitter = lambda s: 1 + (torch.rand(b, 1, 1, 1, generator=g) * 2 - 1) * s  # noqa: E731
+        rgb = rgb * jitter(cfg.brightness)
+        mean = rgb.mean((1, 2, 3), keepdim=True)
+        rgb = (rgb - mean) * jitter(cfg.contrast) + mean
+        grey = rgb.mean(1, keepdim=True)
+        rgb = (rgb - grey) * jitter(cfg.saturation) + grey
+        sigma = torch.rand(b, 1, 1, 1, generator=g) * cfg.noise_std
+        rgb = (rgb + torch.randn(rgb.shape, generator=g) * sigma).clamp(0, 1)
+        labels = {k: crop(batch[k]) for k in ("class", "colour", "size", "centre")}
+        return torch.cat([rgb, depth], 1), labels
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        x, lab = self.augment(batch)
+        if self.training:
+            self.step += 1
+        out = self.net(x)
+        l_cls = F.cross_entropy(out["class"], lab["class"].long(), weight=self.weights)
+        l_col = F.cross_entropy(out["colour"], lab["colour"].long(), ignore_index=IGNORE)
+        l_size = F.cross_entropy(out["size"], lab["size"].long(), ignore_index=IGNORE)
+        l_ctr = centre_focal_loss(out["centre"][:, 0], lab["centre"].float() / 255.0)
+        # a crop with no object pixels has no colour/size target: CE of an empty set is NaN
+        l_col, l_size = torch.nan_to_num(l_col), torch.nan_to_num(l_size)
+        loss = l_cls + l_col + l_size + l_ctr
+        return loss, {"loss": loss.detach(), "class": l_cls.detach(), "colour": l_col.detach(),
+                      "size": l_size.detach(), "centre": l_ctr.detach()}  # fmt: skip
+
+
+def save_backbone(path: str | Path, net: DenseBackbone, cfg: BackboneConfig, meta: dict) -> Path:
+    """The pretrained weights with their config and provenance (atomic)."""
+    from progal.utils.io import atomic_save
+
+    state = {"model": net.state_dict(), "config": cfg.to_dict(), **meta}
+    return atomic_save(path, lambda p: torch.save(state, p))
+
+
+_LOADED: dict[str, DenseBackbone] = {}
+
+
+def load_backbone(path: str | Path) -> DenseBackbone:
+    """The pretrained backbone at ``path`` in eval mode (cached per process), or a clear error."""
+    from progal.models.checkpoint import CheckpointError
+
+    key = str(Path(path).resolve())
+    if key in _LOADED:
+        return _LOADED[key]
+    p = Path(path)
+    if not p.exists():
+        raise CheckpointError(
+            f"no pretrained backbone at {p}: run `progal pretrain-backbone --profile ...` "
+            f"(the workflow's pretrain_backbone rule) first"
+        )
+    try:
+        state = torch.load(p, map_location="cpu", weights_only=False)
+        cfg = BackboneConfig(**{**state["config"], "channels": tuple(state["config"]["channels"])})
+        net = DenseBackbone(cfg.channels)
+        net.load_state_dict(state["model"])
+    except Exception as err:
+        raise CheckpointError(
+            f"{p} is not a readable backbone ({type(err).__name__}: {err}): delete it and rerun "
+            f"`progal pretrain-backbone`"
+        ) from err
+    _LOADED[key] = net.eval()
+    return _LOADED[key]

@@ -1,0 +1,107 @@
+"""The learned detector: instances from RGB-D pixels only, through the pretrained backbone.
+
+The default detector of every GSM-reading variant (the stand-in for YOLO-World + Metric3D,
+paper section 3). It reads the frame's RGB and depth, never its segmentation or the scene's
+id table (the oracle :class:`progal.perception.detector.SimDetector` does; it stays as a
+labelled control). Per frame:
+
+1. the :class:`progal.perception.backbone.DenseBackbone` gives per-pixel class probabilities
+   and an object-centre heatmap;
+2. the pixels of each entity class form connected components (8-neighbourhood);
+3. a component holding two or more centre peaks (local maxima over ``peak_window`` px above
+   ``peak_threshold``) is split between them, each pixel to its nearest peak: touching objects
+   of one class are the errors a component-only detector makes;
+4. a component with no centre peak and fewer than ``fragment_pixels`` pixels is dropped: a
+   border fragment mislabelled as another class; masks under ``min_pixels`` are dropped too;
+5. confidence = the mean probability of the label over the mask.
+
+Colour and size are not the detector's: the GSM perceives them from the mask's pixels and
+lifted points for every detector alike (:mod:`progal.perception.attributes`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from scipy import ndimage
+
+from progal.config import ConfigError
+from progal.perception.backbone import CLASSES, DenseBackbone, backbone_input
+from progal.perception.detector import Detection, Frame, mask_box
+
+
+@dataclass(frozen=True)
+class LearnedDetectorConfig:
+    """Post-processing of the backbone's maps (module docstring, steps 3-4)."""
+
+    peak_threshold: float = 0.3
+    peak_window: int = 5
+    min_pixels: int = 8
+    fragment_pixels: int = 40
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.peak_threshold < 1.0:
+            raise ConfigError(f"peak_threshold={self.peak_threshold!r} must be in (0, 1)")
+        if self.peak_window < 3 or self.peak_window % 2 == 0:
+            raise ConfigError(f"peak_window={self.peak_window!r}: an odd number >= 3")
+        if self.min_pixels < 1 or self.fragment_pixels < self.min_pixels:
+            raise ConfigError("need 1 <= min_pixels <= fragment_pixels")
+
+
+class LearnedDetector:
+    """:class:`progal.perception.detector.Detector` over a pretrained backbone (module doc).
+    Deterministic: ``reset`` has nothing to re-seed."""
+
+    def __init__(self, backbone: DenseBackbone, config: LearnedDetectorConfig | None = None):
+        self.backbone = backbone.eval()
+        self.config = config or LearnedDetectorConfig()
+
+    def reset(self, seed: int) -> None:
+        return None
+
+    def maps(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        """Per-pixel class probabilities (C, H, W) and the centre heatmap (H, W)."""
+        x = backbone_input(
+            torch.from_numpy(np.ascontiguousarray(frame.rgb))[None],
+            torch.from_numpy(np.ascontiguousarray(frame.depth))[None],
+        )
+        with torch.inference_mode():
+            out = self.backbone(x)
+        prob = out["class"][0].softmax(0).numpy()
+        return prob, torch.sigmoid(out["centre"][0, 0]).numpy()
+
+    def detect(self, frame: Frame) -> list[Detection]:
+        c = self.config
+        prob, centre = self.maps(frame)
+        label = prob.argmax(0)
+        peaks = (centre == ndimage.maximum_filter(centre, size=c.peak_window)) & (
+            centre > c.peak_threshold
+        )
+        out: list[Detection] = []
+        for k in range(1, len(CLASSES)):
+            comps, n = ndimage.label(label == k, structure=np.ones((3, 3), bool))
+            for j in range(1, n + 1):
+                comp = comps == j
+                for mask in self._split(comp, np.argwhere(peaks & comp)):
+                    if mask.sum() < c.min_pixels:
+                        continue
+                    conf = float(prob[k][mask].mean())
+                    out.append(Detection(mask, mask_box(mask), CLASSES[k], conf))
+        return out
+
+    def _split(self, comp: np.ndarray, peaks: np.ndarray) -> list[np.ndarray]:
+        if len(peaks) == 0:
+            return [comp] if comp.sum() >= self.config.fragment_pixels else []
+        if len(peaks) == 1:
+            return [comp]
+        pix = np.argwhere(comp)
+        nearest = ((pix[:, None, :] - peaks[None]) ** 2).sum(-1).argmin(1)
+        masks = []
+        for i in range(len(peaks)):
+            m = np.zeros_like(comp)
+            sel = pix[nearest == i]
+            m[sel[:, 0], sel[:, 1]] = True
+            masks.append(m)
+        return masks

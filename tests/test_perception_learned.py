@@ -1,0 +1,168 @@
+"""The shared backbone, the learned detector and the detector evaluation, on real demo frames.
+
+One Object-suite demo is recorded with the real writer; the backbone pretrains a few steps on
+its frames through the real trainer (resume included); the learned detector reads only RGB-D.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from progal.config import BackboneConfig, ConfigError, TrainConfig
+from progal.envs.demos import DemoSettings, make_demo_env, write_shard
+from progal.perception.alignment import iter_demo_files, track_demo
+from progal.perception.backbone import (
+    CLASSES,
+    IGNORE,
+    BackbonePretraining,
+    DenseBackbone,
+    class_weights,
+    dense_targets,
+    load_backbone,
+    pretraining_frames,
+    save_backbone,
+)
+from progal.perception.detector import Frame, make_detector
+from progal.perception.detector_eval import match, score_frame
+from progal.perception.learned_detector import LearnedDetector
+from progal.training.trainer import train
+
+CFG = BackboneConfig(channels=(8, 8, 16), steps=4, batch_size=4, crop=32, frame_stride=8)
+
+
+@pytest.fixture(scope="module")
+def shard(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demos")
+    settings = DemoSettings(resolution=64, noise_fraction=0.0)
+    env = make_demo_env("object", settings)
+    rec = write_shard("object", 0, [0], out, settings, env=env)
+    env.close()
+    assert len(rec["episodes"]) == 1, rec["skipped_seeds"]
+    return out / "shard_0000.h5"
+
+
+def test_dense_targets_follow_the_segmentation_and_entity_table() -> None:
+    seg = np.zeros((8, 8), np.int32)
+    seg[1:4, 1:4] = 7  # a red small block
+    seg[5:8, 4:8] = 9  # a blue plate
+    seg[0, 7] = 3  # a robot link: not in the table
+    ents = [{"segmentation_id": 7, "category": "block", "colour": "red", "size": "small"},
+            {"segmentation_id": 9, "category": "plate", "colour": "blue", "size": None}]  # fmt: skip
+    lab = dense_targets(seg, ents, sigma=1.0, min_pixels=4)
+    assert lab["class"][2, 2] == CLASSES.index("block") and lab["class"][6, 5] == CLASSES.index(
+        "plate"
+    )
+    assert lab["class"][0, 7] == 0 and lab["colour"][0, 0] == IGNORE
+    assert lab["size"][6, 5] == IGNORE and lab["size"][2, 2] == 0 and lab["colour"][6, 5] == 2
+    assert lab["centre"][2, 2] == 255 and lab["centre"].max() == 255  # a peak per instance
+    assert lab["centre"][6, 5] < 255 or lab["centre"][6, 6] < 255  # the plate's peak is central
+
+
+def test_pretraining_runs_resumes_exactly_and_round_trips(shard, tmp_path) -> None:
+    frames = pretraining_frames([shard], CFG)
+    assert frames["rgb"].dtype == torch.uint8 and frames["class"].shape == frames["depth"].shape
+    assert (frames["class"] > 0).any(), "no object pixels in the frames"
+    tcfg = TrainConfig(steps=CFG.steps, batch_size=CFG.batch_size, lr=CFG.lr, warmup_steps=1,
+                       checkpoint_every=2)  # fmt: skip
+    meta = {"config": CFG.to_dict(), "name": "backbone"}
+
+    def run(path, stop_at=None):
+        torch.manual_seed(0)
+        model = BackbonePretraining(CFG, class_weights(frames["class"]))
+        r = train(model, frames, tcfg, 0, path, meta, progress=False, stop_at=stop_at)
+        return model, r
+
+    whole, r = run(tmp_path / "a.pt")
+    assert r.steps == CFG.steps and np.isfinite(r.final_losses["loss"])
+    run(tmp_path / "b.pt", stop_at=2)
+    resumed, r2 = run(tmp_path / "b.pt")
+    assert r2.resumed_from == 2
+    for k, v in whole.state_dict().items():
+        assert torch.equal(v, resumed.state_dict()[k]), k
+    path = save_backbone(tmp_path / "backbone.pt", whole.net, CFG, {"data": "test"})
+    loaded = load_backbone(path)
+    x = torch.rand(1, 4, 32, 32)
+    with torch.no_grad():
+        assert torch.equal(loaded(x)["class"], whole.net.eval()(x)["class"])
+        assert loaded.tokens(x, 4).shape == (1, 16, loaded.token_dim)
+
+
+def test_learned_detector_reads_pixels_only(shard, tiny_backbone) -> None:
+    """The segmentation is never read: scrambling it changes no detection."""
+    det = make_detector("learned", backbone=tiny_backbone)
+    assert isinstance(det, LearnedDetector)
+    for meta, traj in iter_demo_files([shard]):  # the h5 file is open inside the loop only
+        check_pixels_only(det, meta, traj, tiny_backbone)
+
+
+def check_pixels_only(det, meta, traj, tiny_backbone) -> None:
+    frame = Frame.from_demo(traj, 0)
+    scrambled = Frame(frame.rgb, frame.depth, np.random.default_rng(0).permutation(
+        frame.segmentation.ravel()).reshape(frame.segmentation.shape))  # fmt: skip
+    a, b = det.detect(frame), det.detect(scrambled)
+    assert [(d.category, d.box) for d in a] == [(d.category, d.box) for d in b]
+    for d in a:
+        assert d.mask.shape == frame.depth.shape and d.category in CLASSES[1:]
+        assert 0 < d.confidence <= 1
+    states = track_demo(meta, traj, detector="learned", backbone=tiny_backbone)
+    assert len(states) == traj["obs"]["sensor_data"]["base_camera"]["rgb"].shape[0]
+
+
+def test_touching_instances_are_split_at_their_centre_peaks() -> None:
+    """Two touching blocks form one component; the centre heatmap has two peaks."""
+
+    class Fixed(DenseBackbone):
+        def forward(self, x):
+            h, w = x.shape[-2:]
+            cls = torch.full((1, len(CLASSES), h, w), -10.0)
+            cls[0, 0] = 10
+            cls[0, 0, 4:10, 2:14], cls[0, 1, 4:10, 2:14] = -10, 10  # one block-class region
+            ctr = torch.full((1, 1, h, w), -10.0)
+            ctr[0, 0, 7, 5] = ctr[0, 0, 7, 10] = 5.0
+            return {"class": cls, "centre": ctr}
+
+    frame = Frame(np.zeros((16, 16, 3), np.uint8), np.full((16, 16), 800, np.int16),
+                  np.zeros((16, 16), np.int32))  # fmt: skip
+    dets = LearnedDetector(Fixed((4, 4, 4))).detect(frame)
+    assert [d.category for d in dets] == ["block", "block"]
+    assert dets[0].mask.sum() == dets[1].mask.sum() == 36
+    assert not (dets[0].mask & dets[1].mask).any()
+
+
+def test_detector_factory_and_scoring_errors() -> None:
+    with pytest.raises(ConfigError, match="pretrained backbone"):
+        make_detector("learned")
+    with pytest.raises(ConfigError, match="choose one of"):
+        make_detector("yolo")
+    with pytest.raises(ConfigError, match="id table"):
+        make_detector("oracle")
+    with pytest.raises(ConfigError, match="backbone.crop"):
+        BackboneConfig(crop=30)
+
+
+def test_matching_and_frame_score_against_a_hand_made_case() -> None:
+    from types import SimpleNamespace
+
+    from progal.perception.detector import Detection, mask_box
+
+    seg = np.zeros((10, 10), np.int32)
+    seg[1:5, 1:5] = 1
+    seg[6:9, 6:9] = 2
+    seg[0, 9] = 3  # an instance too small to count
+    m1 = seg == 1
+    half = np.zeros_like(m1)
+    half[1:3, 1:5] = True  # IoU 0.5 with instance 1 only if alone: here the duplicate
+    dets = [Detection(m1, mask_box(m1), "block", 0.9), Detection(seg == 3, (9, 0, 10, 1), "mug", 0.5),
+            Detection(half, mask_box(half), "block", 0.5)]  # fmt: skip
+    truth = {1: seg == 1, 2: seg == 2}
+    assert [(i, k) for i, k, _ in match(dets, truth)] == [(0, 1)]
+    spec = SimpleNamespace(category="block", colour="red", size="small")
+    ents = {k: SimpleNamespace(spec=spec) for k in (1, 2, 3)}
+    calib = {"intrinsic_cv": np.eye(3), "extrinsic_cv": np.eye(4)[:3]}
+    out = score_frame(dets, Frame(np.zeros((10, 10, 3), np.uint8), np.full((10, 10), 500),
+                                  seg), ents, {k: np.zeros(3) for k in ents}, calib, 4)  # fmt: skip
+    # one true positive, one false positive (the duplicate half mask), the tiny one ignored
+    assert (out["tp"], out["fp"], out["gt"]) == ([1], [1], [2])
+    assert out["category_ok"] == [True]
