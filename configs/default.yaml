@@ -13,6 +13,8 @@ render: {resolution: 128}
 demos: {episodes_per_suite: 200, workers: 2}
 train: {steps: 6000, batch_size: 128}
 eval: {episodes_per_cell: 10}
+# The shared visual backbone, pretrained once on the demo frames (progal.config.BackboneConfig).
+backbone: {steps: 5000}
 # The baselines' recorded sweep: around (lr 1e-3, width 64, 1500 steps) one axis at a time;
 # the selected lr and width then train every seed for the shared 6000 steps.
 sweep: {variants: [base_vla, base_oft], lr: [0.001, 0.0003], width: [64, 128],

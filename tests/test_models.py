@@ -11,16 +11,21 @@ from progal.envs.vocabulary import parse_template
 from progal.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from progal.models.configuration import VARIANTS, MonolithicConfig, ProgalConfig, variant_config
 from progal.models.modeling import attention_entropy, gac_loss, make_policy, template_tokens
+from progal.perception.backbone import ORACLE_DIM, TOKEN_GRID
 from progal.perception.features import ENTITY_FEATURE_DIM
 
 
 def _batch(cfg, b: int = 3, n: int = 5, seed: int = 0) -> dict[str, torch.Tensor]:
     """A small batch with the keys the variant's policy reads (SPEC section 4 inputs)."""
     g = torch.Generator().manual_seed(seed)
+    size = cfg.image_size
+    images = {
+        "rgb": torch.randint(0, 256, (b, size, size, 3), generator=g, dtype=torch.uint8),
+        "tokens": torch.randn(b, TOKEN_GRID**2, cfg.token_dim, generator=g).half(),
+        "oracle_maps": torch.rand(b, TOKEN_GRID**2, ORACLE_DIM, generator=g).half(),
+    }
     if isinstance(cfg, MonolithicConfig):
-        size = cfg.image_size
-        return {
-            "rgb": torch.randint(0, 256, (b, size, size, 3), generator=g, dtype=torch.uint8),
+        return images | {
             "proprio": torch.randn(b, cfg.proprio_dim, generator=g),
             "instr_id": torch.tensor([0, 1, 0][:b]),
             "actions": torch.rand(b, cfg.chunk, 7, generator=g) * 2 - 1,
@@ -36,9 +41,8 @@ def _batch(cfg, b: int = 3, n: int = 5, seed: int = 0) -> dict[str, torch.Tensor
         "q": torch.randn(b, cfg.q_dim, generator=g),
         "actions": torch.rand(b, cfg.chunk, cfg.action_dim, generator=g) * 2 - 1,
         "positive": torch.tensor([1, -1, 4][:b]),
-        # no_gsm reads the frame, and its GAC positive is the patch holding e+'s projection
-        "rgb": torch.randint(0, 256, (b, cfg.image_size, cfg.image_size, 3), generator=g,
-                             dtype=torch.uint8),
+        # no_gsm reads the frame's tokens, and its GAC positive is the patch holding e+
+        **images,
         "positive_uv": torch.tensor([[0.3, 0.6], [-1.0, -1.0], [0.9, 0.1]][:b]),
     }  # fmt: skip
 
@@ -261,15 +265,18 @@ def test_spatial_softmax_finds_a_hot_pixel() -> None:
     assert torch.allclose(ky, torch.tensor([-1.0, 0.0]), atol=1e-3)
 
 
+@pytest.mark.parametrize("encoder", ["backbone", "scratch"])
 @pytest.mark.parametrize("name", ["base_vla", "base_oft"])
-def test_baselines_read_a_keypoint_token_and_retrieve_from_patches_only(name: str) -> None:
-    cfg = variant_config(name)
-    assert cfg.keypoints
-    policy = _make(name).eval()
+def test_baselines_read_patch_tokens_and_retrieve_from_patches_only(name: str, encoder) -> None:
+    """The pretrained-backbone tokens (every registered baseline), or the from-scratch stem
+    with its keypoint token (the checkpoints made before the backbone)."""
+    cfg = variant_config(name, encoder=encoder, keypoints=encoder == "scratch")
+    policy = make_policy(cfg).eval()
+    policy.set_instructions(["pick up the red mug", "put the block on the plate"])
     batch = _batch(cfg)
-    _, _, p = policy.backbone(batch["rgb"], batch["proprio"], batch["instr_id"])
+    _, _, p = policy.backbone(batch)
     grid = policy.backbone.patches.grid
-    assert p == grid * grid + 1
+    assert p == grid * grid + (encoder == "scratch")
     if hasattr(policy, "entity_attention"):
         masks = torch.zeros(3, 2, cfg.image_size, cfg.image_size, dtype=torch.bool)
         masks[:, 0] = True  # entity 0 covers the whole image: it gets all the patch mass

@@ -48,8 +48,10 @@ def test_dense_targets_follow_the_segmentation_and_entity_table() -> None:
     seg[1:4, 1:4] = 7  # a red small block
     seg[5:8, 4:8] = 9  # a blue plate
     seg[0, 7] = 3  # a robot link: not in the table
-    ents = [{"segmentation_id": 7, "category": "block", "colour": "red", "size": "small"},
-            {"segmentation_id": 9, "category": "plate", "colour": "blue", "size": None}]  # fmt: skip
+    ents = [
+        {"segmentation_id": 7, "category": "block", "colour": "red", "size": "small"},
+        {"segmentation_id": 9, "category": "plate", "colour": "blue", "size": None},
+    ]
     lab = dense_targets(seg, ents, sigma=1.0, min_pixels=4)
     assert lab["class"][2, 2] == CLASSES.index("block") and lab["class"][6, 5] == CLASSES.index(
         "plate"
@@ -138,7 +140,7 @@ def test_detector_factory_and_scoring_errors() -> None:
         make_detector("yolo")
     with pytest.raises(ConfigError, match="id table"):
         make_detector("oracle")
-    with pytest.raises(ConfigError, match="backbone.crop"):
+    with pytest.raises(ConfigError, match=r"backbone\.crop"):
         BackboneConfig(crop=30)
 
 
@@ -154,8 +156,11 @@ def test_matching_and_frame_score_against_a_hand_made_case() -> None:
     m1 = seg == 1
     half = np.zeros_like(m1)
     half[1:3, 1:5] = True  # IoU 0.5 with instance 1 only if alone: here the duplicate
-    dets = [Detection(m1, mask_box(m1), "block", 0.9), Detection(seg == 3, (9, 0, 10, 1), "mug", 0.5),
-            Detection(half, mask_box(half), "block", 0.5)]  # fmt: skip
+    dets = [
+        Detection(m1, mask_box(m1), "block", 0.9),
+        Detection(seg == 3, (9, 0, 10, 1), "mug", 0.5),
+        Detection(half, mask_box(half), "block", 0.5),
+    ]
     truth = {1: seg == 1, 2: seg == 2}
     assert [(i, k) for i, k, _ in match(dets, truth)] == [(0, 1)]
     spec = SimpleNamespace(category="block", colour="red", size="small")

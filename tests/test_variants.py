@@ -36,13 +36,17 @@ PROGAL = [n for n in VARIANTS if isinstance(VARIANTS[n](), ProgalConfig)]
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
+def demo(tmp_path_factory, tiny_backbone):
     out = tmp_path_factory.mktemp("demos")
     env = make_demo_env("object", SETTINGS)
     rec = write_shard("object", 0, [0], out, SETTINGS, env=env)
     assert len(rec["episodes"]) == 1, rec["skipped_seeds"]
     arrays = build_training_arrays(
-        [out / "shard_0000.h5"], chunk=8, with_images=True, detector="oracle"
+        [out / "shard_0000.h5"],
+        chunk=8,
+        with_images=True,
+        detector="oracle",
+        backbone=tiny_backbone,
     )
     yield env, arrays
     env.close()
@@ -78,7 +82,7 @@ def test_positive_uv_is_a_projection_of_the_pair(demo) -> None:
     assert len(inside) > 0 and bool(((inside >= 0) & (inside < 1)).all())
     policy = make_policy(variant_config("no_gsm"))
     patch = policy.model.embed_patches.positive_patch(uv)
-    assert torch.equal(patch >= 0, pos >= 0) and int(patch.max()) < 16  # 4 x 4 grid at 64 px
+    assert torch.equal(patch >= 0, pos >= 0) and int(patch.max()) < 64  # the 8 x 8 token grid
 
 
 @pytest.mark.parametrize("name", list(VARIANTS))
@@ -253,7 +257,7 @@ def test_bad_config_values_raise_quoting_them(overrides: dict, quoted: str) -> N
 
 def test_missing_dataset_key_says_how_to_rebuild() -> None:
     with pytest.raises(ConfigError, match=r"positive_uv.*rebuild"):
-        policy_inputs({"rgb": torch.zeros(1)}, variant_config("no_gsm"))
+        policy_inputs({"tokens": torch.zeros(1)}, variant_config("no_gsm"))
 
 
 def test_existing_checkpoint_layout_is_unchanged(tmp_path: Path) -> None:
@@ -266,3 +270,19 @@ def test_existing_checkpoint_layout_is_unchanged(tmp_path: Path) -> None:
     torch.save(payload, path)
     loaded, _ = load_checkpoint(path)
     assert loaded.config == variant_config("progal")
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_each_variant_changes_exactly_what_its_name_says(name: str) -> None:
+    """Field by field against the full model (or, for the image baselines, Base OFT): the
+    set of changed fields equals the variant's entry in ALLOWED_DIFFERENCES."""
+    from progal.models.configuration import ALLOWED_DIFFERENCES, config_diff
+
+    assert set(config_diff(name)) == ALLOWED_DIFFERENCES[name], config_diff(name)
+
+
+def test_the_success_li_variants_differ_in_the_conditioning_vector_alone() -> None:
+    cfgs = {n: variant_config(n).to_dict() for n in ("cond_L", "cond_s", "cond_g")}
+    fields = {k for k in cfgs["cond_g"] if len({str(c[k]) for c in cfgs.values()}) > 1}
+    assert fields == {"name", "fast_condition", "gac_weight"}  # no SACA, hence no L_GAC
+    assert all(not c["fast_geometry"] for c in cfgs.values())

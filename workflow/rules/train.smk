@@ -69,6 +69,8 @@ rule sweep_point:
 
 
 rule sweep_validation:
+    input:
+        rules.pretrain_backbone.output,
     output:
         f"{RESULTS}/sweep/validation_arrays.pt",
     log:

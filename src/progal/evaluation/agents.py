@@ -44,6 +44,22 @@ def camera_frame(obs: dict[str, Any], size: int) -> torch.Tensor:
     return resize_frames(rgb, size)[0]
 
 
+def frame_inputs(obs: dict[str, Any], cfg: Any, backbone: str | Path | None) -> dict:
+    """The image inputs a config reads from one observation, as the training arrays hold them:
+    the frozen backbone's ``tokens`` (``encoder="backbone"``) or the resized ``rgb``."""
+    if cfg.encoder != "backbone":
+        return {"rgb": camera_frame(obs, cfg.image_size)}
+    from progal.models.checkpoint import CheckpointError
+    from progal.perception.backbone import frame_tokens, load_backbone
+
+    if backbone is None:
+        raise CheckpointError(f"{cfg.name} reads the pretrained backbone's tokens: pass its path")
+    cam = obs["sensor_data"]["base_camera"]
+    rgb = np.asarray(cam["rgb"])[:1]
+    depth = np.asarray(cam["depth"])[:1, ..., 0]
+    return {"tokens": frame_tokens(load_backbone(backbone), rgb, depth)[0]}
+
+
 class ProgalAgent:
     """pi_slow -> GSM -> SACA -> pi_fast, the full model and its ablations."""
 
@@ -103,7 +119,7 @@ class ProgalAgent:
         inputs = {"template_tokens": self.tokens[k], "instruction_emb": self.instruction_emb,
                   "q": torch.from_numpy(proprio(obs))}  # fmt: skip
         if self.policy.config.key_source == "patches":  # no_gsm: SACA reads the camera frame
-            inputs["rgb"] = camera_frame(obs, self.policy.config.image_size)
+            inputs |= frame_inputs(obs, self.policy.config, self.backbone)
         else:
             feats, mask = self.gsm.update(Frame.from_obs(obs), self.calib).padded(MAX_ENTITIES)
             inputs |= {"entity_feats": torch.from_numpy(feats),
@@ -116,23 +132,39 @@ class ProgalAgent:
 
 
 class MonolithicAgent:
-    """Base VLA / Base OFT: image + instruction tokens + q_t -> actions."""
+    """Base VLA / Base OFT: image (the frozen backbone's tokens) + instruction tokens + q_t ->
+    actions; ``base_oft_oracle`` also reads the oracle's pooled class masks and depth."""
 
-    def __init__(self, policy: torch.nn.Module, name: str) -> None:
+    def __init__(
+        self, policy: torch.nn.Module, name: str, backbone: str | Path | None = None
+    ) -> None:
         if not isinstance(policy.config, MonolithicConfig):
             raise TypeError(f"{name}: not a monolithic policy")
         self.policy = policy.eval()
         self.name = name
+        self.backbone = backbone
 
     def reset(self, env: Any) -> None:
+        from progal.perception.detector import labels_from_env
+
         self.policy.set_instructions([env.unwrapped.instruction])
+        self.labels = labels_from_env(env) if self.policy.config.oracle_maps else None
 
     def act(self, obs: dict[str, Any]) -> AgentStep:
-        out = self.policy.select_action({
-            "rgb": camera_frame(obs, self.policy.config.image_size),
+        cfg = self.policy.config
+        inputs = frame_inputs(obs, cfg, self.backbone) | {
             "proprio": torch.from_numpy(proprio(obs)),
             "instr_id": torch.tensor(0),
-        })  # fmt: skip
+        }
+        if cfg.oracle_maps:
+            from progal.perception.backbone import oracle_maps
+
+            cam = obs["sensor_data"]["base_camera"]
+            seg = np.asarray(cam["segmentation"])[:1, ..., 0]
+            inputs["oracle_maps"] = oracle_maps(
+                seg, self.labels, np.asarray(cam["depth"])[:1, ..., 0]
+            )[0]
+        out = self.policy.select_action(inputs)
         entropy = out.get("entropy")
         return AgentStep(
             out["action_chunk"].numpy(), entropy=float(entropy) if entropy is not None else None
@@ -149,4 +181,4 @@ def make_agent(
     learned detector reads through (the profile's)."""
     if isinstance(policy.config, ProgalConfig):
         return ProgalAgent(policy, name, recalibrated, backbone)
-    return MonolithicAgent(policy, name)
+    return MonolithicAgent(policy, name, backbone)

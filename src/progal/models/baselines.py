@@ -18,9 +18,13 @@ Images: the camera renders at the profile's resolution (128 px by default); the 
 it area-downsampled to ``image_size`` (64 px by default) so that their training fits the CPU
 budget; a departure recorded in the report (the paper's OpenVLA reads 224 px).
 
-Batches (the same keys for every image policy): ``rgb`` (B, H, W, 3) uint8, ``proprio``
+Batches (the same keys for every image policy): ``tokens`` (B, 64, token_dim), the frozen
+pretrained backbone's patch tokens of the frame (``encoder="backbone"``, every registered
+baseline; ``rgb`` (B, H, W, 3) uint8 with the from-scratch ``encoder="scratch"``), ``proprio``
 (B, P) float, ``instr_id`` (B,) long into the table given to :meth:`set_instructions`,
-``actions`` (B, K, 7) float (K >= 1; the Base VLA trains on the first step only).
+``actions`` (B, K, 7) float (K >= 1; the Base VLA trains on the first step only), and for
+``oracle_maps=True`` (``base_oft_oracle``) ``oracle_maps`` (B, 64, 7): the oracle detector's
+pooled class masks and depth, appended to each token.
 """
 
 from __future__ import annotations
@@ -30,7 +34,14 @@ import torch.nn.functional as F
 from torch import nn
 
 from progal.models.configuration import MonolithicConfig
-from progal.models.vision import AttnBlock, PatchEncoder, image_input, instruction_tokens
+from progal.models.vision import (
+    AttnBlock,
+    PatchEncoder,
+    TokenProjector,
+    image_input,
+    instruction_tokens,
+)
+from progal.perception.backbone import ORACLE_DIM, TOKEN_GRID
 from progal.planning.encoder import EMBED_DIM
 
 ACTION_DIM = 7
@@ -61,9 +72,12 @@ class _Backbone(nn.Module):
     def __init__(self, cfg: MonolithicConfig, n_queries: int, film: bool) -> None:
         super().__init__()
         self.cfg = cfg
-        self.patches = PatchEncoder(
-            cfg.dim, cfg.image_size, film_dim=EMBED_DIM if film else None, keypoints=cfg.keypoints
-        )
+        film_dim = EMBED_DIM if film else None
+        if cfg.encoder == "backbone":
+            extra = ORACLE_DIM if cfg.oracle_maps else 0
+            self.patches = TokenProjector(cfg.token_dim + extra, cfg.dim, TOKEN_GRID, film_dim)
+        else:
+            self.patches = PatchEncoder(cfg.dim, cfg.image_size, film_dim, cfg.keypoints)
         self.text = nn.Linear(EMBED_DIM, cfg.dim)
         self.proprio = nn.Sequential(
             nn.Linear(cfg.proprio_dim, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, cfg.dim)
@@ -82,18 +96,21 @@ class _Backbone(nn.Module):
         self.instr_tok, self.instr_mask = tok, mask
 
     def forward(
-        self,
-        rgb: torch.Tensor,
-        proprio: torch.Tensor,
-        instr_id: torch.Tensor,
-        weights: bool = False,
+        self, batch: dict[str, torch.Tensor], weights: bool = False
     ) -> tuple[torch.Tensor, list[torch.Tensor | None], int]:
         """Return (query outputs (B, Q, d), attention maps per layer (None unless
-        ``weights``), number of image tokens: the patches and the keypoint token)."""
-        img = image_input(rgb, self.cfg.image_size)
+        ``weights``), number of image tokens: the patches and any keypoint token)."""
+        proprio, instr_id = batch["proprio"], batch["instr_id"]
         tok, tmask = self.instr_tok[instr_id], self.instr_mask[instr_id]
         pooled = (tok * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)
-        patches = self.patches(img, pooled if self.patches.films is not None else None)
+        cond = pooled if self.patches.films is not None else None
+        if self.cfg.encoder == "backbone":
+            visual = batch["tokens"].float()
+            if self.cfg.oracle_maps:
+                visual = torch.cat([visual, batch["oracle_maps"].float()], -1)
+            patches = self.patches(visual, cond)
+        else:
+            patches = self.patches(image_input(batch["rgb"], self.cfg.image_size), cond)
         b, p = patches.shape[:2]
         parts = [
             patches + self.type_emb[0],
@@ -124,7 +141,7 @@ class BaseVLA(nn.Module):
         self.backbone.set_instructions(texts)
 
     def logits(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        out, _, _ = self.backbone(batch["rgb"], batch["proprio"], batch["instr_id"])
+        out, _, _ = self.backbone(batch)
         return self.head(out)  # (B, 7, 256)
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
@@ -155,7 +172,7 @@ class BaseVLA(nn.Module):
         ``masks``: (B, n, H, W) boolean entity masks at image resolution; a patch belongs to an
         entity in proportion to the fraction of its pixels the mask covers.
         """
-        _, maps, p = self.backbone(batch["rgb"], batch["proprio"], batch["instr_id"], weights=True)
+        _, maps, p = self.backbone(batch, weights=True)
         tmask = self.backbone.instr_mask[batch["instr_id"]]
         grid = self.backbone.patches.grid
         att = maps[-1][:, p : p + tmask.shape[1], : grid * grid]  # text queries -> patch keys
@@ -179,7 +196,7 @@ class BaseOFT(nn.Module):
         self.backbone.set_instructions(texts)
 
     def predict(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        out, _, _ = self.backbone(batch["rgb"], batch["proprio"], batch["instr_id"])
+        out, _, _ = self.backbone(batch)
         return torch.tanh(self.head(out))  # (B, chunk, 7) in the controller's [-1, 1]
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:

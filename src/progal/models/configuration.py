@@ -25,6 +25,8 @@ KEY_SOURCES = ("entities", "patches")
 FAST_CONDITIONS = ("g", "instruction", "template")
 #: The [CLARIFY] gate at evaluation (:mod:`progal.evaluation.clarify`).
 CLARIFY_GATES = ("calibrated", "entropy")
+#: Where image patch tokens come from (:mod:`progal.models.vision`).
+ENCODERS = ("backbone", "scratch")
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,12 @@ class ProgalConfig:
     ``detector``: what the GSM perceives through (:func:`progal.perception.detector.
     make_detector`): ``learned`` (RGB-D pixels through the pretrained backbone; every main row)
     or ``oracle`` (the simulator's segmentation; the labelled "oracle perception" rows).
+    ``fast_geometry``: pi_fast also reads the attended entity's centroid minus TCP, extent and
+    yaw error (fixed functions of (g_t, q_t), :class:`progal.models.modeling.FastPolicy`); off
+    for cond_L / cond_s / cond_g, which must take identical inputs but the conditioning vector.
+    ``encoder`` / ``token_dim``: where ``no_gsm``'s patch tokens come from, as for the image
+    baselines (:class:`MonolithicConfig`): the frozen pretrained backbone, or a conv stem
+    trained from scratch (checkpoints made before the backbone existed).
     """
 
     name: str = "progal"
@@ -74,6 +82,9 @@ class ProgalConfig:
     fast_condition: str = "g"
     clarify_gate: str = "calibrated"
     detector: str = "learned"
+    fast_geometry: bool = True
+    encoder: str = "backbone"
+    token_dim: int = 77
 
     def __post_init__(self) -> None:
         for key in ("d", "hidden", "entity_dim", "q_dim", "action_dim", "chunk"):
@@ -97,6 +108,7 @@ class ProgalConfig:
             ("fast_condition", FAST_CONDITIONS),
             ("clarify_gate", CLARIFY_GATES),
             ("detector", DETECTOR_KINDS),
+            ("encoder", ENCODERS),
         ):
             if getattr(self, key) not in choices:
                 raise ConfigError(
@@ -136,7 +148,8 @@ class ProgalConfig:
     @property
     def input_keys(self) -> tuple[str, ...]:
         """The training-array keys this variant reads (``progal.training.data.policy_inputs``)."""
-        scene = ("rgb",) if self.key_source == "patches" else ("entity_feats", "entity_mask")
+        image = "tokens" if self.encoder == "backbone" else "rgb"
+        scene = (image,) if self.key_source == "patches" else ("entity_feats", "entity_mask")
         keys = (*scene, "q", "actions", "template_tokens", "instruction_emb", "positive")
         return (*keys, "positive_uv") if self.key_source == "patches" else keys
 
@@ -151,9 +164,13 @@ class MonolithicConfig:
     One network reads patch tokens, instruction tokens and proprio (no grounding step);
     ``policy`` picks the head: ``base_vla`` (7 x 256 bins, cross-entropy, one step) or
     ``base_oft`` (a continuous chunk of ``chunk`` actions, L1, FiLM). ``keypoints`` adds a
-    spatial-softmax keypoint token to the patch tokens (:class:`progal.models.vision.
-    PatchEncoder`); both registered baselines use it. Its default is False so that a
-    checkpoint saved before the option existed rebuilds as it was trained.
+    spatial-softmax keypoint token to the patch tokens of the from-scratch encoder
+    (:class:`progal.models.vision.PatchEncoder`). ``encoder``: ``backbone`` (every registered
+    baseline) reads the frozen tokens of the profile's pretrained backbone (``token_dim`` wide,
+    set from the training arrays), ``scratch`` the conv stem trained with the policy (the
+    checkpoints made before the backbone existed; they rebuild with it). ``oracle_maps``
+    (``base_oft_oracle``) appends the oracle detector's pooled class masks and depth to every
+    token: the information-matched control of the oracle-perception rows.
     """
 
     name: str = "base_vla"
@@ -166,8 +183,22 @@ class MonolithicConfig:
     mlp_ratio: int = 4
     chunk: int = 8
     keypoints: bool = False
+    encoder: str = "backbone"
+    token_dim: int = 77
+    oracle_maps: bool = False
 
     def __post_init__(self) -> None:
+        if self.encoder not in ENCODERS:
+            raise ConfigError(
+                f"MonolithicConfig.encoder={self.encoder!r}: choose one of {ENCODERS}"
+            )
+        if self.encoder == "backbone" and self.keypoints:
+            raise ConfigError(
+                "MonolithicConfig.keypoints=True is a token of the from-scratch encoder: set "
+                "encoder='scratch' or keypoints=False"
+            )
+        if self.oracle_maps and self.encoder != "backbone":
+            raise ConfigError("MonolithicConfig.oracle_maps=True needs encoder='backbone'")
         if self.policy not in ("base_vla", "base_oft"):
             raise ConfigError(f"MonolithicConfig.policy={self.policy!r}: base_vla or base_oft")
         if self.dim % self.heads:
@@ -202,6 +233,8 @@ def config_from_dict(data: dict[str, Any]) -> VariantConfig:
         raise ConfigError(f"unknown policy {policy!r}: choose one of {', '.join(CONFIG_CLASSES)}")
     if CONFIG_CLASSES[policy] is ProgalConfig and "detector" not in data:
         data = {**data, "detector": "oracle"}
+    if "encoder" not in data:  # stored before the pretrained backbone: the conv stem
+        data = {**data, "encoder": "scratch"}
     return CONFIG_CLASSES[policy](**data)
 
 
@@ -212,7 +245,9 @@ def detector_of(cfg: VariantConfig) -> str:
 
 
 #: O_t for the fig:success_LI variants: a DeepSets encoding of E_t of this width.
-OBS_FEATURES: dict[str, Any] = {"use_obs_features": True, "obs_dim": 64}
+#: The fig:success_LI variants share every input but the conditioning vector: O_t and q_t,
+#: and no relative-geometry features (which exist only for g_t).
+OBS_FEATURES: dict[str, Any] = {"use_obs_features": True, "obs_dim": 64, "fast_geometry": False}
 
 VARIANTS: dict[str, Callable[[], VariantConfig]] = {
     "progal": lambda: ProgalConfig(),
@@ -229,10 +264,11 @@ VARIANTS: dict[str, Callable[[], VariantConfig]] = {
     "cond_g": lambda: ProgalConfig(name="cond_g", **OBS_FEATURES),
     "entropy_only": lambda: ProgalConfig(name="entropy_only", clarify_gate="entropy"),
     "progal_oracle": lambda: ProgalConfig(name="progal_oracle", detector="oracle"),
-    "base_vla": lambda: MonolithicConfig(
-        name="base_vla", policy="base_vla", chunk=1, keypoints=True
+    "base_vla": lambda: MonolithicConfig(name="base_vla", policy="base_vla", chunk=1),
+    "base_oft": lambda: MonolithicConfig(name="base_oft", policy="base_oft"),
+    "base_oft_oracle": lambda: MonolithicConfig(
+        name="base_oft_oracle", policy="base_oft", oracle_maps=True
     ),
-    "base_oft": lambda: MonolithicConfig(name="base_oft", policy="base_oft", keypoints=True),
 }
 
 
@@ -287,7 +323,8 @@ VARIANT_INFO: dict[str, VariantInfo] = {
         "Figure fig:success_LI: conditioned on s_t",
     ),
     "cond_g": VariantInfo(
-        "pi_fast(g_t, O_t, q_t): the full model plus the O_t entity-set features",
+        "pi_fast(g_t, O_t, q_t): the full model plus the O_t entity-set features, without the "
+        "relative-geometry features (cond_L / cond_s have none)",
         "Figure fig:success_LI: conditioned on g_t",
     ),
     "entropy_only": VariantInfo(
@@ -301,8 +338,8 @@ VARIANT_INFO: dict[str, VariantInfo] = {
         "none (a control: the paper's GSM uses pretrained detectors)",
     ),
     "base_vla": VariantInfo(
-        "monolithic image + instruction-token policy (patch tokens + a spatial-softmax "
-        "keypoint token), 7 x 256 action bins (no grounding)",
+        "monolithic image + instruction-token policy (the pretrained backbone's frozen patch "
+        "tokens), 7 x 256 action bins (no grounding)",
         "Base VLA (OpenVLA) rows of every table",
     ),
     "base_oft": VariantInfo(
@@ -310,7 +347,51 @@ VARIANT_INFO: dict[str, VariantInfo] = {
         "action chunk",
         "Table tab:libero-robustness: OpenVLA-OFT+",
     ),
+    "base_oft_oracle": VariantInfo(
+        "base_oft with the oracle detector's class masks and depth appended to every patch "
+        "token: Base OFT under the oracle perception of progal_oracle",
+        "none (a control: OFT against ProGAL at equal, oracle perception)",
+    ),
 }
+
+
+#: The reference each variant is compared with field by field: the full model, or for the
+#: image baselines' control the Base OFT it extends.
+REFERENCE: dict[str, str] = {"base_oft_oracle": "base_oft", "base_vla": "base_oft"}
+
+#: The config fields each variant may change against its reference (tests check the diff is
+#: exactly this set, so an ablation that changes two things fails the suite). cond_L / cond_s
+#: lose SACA, and with it L_GAC (gac_weight 0 is forced: no attention to contrast).
+ALLOWED_DIFFERENCES: dict[str, frozenset[str]] = {
+    "progal": frozenset(),
+    "no_gac": frozenset({"gac_weight"}),
+    "no_slow": frozenset({"query_from"}),
+    "lang_to_fast": frozenset({"fast_gets_language"}),
+    "no_gsm": frozenset({"key_source"}),
+    "cond_g": frozenset({"use_obs_features", "obs_dim", "fast_geometry"}),
+    "cond_s": frozenset(
+        {"use_obs_features", "obs_dim", "fast_geometry", "fast_condition", "gac_weight"}
+    ),
+    "cond_L": frozenset(
+        {"use_obs_features", "obs_dim", "fast_geometry", "fast_condition", "gac_weight"}
+    ),
+    "entropy_only": frozenset({"clarify_gate"}),
+    "progal_oracle": frozenset({"detector"}),
+    "base_oft": frozenset(),  # its own reference: a different policy class
+    "base_vla": frozenset({"policy", "chunk"}),
+    "base_oft_oracle": frozenset({"oracle_maps"}),
+}
+
+
+def config_diff(name: str) -> dict[str, tuple[Any, Any]]:
+    """Field -> (reference value, variant value) for every field variant ``name`` changes
+    against its reference (:data:`REFERENCE`, else ``progal``); the name itself excluded."""
+    ref = variant_config(REFERENCE.get(name, "progal" if name != "base_oft" else "base_oft"))
+    cfg = variant_config(name)
+    if type(ref) is not type(cfg):
+        raise ConfigError(f"{name} and its reference have different config classes")
+    a, b = ref.to_dict(), cfg.to_dict()
+    return {k: (a[k], b[k]) for k in a if k != "name" and a[k] != b[k]}
 
 
 def variant_config(name: str, **overrides: Any) -> VariantConfig:

@@ -53,7 +53,7 @@ from torch import nn
 
 from progal.envs.vocabulary import ACTIONS, COLOURS, RELATIONS, SIZES, SubGoal
 from progal.models.configuration import ProgalConfig, VariantConfig
-from progal.models.vision import PatchEncoder, image_input
+from progal.models.vision import PatchEncoder, TokenProjector, image_input
 from progal.perception.features import (
     ENTITY_CATEGORIES,
     GEOMETRY_DIM,
@@ -237,17 +237,28 @@ def attention_entropy(a: torch.Tensor) -> torch.Tensor:
 
 
 class PatchGround(nn.Module):
-    """Embed_gnd for ``no_gsm``: RGB (B, H, W, 3) uint8 -> patch keys and values (B, P, d) and an
-    all-valid mask; P = (image_size / 16)^2 on a row-major grid (the frame is area-resized)."""
+    """Embed_gnd for ``no_gsm``: patch keys and values (B, P, d) and an all-valid mask on a
+    row-major grid, from the frozen backbone's tokens (``encoder="backbone"``, 8 x 8) or from
+    RGB (B, H, W, 3) uint8 through a conv stem trained from scratch (``"scratch"``,
+    (image_size / 16)^2 patches of the area-resized frame)."""
 
-    def __init__(self, d: int, image_size: int) -> None:
+    def __init__(self, cfg: ProgalConfig) -> None:
         super().__init__()
-        self.encoder = PatchEncoder(d, image_size)
-        self.net = nn.Linear(d, 2 * d)
-        self.image_size, self.d = image_size, d
+        from progal.perception.backbone import TOKEN_GRID
 
-    def forward(self, rgb: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        tokens = self.encoder(image_input(rgb, self.image_size))
+        d = cfg.d
+        if cfg.encoder == "backbone":
+            self.encoder = TokenProjector(cfg.token_dim, d, TOKEN_GRID)
+            self.key = "tokens"
+        else:
+            self.encoder = PatchEncoder(d, cfg.image_size)
+            self.key = "rgb"
+        self.net = nn.Linear(d, 2 * d)
+        self.image_size, self.d = cfg.image_size, d
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
+        x = batch[self.key]
+        tokens = self.encoder(image_input(x, self.image_size) if self.key == "rgb" else x)
         k, v = self.net(tokens).split(self.d, dim=-1)
         return k, v, torch.ones(k.shape[:2], dtype=torch.bool, device=k.device)
 
@@ -349,10 +360,14 @@ class FastPolicy(nn.Module):
     def __init__(self, cfg: ProgalConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        # the relative-geometry features exist only where g_t carries GSM entity geometry
-        self.uses_geometry = cfg.has_saca and cfg.key_source == "entities"
+        # g_t carries the attended entity's geometry (SACA's value passthrough) where SACA reads
+        # GSM entities; the relative-geometry features, functions of (g_t, q_t), are read
+        # only there and only with ``fast_geometry`` (off for the fig:success_LI variants, so
+        # that cond_L / cond_s / cond_g differ in the conditioning vector alone)
+        carries = cfg.has_saca and cfg.key_source == "entities"
+        self.uses_geometry = carries and cfg.fast_geometry
         cond = {
-            "g": cfg.d + (GEOMETRY_DIM if self.uses_geometry else 0),
+            "g": cfg.d + (GEOMETRY_DIM if carries else 0),
             "instruction": cfg.instruction_dim,
             "template": cfg.d,
         }[cfg.fast_condition]
@@ -439,7 +454,7 @@ class ProgalModel(nn.Module):
                     cfg.d, cfg.hidden, cfg.query_from, cfg.instruction_dim
                 )
         elif cfg.has_saca:
-            self.embed_patches = PatchGround(cfg.d, cfg.image_size)
+            self.embed_patches = PatchGround(cfg)
         if cfg.use_obs_features:
             self.obs_encoder = EntitySetEncoder(cfg.entity_dim, cfg.hidden, cfg.obs_dim)
         self.saca = SACA(cfg.d)
@@ -454,7 +469,7 @@ class ProgalModel(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """SACA's keys, values and valid mask: from E_t, or from patch tokens (``no_gsm``)."""
         if self.cfg.key_source == "patches":
-            return self.embed_patches(batch["rgb"])
+            return self.embed_patches(batch)
         feats, mask = batch["entity_feats"], batch["entity_mask"]
         k, v = self.embed_gnd(feats, mask)
         if self.cfg.uses_reference_hop:

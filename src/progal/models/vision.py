@@ -3,9 +3,17 @@
 The paper's backbones are 7B VLMs (OpenVLA: SigLIP + DINOv2 patch tokens into Llama-2). At
 CPU scale we keep the *interface*: an image becomes a grid of patch tokens, an instruction a
 sequence of token embeddings from the same offline text encoder pi_slow uses
-(all-MiniLM-L6-v2), and a transformer fuses them. Departure (written in the paper's table):
-the patch encoder is a small conv stem trained from scratch on our demos, not a pretrained ViT,
-because no model hub is reachable here and a 2-core CPU cannot fine-tune a ViT.
+(all-MiniLM-L6-v2), and a transformer fuses them.
+
+Patch tokens come from one of two encoders (``encoder`` in the model configs):
+
+- ``backbone`` (every registered variant): :class:`TokenProjector` over the frozen tokens of
+  the profile's pretrained backbone (:func:`progal.perception.backbone.frame_tokens`), the same
+  network the learned detector reads, cached once in the training arrays. OpenVLA's encoders
+  are pretrained too; ours is pretrained on the demo frames with dense labels (departure in
+  the paper's table: no hub is reachable, and a 2-core CPU cannot fine-tune a ViT).
+- ``scratch``: :class:`PatchEncoder`, a conv stem trained from scratch with the policy; what
+  the checkpoints made before the backbone existed used (they rebuild with it).
 """
 
 from __future__ import annotations
@@ -140,6 +148,31 @@ class PatchEncoder(nn.Module):
                 key = self.keypoints(x)[:, None]
         tokens = x.flatten(2).transpose(1, 2) + self.pos
         return tokens if key is None else torch.cat([tokens, key], 1)
+
+
+class TokenProjector(nn.Module):
+    """Frozen backbone tokens (B, P, token_dim) -> patch tokens (B, P, d) on a square grid:
+    LayerNorm, a linear map, FiLM by a conditioning vector when ``film_dim`` is set (OFT's
+    language conditioning reaches the visual features, here after the frozen encoder), and a
+    learned positional embedding. ``grid`` is the side of the token grid."""
+
+    def __init__(self, token_dim: int, dim: int, grid: int, film_dim: int | None = None) -> None:
+        super().__init__()
+        self.norm = nn.LayerNorm(token_dim)
+        self.proj = nn.Linear(token_dim, dim)
+        self.film = FiLM(film_dim, dim) if film_dim is not None else None
+        self.films = self.film  # the attribute PatchEncoder's callers test for FiLM
+        self.grid = grid
+        self.pos = nn.Parameter(torch.zeros(1, grid * grid, dim))
+        nn.init.trunc_normal_(self.pos, std=0.02)
+
+    def forward(self, tokens: torch.Tensor, cond: torch.Tensor | None = None) -> torch.Tensor:
+        x = self.proj(self.norm(tokens.float()))
+        if self.film is not None:
+            if cond is None:
+                raise ValueError("this projector is FiLM-conditioned: pass cond")
+            x = torch.relu(self.film(x, cond))
+        return x + self.pos
 
 
 @cache

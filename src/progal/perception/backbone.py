@@ -46,6 +46,10 @@ CLASSES: tuple[str, ...] = ("background", *ENTITY_CATEGORIES)
 IGNORE = -1
 #: Depth enters as metres minus this offset (the tabletop lies about 0.5-1.2 m away).
 DEPTH_OFFSET_M = 1.0
+#: The image policies' token grid: 8 x 8 cells of 16 px on the 128 px camera.
+TOKEN_GRID = 8
+#: Channels of :func:`oracle_maps`: the one-hot pixel classes and the depth.
+ORACLE_DIM = len(CLASSES) + 1
 
 
 def _block(cin: int, cout: int) -> nn.Sequential:
@@ -113,6 +117,38 @@ class DenseBackbone(nn.Module):
         heads = self.head(self.decode(f1, f2, f3))
         maps = [F.adaptive_avg_pool2d(f3, grid), F.adaptive_avg_pool2d(heads, grid)]
         return torch.cat(maps, 1).flatten(2).transpose(1, 2)
+
+
+@torch.inference_mode()
+def frame_tokens(
+    net: DenseBackbone, rgb: np.ndarray, depth: np.ndarray, grid: int = TOKEN_GRID, batch: int = 64
+) -> torch.Tensor:
+    """Frozen-backbone patch tokens of frames (N, H, W, 3) uint8 / (N, H, W) int16 mm ->
+    (N, grid * grid, token_dim) float16 (:meth:`DenseBackbone.tokens`); cached once in the
+    training arrays and computed the same way on every test frame."""
+    out = []
+    for i in range(0, len(rgb), batch):
+        x = backbone_input(torch.as_tensor(np.asarray(rgb[i : i + batch])),
+                           torch.as_tensor(np.asarray(depth[i : i + batch])))  # fmt: skip
+        out.append(net.eval().tokens(x, grid).half())
+    return torch.cat(out) if out else torch.zeros(0, grid * grid, net.token_dim).half()
+
+
+def oracle_maps(
+    segmentation: np.ndarray, labels: dict[int, str], depth: np.ndarray, grid: int = TOKEN_GRID
+) -> torch.Tensor:
+    """The oracle's per-pixel knowledge for ``base_oft_oracle`` (N frames): the one-hot class of
+    every pixel from the simulator's segmentation and id table, and the depth (metres minus
+    :data:`DEPTH_OFFSET_M`), each average-pooled to the token grid: (N, grid * grid, 7) float16.
+    The same information the oracle detector hands the GSM, as extra channels of the image."""
+    seg = torch.as_tensor(np.asarray(segmentation))
+    cls = torch.zeros(seg.shape, dtype=torch.long)
+    for k, cat in labels.items():
+        cls[seg == int(k)] = CLASSES.index(cat)
+    onehot = F.one_hot(cls, len(CLASSES)).permute(0, 3, 1, 2).float()
+    d = torch.as_tensor(np.asarray(depth)).float()[:, None] / 1000.0 - DEPTH_OFFSET_M
+    maps = F.adaptive_avg_pool2d(torch.cat([onehot, d], 1), grid)
+    return maps.flatten(2).transpose(1, 2).half()
 
 
 def dense_targets(

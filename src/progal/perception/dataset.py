@@ -25,7 +25,12 @@ action (the last observation has none):
 - ``episode`` (B,) long and ``step`` (B,) long: bookkeeping for splits (not model inputs).
 - with ``with_images=True``, for the monolithic baselines trained on the same demos:
   ``rgb`` (B, H, W, 3) uint8, the stored camera frame at t; ``instr_id`` (B,) long, an index
-  into ``instructions``, the list of distinct instructions in order of first appearance.
+  into ``instructions``, the list of distinct instructions in order of first appearance;
+  ``oracle_maps`` (B, 64, 7) float16, the oracle's pooled class one-hot and depth
+  (:func:`progal.perception.backbone.oracle_maps`, for ``base_oft_oracle``); and, when a
+  ``backbone`` is given, ``tokens`` (B, 64, token_dim) float16, the frozen backbone's patch
+  tokens of the frame (:func:`progal.perception.backbone.frame_tokens`), which the image
+  policies read.
 
 Deterministic: the same files and arguments give the same tensors.
 """
@@ -45,7 +50,7 @@ from progal.perception.alignment import (
     iter_demo_files,
     track_demo,
 )
-from progal.perception.detector import DetectorNoise
+from progal.perception.detector import DetectorNoise, labels_from_demo
 from progal.perception.features import SLICES
 from progal.perception.gsm import GSMConfig
 
@@ -103,8 +108,13 @@ def build_training_arrays(
     cols: dict[str, list] = {k: [] for k in ("entity_feats", "entity_mask", "q", "actions",
                                              "template_tokens", "instruction_emb", "positive",
                                              "positive_uv", "episode", "step", "rgb",
-                                             "instr_id")}  # fmt: skip
+                                             "instr_id", "tokens", "oracle_maps")}  # fmt: skip
     instructions: list[str] = []
+    net = None
+    if with_images and backbone is not None:
+        from progal.perception.backbone import load_backbone
+
+        net = load_backbone(backbone)
     for ep, (meta, traj) in enumerate(iter_demo_files(demo_paths)):
         states = track_demo(meta, traj, config, noise, detector, backbone)
         pairs = {p.subgoal: p for p in alignment_pairs(meta, traj, states)}
@@ -120,9 +130,17 @@ def build_training_arrays(
         if with_images:
             if meta["instruction"] not in instructions:
                 instructions.append(meta["instruction"])
-            rgb = np.asarray(traj["obs"]["sensor_data"]["base_camera"]["rgb"], np.uint8)
-            cols["rgb"].extend(rgb[: len(actions)])
+            from progal.perception.backbone import frame_tokens, oracle_maps
+
+            cam = traj["obs"]["sensor_data"]["base_camera"]
+            rgb = np.asarray(cam["rgb"], np.uint8)[: len(actions)]
+            depth = np.asarray(cam["depth"])[: len(actions), ..., 0]
+            seg = np.asarray(cam["segmentation"])[: len(actions), ..., 0]
+            cols["rgb"].extend(rgb)
             cols["instr_id"].extend([instructions.index(meta["instruction"])] * len(actions))
+            cols["oracle_maps"].append(oracle_maps(seg, labels_from_demo(meta), depth))
+            if net is not None:
+                cols["tokens"].append(frame_tokens(net, rgb, depth))
         for t in range(len(actions)):
             feats, mask = states[t].padded(max_entities)
             k = active_subgoal(t, events)
@@ -147,7 +165,10 @@ def build_training_arrays(
     if with_images:
         images = {"rgb": torch.from_numpy(np.stack(cols["rgb"])),
                   "instr_id": torch.tensor(cols["instr_id"], dtype=torch.long),
+                  "oracle_maps": torch.cat(cols["oracle_maps"]),
                   "instructions": instructions}  # fmt: skip
+        if net is not None:
+            images["tokens"] = torch.cat(cols["tokens"])
     return images | {
         "entity_feats": torch.from_numpy(np.stack(cols["entity_feats"])),
         "entity_mask": torch.from_numpy(np.stack(cols["entity_mask"])),

@@ -51,6 +51,9 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None, **over
     tcfg = tcfg or profile.train
     torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
     arrays = training_arrays(profile, chunk=CHUNK, detector=detector_of(cfg))
+    if cfg.encoder == "backbone" and "tokens" in arrays:  # the profile's backbone's width
+        overrides = {**overrides, "token_dim": int(arrays["tokens"].shape[-1])}
+        cfg = variant_config(variant, **overrides)
     data = policy_inputs(arrays, cfg)
     seed_everything(seed)
     policy = make_policy(cfg)

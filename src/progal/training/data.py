@@ -118,12 +118,17 @@ def policy_inputs(arrays: dict[str, Any], cfg: VariantConfig) -> dict[str, torch
     """The tensors variant ``cfg`` trains on (all rows; the trainer batches them): the image
     baselines' keys, or ``ProgalConfig.input_keys`` (``no_gsm`` reads frames, not E_t)."""
     image_policy = isinstance(cfg, MonolithicConfig)
-    keys = ("rgb", "q", "instr_id", "actions") if image_policy else cfg.input_keys
+    if image_policy:
+        image = "tokens" if cfg.encoder == "backbone" else "rgb"
+        extra = ("oracle_maps",) if cfg.oracle_maps else ()
+        keys = (image, "q", "instr_id", "actions", *extra)
+    else:
+        keys = cfg.input_keys
     missing = [k for k in keys if k not in arrays]
     if missing:
         raise ConfigError(
-            f"the training arrays lack {missing} (built by older code): delete the cache "
-            f"file and rerun 'progal arrays' to rebuild it"
+            f"the training arrays lack {missing} (built by older code, or without the "
+            f"pretrained backbone): delete the cache file and rerun 'progal arrays' to rebuild it"
         )
     data = {k: arrays[k] for k in keys}
     if "rgb" in data:  # resized once here, as the agents resize every test frame

@@ -163,6 +163,7 @@ def sweep_validation_cmd(args: argparse.Namespace) -> int:
     from progal.evaluation.seeds import VALIDATION_SEED_BASE
     from progal.perception.dataset import build_training_arrays
     from progal.training.commands import CHUNK
+    from progal.training.data import backbone_path
     from progal.utils.io import atomic_save
 
     profile = load_profile(args.profile)
@@ -178,9 +179,11 @@ def sweep_validation_cmd(args: argparse.Namespace) -> int:
         rows.append({"suite": suite, "episodes": index["episodes"], "steps": index["steps"],
                      "skipped": index["skipped"], "first seed": offset})  # fmt: skip
     dirs = [root / s for s in SUITE_NAMES]
-    # the baselines' validation loss reads only the frames, q_t and actions of these arrays;
-    # their E_t (unused) comes from the oracle so that this rule needs no backbone
-    arrays = build_training_arrays(dirs, chunk=CHUNK, with_images=True, detector="oracle")
+    # the baselines' validation loss reads only the backbone tokens, q_t and actions of these
+    # arrays; their E_t (unused by the baselines) comes from the oracle
+    arrays = build_training_arrays(
+        dirs, chunk=CHUNK, with_images=True, detector="oracle", backbone=backbone_path(profile)
+    )  # fmt: skip (the tokens)
     arrays["source"] = repr({"demos": [repo_relative(d) for d in dirs], "seed_offset": offset})
     atomic_save(validation_arrays_path(profile), lambda p: torch.save(arrays, p))
     print_table(rows, as_json=args.json, title=f"validation demos in {repo_relative(root)}")
