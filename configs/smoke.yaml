@@ -11,4 +11,5 @@ demos: {episodes_per_suite: 2, workers: 1}
 train: {steps: 4, batch_size: 16}
 eval: {episodes_per_cell: 1}
 backbone: {steps: 4, max_frames: 32, channels: [8, 8, 16]}
-sweep: {variants: [base_vla, base_oft], lr: [0.001], width: [32], episodes_per_suite: 1}
+sweep: {variants: [progal, base_vla, base_oft], lr: [0.001], width: [32], chunk: [1],
+  curve: [2, 4], episodes_per_suite: 1}

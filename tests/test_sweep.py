@@ -18,37 +18,41 @@ from progal.training import sweep
 
 def _profile(**sweep_section):
     data = {"name": "t", "seeds": [0], "cores": 1, "device": "cpu",
-            "variants": ["progal", "base_vla", "base_oft"], "train": {"steps": 100},
+            "variants": ["progal", "no_gac", "base_vla", "base_oft"], "train": {"steps": 100},
             "sweep": {"variants": ["base_oft"], **sweep_section}}  # fmt: skip
     return profile_from_dict(data)
 
 
 def test_grid_varies_one_axis_at_a_time_around_the_base_point() -> None:
-    p = _profile(lr=[0.001, 0.0003], width=[64, 128], steps=[100, 50, 25])
-    names = sweep.grid(p)
-    assert names == ["lr0.001_w64_s100", "lr0.0003_w64_s100", "lr0.001_w128_s100",
-                     "lr0.001_w64_s50", "lr0.001_w64_s25"]  # fmt: skip
-    assert all(sweep.parse_point(p, n) for n in names)
-    assert sweep.parse_point(p, "lr0.001_w64_s25") == (0.001, 64, 25)
+    p = _profile(variants=["base_vla", "base_oft", "progal"], lr=[0.001, 0.0003],
+                 width=[64, 128], chunk=[1, 8], curve=[25, 50, 100])  # fmt: skip
+    names = sweep.grid(p, "base_vla")
+    assert names == ["lr0.001_w64_c1", "lr0.0003_w64_c1", "lr0.001_w128_c1", "lr0.001_w64_c8"]
+    assert all(sweep.parse_point(p, "base_vla", n) for n in names)
+    assert sweep.parse_point(p, "base_vla", "lr0.001_w64_c8") == (0.001, 64, 8)
+    # Base OFT keeps its chunk of 8; the full model sweeps its learning rate only
+    assert sweep.grid(p, "base_oft") == ["lr0.001_w64_c8", "lr0.0003_w64_c8", "lr0.001_w128_c8"]
+    assert sweep.grid(p, "progal") == ["lr0.001_w128_c8", "lr0.0003_w128_c8"]
+    assert sweep.curve(p) == (25, 50, 100)
     with pytest.raises(ConfigError, match="not a point"):
-        sweep.parse_point(p, "lr0.0003_w128_s100")  # two axes changed: not in the design
+        sweep.parse_point(p, "base_vla", "lr0.0003_w128_c1")  # two axes changed
 
 
-def test_empty_steps_means_the_shared_budget() -> None:
-    assert sweep.grid(_profile()) == ["lr0.001_w128_s100"]
+def test_empty_curve_means_the_cap() -> None:
+    assert sweep.curve(_profile()) == (100,)
 
 
 def test_point_off_the_grid_names_the_grid() -> None:
     p = _profile(lr=[0.001])
-    with pytest.raises(ConfigError, match=r"lr0\.001_w128_s100"):
-        sweep.parse_point(p, "lr0.01_w128_s100")
+    with pytest.raises(ConfigError, match=r"lr0\.001_w128_c8"):
+        sweep.parse_point(p, "base_oft", "lr0.01_w128_c8")
 
 
 def _point(
     name: str, rate: float, steps: int, lr: float = 1e-3, width: int = 128, loss: float = 0.1
 ) -> dict:
     return {"point": name, "validation_rate": rate, "steps": steps, "lr": lr, "width": width,
-            "validation_loss": loss}  # fmt: skip
+            "chunk": 8, "validation_loss": loss}  # fmt: skip
 
 
 def test_selection_stays_within_the_budget_and_breaks_ties_fixedly() -> None:
@@ -70,15 +74,38 @@ def test_equal_validation_success_goes_to_the_lower_validation_loss() -> None:
     assert sweep.select([*points, _point("good", 0.1, 50, loss=0.5)], 100)["point"] == "good"
 
 
-def test_training_a_swept_baseline_before_the_sweep_says_what_to_run(tmp_path) -> None:
-    p = dataclasses.replace(_profile(), name=f"missing-{tmp_path.name}")
+def test_training_a_swept_variant_before_the_sweep_says_what_to_run(tmp_path) -> None:
+    p = dataclasses.replace(_profile(variants=["progal", "base_oft"]),
+                            name=f"missing-{tmp_path.name}")  # fmt: skip
     with pytest.raises(ConfigError, match="run the sweep first"):
-        sweep.selected_setting(p, "base_oft")
+        sweep.selected(p, "base_oft")
+    with pytest.raises(ConfigError, match="sweeps progal"):  # an ablation: the full model's
+        sweep.selected(p, "no_gac")
+    assert sweep.selected(p, "base_vla") is None  # not swept: the profile's train section
+
+
+def test_the_selected_budget_and_overrides_reach_training(tmp_path) -> None:
+    from progal.utils.io import atomic_write_json
+
+    p = dataclasses.replace(_profile(variants=["progal", "base_vla"]),
+                            name=f"selected-{tmp_path.name}")  # fmt: skip
+    try:
+        for v, w, c in (("progal", 128, 8), ("base_vla", 64, 8)):
+            atomic_write_json(sweep.sweep_dir(p, v) / "best.json",
+                              {"lr": 3e-4, "width": w, "chunk": c, "steps": 50})  # fmt: skip
+        vla = sweep.selected(p, "base_vla")
+        assert (vla["lr"], vla["steps"], vla["overrides"]) == (3e-4, 50, {"dim": 64, "chunk": 8})
+        ablation = sweep.selected(p, "no_gac")
+        assert (ablation["steps"], ablation["overrides"]) == (50, {})
+    finally:
+        import shutil
+
+        shutil.rmtree(p.results_dir, ignore_errors=True)
 
 
 def test_bad_sweep_sections_are_refused() -> None:
-    with pytest.raises(ConfigError, match="not a monolithic baseline"):
-        SweepConfig(variants=("progal",))
+    with pytest.raises(ConfigError, match="trains its own network"):
+        SweepConfig(variants=("entropy_only",))
     with pytest.raises(ConfigError, match="not in the profile's variants"):
         profile_from_dict({"name": "t", "seeds": [0], "cores": 1, "device": "cpu",
                            "variants": ["progal"],
@@ -86,19 +113,23 @@ def test_bad_sweep_sections_are_refused() -> None:
     with pytest.raises(ConfigError, match="sweep"):
         _profile(learning_rate=[0.1])
     with pytest.raises(ConfigError, match="never beyond"):
-        _profile(steps=[50, 200])
+        _profile(curve=[50, 200])
+    with pytest.raises(ConfigError, match="increasing"):
+        _profile(curve=[50, 25])
 
 
 def test_validation_scenes_are_disjoint_from_evaluation_scenes() -> None:
     # evaluate() uses seed_base + 10_000 * seed + i; seeds < 100 and i < 10_000 never overlap
-    assert VALIDATION_SEED_BASE - EVAL_SEED_BASE >= 100 * 10_000
+    assert abs(VALIDATION_SEED_BASE - EVAL_SEED_BASE) >= 100 * 10_000
 
 
 @pytest.mark.parametrize("name", ["smoke", "default", "paper"])
 def test_shipped_profiles_sweep_both_baselines(name: str) -> None:
     p = load_profile(name)
-    assert set(p.sweep.variants) == {"base_vla", "base_oft"}
-    assert len(sweep.grid(p)) >= (1 if name == "smoke" else 4)  # smoke: one point (CI time)
+    assert {"base_vla", "base_oft"} <= set(p.sweep.variants)
+    assert len(sweep.grid(p, "base_vla")) >= (1 if name == "smoke" else 4)  # smoke: CI time
+    if name != "smoke":  # learning curves with at least 40 validation episodes a snapshot
+        assert len(sweep.curve(p)) >= 3 and 4 * p.sweep.episodes_per_suite >= 40
 
 
 def test_shared_network_variants_train_nothing() -> None:
@@ -201,8 +232,9 @@ def test_showing_the_sweep_table_writes_nothing(tmp_path, capsys) -> None:
     args = argparse.Namespace(variant="base_oft", profile=str(cfg), show=True, json=True)
     with pytest.raises(ConfigError, match="run 'progal sweep-select"):
         sweep.sweep_select_cmd(args)
-    row = {"point": "lr0.001_w64_s50", "lr": 1e-3, "width": 64, "steps": 50, "selected": "yes",
-           "validation success": "1/4", "validation loss": 0.5, "train s": 2.0}  # fmt: skip
+    row = {"point": "lr0.001_w64_c8", "lr": 1e-3, "width": 64, "chunk": 8, "steps": 50,
+           "selected": "yes", "validation success": "1/4", "validation loss": 0.5,
+           "train s": 2.0}  # fmt: skip
     path = sweep.sweep_dir(p, "base_oft") / "best.json"
     try:
         atomic_write_json(path, {"budget_steps": 50, "table": [row]})

@@ -133,37 +133,41 @@ class BackboneConfig:
 
 @dataclass(frozen=True)
 class SweepConfig:
-    """The recorded hyperparameter sweep of the monolithic baselines (SPEC section 4: "tuned
-    until its nominal success is reported and reasonable").
+    """The recorded tuning of the trained variants on validation scenes: hyperparameters and
+    the training budget (:mod:`progal.training.sweep`).
 
-    The points vary one axis at a time around the first value of each axis (``lr``, ``width``
-    = the backbone's ``MonolithicConfig.dim``, ``steps``; :func:`progal.training.sweep.grid`);
-    each trains ``variants`` on seed ``seed`` with the profile's demos and batch size,
-    and rolls out ``episodes_per_suite`` episodes per suite on *validation* seeds (disjoint
-    from the demonstration and the evaluation seeds). The learning rate and width of the best
-    point are what the main training of that variant uses, for every seed and always for the
-    shared budget ``train.steps`` (the same gradient steps as the full model, never more or
-    fewer); the ``steps`` axis asks whether the baseline is still improving with more epochs
-    at the sweep's scale, and points over ``train.steps`` are refused. An empty ``steps``
-    means ``train.steps``.
+    Points vary one axis at a time around the first value of each axis (a "star" design,
+    :func:`progal.training.sweep.grid`): ``lr`` for every swept variant, ``width`` (the
+    baselines' ``MonolithicConfig.dim``) for the image baselines, ``chunk`` (the action-chunk
+    length; OpenVLA's own is 1) for Base VLA only. Each point trains ``seed`` once to the cap
+    ``curve[-1]`` (<= ``train.steps``) and its snapshot at every step count in ``curve`` is
+    rolled out on ``episodes_per_suite`` *validation* scenes per suite: a learning curve, so
+    points are compared at equal steps and the budget is where validation success stops
+    improving. The selected (point, steps) trains every seed of that variant. Ablations of the
+    full model that are not swept themselves train for the full model's selected budget (they
+    differ from it in exactly what their names say). An empty ``curve`` means
+    ``(train.steps,)``.
     """
 
     variants: tuple[str, ...] = ()
     seed: int = 0
     lr: tuple[float, ...] = (1e-3,)
     width: tuple[int, ...] = (128,)
-    steps: tuple[int, ...] = ()
+    chunk: tuple[int, ...] = (1,)
+    curve: tuple[int, ...] = ()
     episodes_per_suite: int = 5
 
     def __post_init__(self) -> None:
-        from progal.models.configuration import VARIANTS, MonolithicConfig, variant_config
+        from progal.models.configuration import VARIANTS, trained_as
 
         for v in self.variants:
-            if v not in VARIANTS or not isinstance(variant_config(v), MonolithicConfig):
+            if v not in VARIANTS or trained_as(v) != v:
                 raise ConfigError(
-                    f"sweep.variants: {v!r} is not a monolithic baseline (base_vla, base_oft); "
-                    f"the sweep tunes the baselines' learning rate and width"
+                    f"sweep.variants: {v!r} is not a variant that trains its own network "
+                    f"(registered: {', '.join(VARIANTS)})"
                 )
+        if list(self.curve) != sorted(set(self.curve)):
+            raise ConfigError(f"sweep.curve={list(self.curve)!r}: increasing step counts")
 
 
 @dataclass(frozen=True)
@@ -192,11 +196,11 @@ class Profile:
         absent = [v for v in self.sweep.variants if v not in self.variants]
         if absent:
             raise ConfigError(f"sweep.variants {absent} are not in the profile's variants")
-        over = [s for s in self.sweep.steps if s > self.train.steps]
+        over = [s for s in self.sweep.curve if s > self.train.steps]
         if over:
             raise ConfigError(
-                f"sweep.steps {over} exceed train.steps={self.train.steps}: a baseline is "
-                f"tuned within the shared budget, never beyond it"
+                f"sweep.curve {over} exceeds train.steps={self.train.steps}, the stated cap: "
+                f"a variant is tuned within it, never beyond"
             )
         if self.train.batch_size > 4096:
             raise ConfigError(f"train.batch_size={self.train.batch_size} is larger than 4096")

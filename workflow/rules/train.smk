@@ -45,12 +45,24 @@ SWEEP = config.get("sweep", {})
 SWEPT = SWEEP.get("variants", [])
 
 
-def sweep_grid():
-    """The sweep's point names: progal.training.sweep.grid, which the workflow calls."""
+def sweep_grid(variant):
+    """The sweep's point names of a variant: progal.training.sweep.grid."""
     from progal.config import load_profile
     from progal.training.sweep import grid
 
-    return grid(load_profile(CONFIGFILE))
+    return grid(load_profile(CONFIGFILE), variant)
+
+
+def selection(wc):
+    """The best.json a variant's training reads: its own sweep's, or for a variant of the
+    full model that is not swept, the full model's (progal.training.sweep.selected)."""
+    from progal.models.configuration import ProgalConfig
+
+    if wc.variant in SWEPT:
+        return [f"{RESULTS}/sweep/{wc.variant}/best.json"]
+    if "progal" in SWEPT and isinstance(variant_config(wc.variant), ProgalConfig):
+        return [f"{RESULTS}/sweep/progal/best.json"]
+    return []
 
 
 rule sweep_point:
@@ -84,7 +96,7 @@ rule sweep_validation:
 rule sweep_select:
     input:
         rules.sweep_validation.output,
-        lambda wc: expand(rules.sweep_point.output, variant=wc.variant, point=sweep_grid()),
+        lambda wc: expand(rules.sweep_point.output, variant=wc.variant, point=sweep_grid(wc.variant)),
     output:
         f"{RESULTS}/sweep/{{variant}}/best.json",
     log:
@@ -96,9 +108,7 @@ rule sweep_select:
 rule train_policy:
     input:
         variant_arrays,
-        lambda wc: (
-            [f"{RESULTS}/sweep/{wc.variant}/best.json"] if wc.variant in SWEPT else []
-        ),
+        selection,
     output:
         f"{RESULTS}/checkpoints/{{variant}}/seed{{seed}}/policy.pt",
     log:

@@ -35,10 +35,12 @@ def _configure_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, help="override the profile's train.steps")
 
 
-def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None, **overrides) -> dict:
+def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
+                  snapshots: tuple[int, ...] = (), **overrides) -> dict:  # fmt: skip
     """Train ``variant`` (with config ``overrides``) on the profile's arrays into ``out``:
-    ``policy.pt``, ``train_state.pt`` (resume), ``train.json`` and ``run.json``. Returns the
-    train.json summary. Shared by ``progal train`` and the baseline sweep."""
+    ``policy.pt``, ``train_state.pt`` (resume), ``train.json`` and ``run.json``, and a
+    ``policy_s<N>.pt`` at every step count N of ``snapshots`` (a learning curve along one run).
+    Returns the train.json summary. Shared by ``progal train`` and the sweep."""
     import dataclasses
 
     from progal.models.checkpoint import save_checkpoint
@@ -62,9 +64,16 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None, **over
     meta = {"config": cfg.to_dict(), "name": f"{variant}/seed{seed}",
             "train": dataclasses.asdict(tcfg), "data": arrays["source"]}  # fmt: skip
     t0 = time.perf_counter()
+    provenance = {"seed": seed, "profile": profile.name, "train": dataclasses.asdict(tcfg),
+                  "data": arrays["source"]}  # fmt: skip
+    for n in sorted(x for x in snapshots if x < tcfg.steps):
+        snap = out / f"policy_s{n}.pt"
+        if snap.exists():
+            continue
+        train(policy, data, tcfg, seed, out / "train_state.pt", meta, stop_at=n)
+        save_checkpoint(snap, policy, **provenance, steps=n)
     result = train(policy, data, tcfg, seed, out / "train_state.pt", meta)
-    save_checkpoint(out / "policy.pt", policy, seed=seed, profile=profile.name,
-                    train=dataclasses.asdict(tcfg), data=arrays["source"])  # fmt: skip
+    save_checkpoint(out / "policy.pt", policy, **provenance)
     n = len(data["actions"])
     summary = {"variant": variant, "seed": seed, "steps": result.steps,
                "resumed_from": result.resumed_from, "samples": n,
@@ -81,12 +90,14 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None, **over
 
 @command("train", "train one variant and seed on the profile's demos (resumes)", _configure_train)
 def train_cmd(args: argparse.Namespace) -> int:
-    """A baseline the profile sweeps trains with the sweep's selected lr and width
-    (``results/<profile>/sweep/<variant>/best.json``, :mod:`progal.training.sweep`)."""
+    """A swept variant trains with its sweep's selected lr, width, chunk and number of steps
+    (``results/<profile>/sweep/<variant>/best.json``, :mod:`progal.training.sweep`), a
+    variant of the full model that is not swept with the full model's lr and steps; the cosine
+    schedule is fitted to the selected steps. ``--steps`` overrides the step count."""
     import dataclasses
 
     from progal.models.configuration import trained_as
-    from progal.training.sweep import selected_setting
+    from progal.training.sweep import selected
 
     profile = load_profile(args.profile)
     if trained_as(args.variant) != args.variant:
@@ -94,12 +105,14 @@ def train_cmd(args: argparse.Namespace) -> int:
             f"{args.variant} evaluates the network of {trained_as(args.variant)} and trains "
             f"nothing of its own: train {trained_as(args.variant)} instead"
         )
-    tcfg = profile.train if args.steps is None else dataclasses.replace(
-        profile.train, steps=args.steps)  # fmt: skip
-    overrides = {}
-    if args.variant in profile.sweep.variants:
-        lr, width = selected_setting(profile, args.variant)
-        tcfg, overrides = dataclasses.replace(tcfg, lr=lr), {"dim": width}
+    tcfg, overrides = profile.train, {}
+    best = selected(profile, args.variant)
+    if best is not None:  # the sweep's lr, width, chunk and budget (progal.training.sweep)
+        overrides = best["overrides"]
+        tcfg = dataclasses.replace(tcfg, lr=best["lr"], steps=best["steps"],
+                                   warmup_steps=min(tcfg.warmup_steps, best["steps"]))  # fmt: skip
+    if args.steps is not None:
+        tcfg = dataclasses.replace(tcfg, steps=args.steps)
     train_variant(profile, args.variant, args.seed, run_dir(profile, args.variant, args.seed),
                   tcfg, **overrides)  # fmt: skip
     return 0
@@ -313,8 +326,9 @@ def training_summary(profile) -> list[dict]:
         sdir = sweep_dir(profile, variant)
         if variant in profile.sweep.variants and sdir.exists():
             if (sdir / "best.json").exists():
-                table = read_json(sdir / "best.json")["table"]
-                points, secs = len(table), sum(p["train s"] for p in table)
+                table = read_json(sdir / "best.json")["table"]  # a row per (point, snapshot)
+                trained = {p.get("point", i): p["train s"] for i, p in enumerate(table)}
+                points, secs = len(trained), sum(trained.values())
             else:
                 done = [read_json(f) for f in sorted(sdir.glob("*/train.json"))]
                 points, secs = len(done), sum(t["train_seconds"] for t in done)

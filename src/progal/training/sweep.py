@@ -1,27 +1,29 @@
-"""The recorded hyperparameter sweep of the monolithic baselines (SPEC section 4).
+"""The recorded tuning of the trained variants on validation scenes: hyperparameters and budget.
 
-The Base VLA and Base OFT must be fair baselines: the same demos and training budget as the
-full model, "tuned until [their] nominal success is reported and reasonable". A profile's
-``sweep`` section (:class:`progal.config.SweepConfig`) names values of the learning rate, the
-width (``MonolithicConfig.dim``) and the gradient steps, swept one axis at a time around the
-first value of each (:func:`grid`); each point trains on the sweep seed and is scored
-by nominal success on *validation* scenes (:data:`progal.evaluation.seeds.VALIDATION_SEED_BASE`,
-never the evaluation scenes the reported numbers come from). ``sweep-select`` picks the best
-point and writes ``best.json``: the highest validation success; ties go to the lowest
-*validation loss* (the baseline's own training objective on expert demonstrations recorded on
-those same validation scenes, ``sweep-validation``), then to the fewer steps, the lower
-learning rate and the smaller width. The loss tie-break was added after the default profile's
-first Base OFT sweep scored 0/20 at every point: the fixed order alone would have chosen lr 3e-4,
-the one point that had learned nothing at all (``progal action-fit``: R^2 <= 0.01 on every
-action dimension, the gripper included), before any seed had trained on it.
-``progal train`` applies its learning rate and width to every seed of
-that variant, for the shared budget ``train.steps`` (the steps axis is diagnostic: is the
-baseline still improving with more epochs?).
+Fair baselines (and a fair full model) are tuned, each on its own, on validation scenes only
+(:data:`progal.evaluation.seeds.VALIDATION_SEED_BASE`), never on the evaluation scenes the
+reported numbers come from. A profile's ``sweep`` section (:class:`progal.config.SweepConfig`)
+names the swept variants and the values of the learning rate, the width (image baselines:
+``MonolithicConfig.dim``) and the action-chunk length (Base VLA: 1 is OpenVLA's own), varied
+one axis at a time around the first value of each (:func:`grid`). Each point trains the sweep
+seed once, to the cap (the last step count of ``curve``); its snapshots at every ``curve``
+step are rolled out on the validation scenes: the point's learning curve. So every comparison
+is at equal steps, and the budget is where validation success stops improving.
+
+``sweep-select`` scores every (point, steps) and writes ``best.json``: the highest validation
+success; ties go to the lower *validation loss* (the variant's own objective on expert
+demonstrations of those same validation scenes, ``sweep-validation``), then to fewer steps,
+the lower learning rate, the smaller width and the shorter chunk. (The loss tie-break exists
+because every point of the first Base OFT sweep scored 0/20: a fixed order alone would have
+picked a point that had learned nothing.) ``progal train`` then trains every seed of the
+variant with the selected lr, width and chunk for the selected number of steps; a variant of
+the full model that is not swept itself trains for the full model's selected budget.
 
 Layout: ``results/<profile>/sweep/validation_demos/<suite>/`` the validation demos and
 ``results/<profile>/sweep/validation_arrays.pt`` their arrays;
-``results/<profile>/sweep/<variant>/<point>/`` holds the point's checkpoint,
-``train.json``, ``run.json``, the validation ``<suite>.json`` files and ``point.json``;
+``results/<profile>/sweep/<variant>/<point>/`` holds the point's checkpoint and snapshots
+(``policy_s<N>.pt``), ``train.json``, ``run.json``, the validation rollouts of each snapshot
+(``s<N>/<suite>.json``) and ``point.json`` (the curve);
 ``results/<profile>/sweep/<variant>/best.json`` the selection with the whole table.
 """
 
@@ -37,64 +39,107 @@ from progal.config import ConfigError, Profile, load_profile, repo_relative
 from progal.utils.io import atomic_write_json, read_json
 from progal.utils.tables import print_table
 
-POINT_RE = re.compile(r"^lr(?P<lr>[0-9.e+-]+)_w(?P<width>\d+)_s(?P<steps>\d+)$")
+POINT_RE = re.compile(r"^lr(?P<lr>[0-9.e+-]+)_w(?P<width>\d+)_c(?P<chunk>\d+)$")
 
 
-def point_name(lr: float, width: int, steps: int) -> str:
-    return f"lr{lr:g}_w{width}_s{steps}"
+def point_name(lr: float, width: int, chunk: int) -> str:
+    return f"lr{lr:g}_w{width}_c{chunk}"
 
 
-def grid(profile: Profile) -> list[str]:
-    """The sweep's point names: a one-factor-at-a-time ("star") design around the base point
-    (the first value of each axis), varying one axis at a time, in a fixed order. A product
-    grid of 2 x 2 x 2 would cost twice as much for the same three questions (is the baseline
-    limited by its learning rate, its width, its number of epochs?)."""
-    sw = profile.sweep
-    steps = sw.steps or (profile.train.steps,)
-    base = (sw.lr[0], sw.width[0], steps[0])
+def axes(profile: Profile, variant: str) -> dict[str, tuple]:
+    """The axes swept for ``variant``: lr always; width for the image baselines; chunk for
+    Base VLA. An axis a variant does not sweep holds its registered value."""
+    from progal.models.configuration import MonolithicConfig, variant_config
+
+    sw, cfg = profile.sweep, variant_config(variant)
+    image = isinstance(cfg, MonolithicConfig)
+    return {"lr": sw.lr,
+            "width": sw.width if image else (getattr(cfg, "dim", cfg.d),),
+            "chunk": sw.chunk if image and cfg.policy == "base_vla" else (cfg.chunk,)}  # fmt: skip
+
+
+def curve(profile: Profile) -> tuple[int, ...]:
+    """The learning curve's snapshot steps; the last is the cap."""
+    return profile.sweep.curve or (profile.train.steps,)
+
+
+def grid(profile: Profile, variant: str) -> list[str]:
+    """The point names of ``variant``: a one-factor-at-a-time ("star") design around the
+    base point (the first value of each axis), in a fixed order. A product grid would cost
+    more for the same questions (is the variant limited by its learning rate, its width, its
+    chunk?); the number of epochs is answered by every point's learning curve."""
+    ax = axes(profile, variant)
+    base = tuple(v[0] for v in ax.values())
     points = [base]
-    points += [(lr, base[1], base[2]) for lr in sw.lr[1:]]
-    points += [(base[0], w, base[2]) for w in sw.width[1:]]
-    points += [(base[0], base[1], s) for s in steps[1:]]
+    for i, values in enumerate(ax.values()):
+        points += [(*base[:i], v, *base[i + 1 :]) for v in values[1:]]
     return [point_name(*p) for p in points]
 
 
-def parse_point(profile: Profile, name: str) -> tuple[float, int, int]:
-    """(lr, width, steps) of a grid point; an error naming the grid when it is not one."""
+def parse_point(profile: Profile, variant: str, name: str) -> tuple[float, int, int]:
+    """(lr, width, chunk) of a grid point; an error naming the grid when it is not one."""
     m = POINT_RE.match(name)
-    if not m or name not in grid(profile):
+    if not m or name not in grid(profile, variant):
         raise ConfigError(
-            f"{name!r} is not a point of profile {profile.name!r}'s sweep; its points are: "
-            f"{', '.join(grid(profile)) or '(none: the profile has no sweep section)'}"
+            f"{name!r} is not a point of profile {profile.name!r}'s sweep of {variant}; its "
+            f"points are: {', '.join(grid(profile, variant))}"
         )
-    return float(m["lr"]), int(m["width"]), int(m["steps"])
+    return float(m["lr"]), int(m["width"]), int(m["chunk"])
+
+
+def point_overrides(variant: str, width: int, chunk: int) -> dict:
+    """The config overrides of a point (image baselines: width and chunk)."""
+    from progal.models.configuration import MonolithicConfig, variant_config
+
+    return (
+        {"dim": width, "chunk": chunk}
+        if isinstance(variant_config(variant), MonolithicConfig)
+        else {}
+    )
 
 
 def sweep_dir(profile: Profile, variant: str) -> Path:
     return profile.results_dir / "sweep" / variant
 
 
-def selected_setting(profile: Profile, variant: str) -> tuple[float, int]:
-    """The (lr, width) the sweep selected for ``variant``; a clear error before the sweep ran."""
-    path = sweep_dir(profile, variant) / "best.json"
+def selected(profile: Profile, variant: str) -> dict | None:
+    """What ``variant`` trains with: ``{"lr", "steps", "overrides"}`` from its own sweep, or
+    for a variant of the full model that is not swept, the full model's lr and steps; None
+    when nothing is swept for it (then the profile's ``train`` section applies). A clear error
+    when the sweep should have run and has not."""
+    from progal.models.configuration import ProgalConfig, variant_config
+
+    swept = profile.sweep.variants
+    source = variant
+    if variant not in swept:
+        if not (isinstance(variant_config(variant), ProgalConfig) and "progal" in swept):
+            return None
+        source = "progal"
+    path = sweep_dir(profile, source) / "best.json"
     if not path.exists():
         raise ConfigError(
-            f"profile {profile.name!r} sweeps {variant} but {path} does not exist: run the "
+            f"profile {profile.name!r} sweeps {source} but {path} does not exist: run the "
             f"sweep first ('./reproduce.sh --profile {profile.name}' runs it before training, "
-            f"or 'progal sweep-select --variant {variant} --profile {profile.name}')"
+            f"or 'progal sweep-select --variant {source} --profile {profile.name}')"
         )
     best = read_json(path)
-    return float(best["lr"]), int(best["width"])
+    over = (
+        point_overrides(variant, int(best["width"]), int(best["chunk"]))
+        if source == variant
+        else {}
+    )
+    return {"lr": float(best["lr"]), "steps": int(best["steps"]), "overrides": over,
+            "from": repo_relative(path)}  # fmt: skip
 
 
 def _configure_point(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--variant", required=True, help="a swept baseline (base_vla or base_oft)")
-    p.add_argument("--point", required=True, help="a grid point, e.g. lr0.001_w128_s3000")
-    p.add_argument("--profile", default="default")
+    p.add_argument("--variant", required=True, help="a swept variant (the profile's sweep)")
+    p.add_argument("--point", required=True, help="a grid point, e.g. lr0.001_w128_c1")
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
 
 
-@command("sweep-point", "train one sweep point of a baseline and score it on validation scenes",
-         _configure_point, table=True)  # fmt: skip
+@command("sweep-point", "train one sweep point to the cap and score its learning-curve "
+         "snapshots on validation scenes", _configure_point, table=True)  # fmt: skip
 def sweep_point_cmd(args: argparse.Namespace) -> int:
     from progal.envs.episode import SUITE_NAMES
     from progal.training.commands import rollout_suites, train_variant
@@ -102,32 +147,44 @@ def sweep_point_cmd(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     if args.variant not in profile.sweep.variants:
         raise ConfigError(f"profile {profile.name!r} does not sweep {args.variant!r}")
-    lr, width, steps = parse_point(profile, args.point)
+    lr, width, chunk = parse_point(profile, args.variant, args.point)
     out = sweep_dir(profile, args.variant) / args.point
-    seed = profile.sweep.seed
-    tcfg = dataclasses.replace(profile.train, lr=lr, steps=steps,
-                               warmup_steps=min(profile.train.warmup_steps, steps))  # fmt: skip
-    summary = train_variant(profile, args.variant, seed, out, tcfg, dim=width)
-    rows = rollout_suites(
-        profile,
-        args.variant,
-        seed,
-        out / "policy.pt",
-        SUITE_NAMES,
-        profile.sweep.episodes_per_suite,
-        out=out,
-    )  # fmt: skip (validation)
-    files = [read_json(out / f"{s}.json") for s in SUITE_NAMES]
-    successes, n = sum(f["successes"] for f in files), sum(f["n"] for f in files)
+    seed, steps = profile.sweep.seed, curve(profile)
+    tcfg = dataclasses.replace(profile.train, lr=lr, steps=steps[-1],
+                               warmup_steps=min(profile.train.warmup_steps, steps[-1]))  # fmt: skip
+    summary = train_variant(profile, args.variant, seed, out, tcfg, snapshots=steps[:-1],
+                            **point_overrides(args.variant, width, chunk))  # fmt: skip
+    rows, results = [], []
+    for n in steps:
+        rows += [
+            {"steps": n, **r}
+            for r in rollout_suites(
+                profile,
+                args.variant,
+                seed,
+                snapshot_path(out, n, steps[-1]),
+                SUITE_NAMES,
+                profile.sweep.episodes_per_suite,
+                out=out / f"s{n}",
+            )
+        ]  # fmt: skip (validation)
+        files = [read_json(out / f"s{n}" / f"{s}.json") for s in SUITE_NAMES]
+        successes, total = sum(f["successes"] for f in files), sum(f["n"] for f in files)
+        per_suite = {s: f["successes"] for s, f in zip(SUITE_NAMES, files, strict=True)}
+        results.append({"steps": n, "validation_successes": successes,
+                        "validation_episodes": total, "validation_rate": successes / total,
+                        "per_suite": per_suite})  # fmt: skip
     atomic_write_json(out / "point.json", {
-        "variant": args.variant, "point": args.point, "lr": lr, "width": width, "steps": steps,
+        "variant": args.variant, "point": args.point, "lr": lr, "width": width, "chunk": chunk,
         "seed": seed, "batch_size": tcfg.batch_size, "samples": summary["samples"],
-        "validation_successes": successes, "validation_episodes": n,
-        "validation_rate": successes / n, "train_seconds": summary["train_seconds"],
-        "per_suite": {s: f["successes"] for s, f in zip(SUITE_NAMES, files, strict=True)},
-    })  # fmt: skip
+        "train_seconds": summary["train_seconds"], "curve": results})  # fmt: skip
     print_table(rows, as_json=args.json, title=f"{args.variant} {args.point}, validation scenes")
     return 0
+
+
+def snapshot_path(out: Path, steps: int, cap: int) -> Path:
+    """The policy a point had after ``steps`` steps (the final ``policy.pt`` at the cap)."""
+    return out / ("policy.pt" if steps == cap else f"policy_s{steps}.pt")
 
 
 def validation_arrays_path(profile: Profile) -> Path:
@@ -211,36 +268,37 @@ def validation_loss(policy, arrays: dict, batch: int = 256) -> float:
     return total / n
 
 
-TABLE_COLUMNS = ("point", "lr", "width", "steps", "validation success", "validation loss",
-                 "train s", "selected")  # fmt: skip
+TABLE_COLUMNS = ("point", "lr", "width", "chunk", "steps", "validation success",
+                 "validation loss", "train s", "selected")  # fmt: skip
 
 
 def _configure_select(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--variant", required=True)
-    p.add_argument("--profile", default="default")
+    p.add_argument("--variant", required=True, help="a swept variant")
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--show", action="store_true",
                    help="print the recorded best.json table and write nothing (rewriting "
                         "best.json makes the workflow retrain the variant's seeds)")  # fmt: skip
 
 
-def select(points: list[dict], budget: int) -> dict:
-    """The best point within ``budget`` steps (profiles refuse points over it; this guards
-    hand-made files): highest validation success, ties to the lower validation loss, then
-    fewer steps, lower learning rate, smaller width (a fixed, documented order)."""
-    eligible = [p for p in points if p["steps"] <= budget]
+def select(rows: list[dict], budget: int) -> dict:
+    """The best (point, steps) within ``budget`` steps (profiles refuse curves over it; this
+    guards hand-made files): highest validation success, ties to the lower validation loss,
+    then fewer steps, lower learning rate, smaller width, shorter chunk (a fixed order)."""
+    eligible = [r for r in rows if r["steps"] <= budget]
     if not eligible:
         raise ConfigError(f"no sweep point fits the training budget of {budget} steps")
-    return max(eligible, key=lambda p: (p["validation_rate"], -p["validation_loss"],
-                                        -p["steps"], -p["lr"], -p["width"]))  # fmt: skip
+    return max(eligible, key=lambda r: (r["validation_rate"], -r["validation_loss"],
+                                        -r["steps"], -r["lr"], -r["width"],
+                                        -r.get("chunk", 1)))  # fmt: skip
 
 
-@command("sweep-select", "pick a baseline's sweep point within the shared budget (best.json)",
+@command("sweep-select", "pick a variant's (point, steps) from its learning curves (best.json)",
          _configure_select, table=True)  # fmt: skip
 def sweep_select_cmd(args: argparse.Namespace) -> int:
-    """Score every sweep point of ``--variant`` on the validation demos, select one
-    (:func:`select`) and write ``best.json`` with the sweep table; ``--show`` only prints
-    the table recorded there (the workflow retrains a baseline whose best.json is newer than
-    its checkpoints, so a look at the table must not rewrite it)."""
+    """Score every snapshot of every sweep point of ``--variant`` on the validation demos,
+    select one (:func:`select`) and write ``best.json`` with the table; ``--show`` only
+    prints the table recorded there (the workflow retrains a variant whose best.json is newer
+    than its checkpoints, so a look at the table must not rewrite it)."""
     from progal.training.data import demo_count
 
     profile = load_profile(args.profile)
@@ -251,38 +309,40 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
             raise ConfigError(f"{path} does not exist: run 'progal sweep-select --variant "
                               f"{args.variant} --profile {profile.name}' first")  # fmt: skip
         best = read_json(path)
-        rows = [{k: row[k] for k in TABLE_COLUMNS} for row in best["table"]]
+        rows = [{k: row.get(k, "") for k in TABLE_COLUMNS} for row in best["table"]]
         print_table(rows, as_json=args.json,
                     title=f"{args.variant} sweep, profile {profile.name}, recorded in "
-                    f"{repo_relative(path)} (budget {best['budget_steps']} steps)")  # fmt: skip
+                    f"{repo_relative(path)} (cap {best['budget_steps']} steps)")  # fmt: skip
         return 0
-    missing = [p for p in grid(profile) if not (root / p / "point.json").exists()]
+    names = grid(profile, args.variant)
+    missing = [p for p in names if not (root / p / "point.json").exists()]
     if missing:
         raise ConfigError(f"sweep points not run yet for {args.variant}: {', '.join(missing)}")
     from progal.models.checkpoint import load_checkpoint
 
     varrays = load_validation_arrays(profile)
-    points = [read_json(root / p / "point.json") for p in grid(profile)]
-    for p in points:  # scored here, from each point's saved policy, for every point alike
-        p["validation_loss"] = validation_loss(load_checkpoint(root / p["point"] / "policy.pt")[0],
-                                               varrays)  # fmt: skip
-    best = select(points, profile.train.steps)
-
-    def mark(p: dict) -> str:
-        if p["point"] == best["point"]:
-            return "yes"
-        return "over budget" if p["steps"] > profile.train.steps else ""
-
-    rows = [{"point": p["point"], "lr": p["lr"], "width": p["width"], "steps": p["steps"],
-             "validation success": f"{p['validation_successes']}/{p['validation_episodes']}",
-             "validation loss": round(p["validation_loss"], 4),
-             "train s": p["train_seconds"], "selected": mark(p)} for p in points]  # fmt: skip
+    cap = curve(profile)[-1]
+    rows = []
+    for name in names:
+        point = read_json(root / name / "point.json")
+        for c in point["curve"]:  # scored here, from each snapshot, for every point alike
+            policy = load_checkpoint(snapshot_path(root / name, c["steps"], cap))[0]
+            rows.append({**{k: point[k] for k in ("point", "lr", "width", "chunk", "samples",
+                                                  "batch_size", "train_seconds")},
+                         **c, "validation_loss": validation_loss(policy, varrays)})  # fmt: skip
+    best = select(rows, profile.train.steps)
+    table = [{"point": r["point"], "lr": r["lr"], "width": r["width"], "chunk": r["chunk"],
+              "steps": r["steps"],
+              "validation success": f"{r['validation_successes']}/{r['validation_episodes']}",
+              "validation loss": round(r["validation_loss"], 4), "train s": r["train_seconds"],
+              "selected": "yes" if r is best else ""} for r in rows]  # fmt: skip
     atomic_write_json(root / "best.json", {
         "variant": args.variant, "point": best["point"], "lr": best["lr"],
-        "width": best["width"], "budget_steps": profile.train.steps, "table": rows})  # fmt: skip
-    print_table(rows, as_json=args.json, title=f"{args.variant} sweep, profile {profile.name}: "
-                f"{demo_count(profile)} demos ({points[0]['samples']} frames), batch "
-                f"{points[0]['batch_size']}, seed {profile.sweep.seed}, "
+        "width": best["width"], "chunk": best["chunk"], "steps": best["steps"],
+        "budget_steps": cap, "table": table})  # fmt: skip
+    print_table(table, as_json=args.json, title=f"{args.variant} sweep, profile {profile.name}: "
+                f"{demo_count(profile)} demos ({rows[0]['samples']} frames), batch "
+                f"{rows[0]['batch_size']}, seed {profile.sweep.seed}, "
                 f"{profile.sweep.episodes_per_suite} validation scenes per suite "
                 f"({len(varrays['actions'])} validation demo frames)")  # fmt: skip
     return 0

@@ -142,14 +142,15 @@ properties:
     type: object
     additionalProperties: false
     description: >
-      The recorded sweep of the monolithic baselines (progal.config.SweepConfig): around the
-      first value of each axis (lr, width, steps) one axis is varied at a time; each point
-      trains on seed `seed` and is scored on validation rollouts; the best point within the
-      shared budget (train.steps) is what the main training uses.
+      The recorded tuning on validation scenes (progal.config.SweepConfig): around the first
+      value of each axis (lr; width for the image baselines; chunk for Base VLA) one axis is
+      varied at a time; each point trains seed `seed` to the cap (the last of `curve`) and its
+      snapshots at the `curve` steps are scored on validation rollouts; the best (point,
+      steps) is what every seed of the variant trains with.
     properties:
       variants:
         type: array
-        items: {enum: [base_vla, base_oft]}
+        items: {type: string}
         uniqueItems: true
         default: []
       seed:
@@ -168,13 +169,20 @@ properties:
         minItems: 1
         uniqueItems: true
         default: [128]
-        description: The backbone width (MonolithicConfig.dim; a multiple of its heads).
-      steps:
+        description: The image baselines' width (MonolithicConfig.dim; a multiple of its heads).
+      chunk:
+        type: array
+        items: {type: integer, minimum: 1}
+        minItems: 1
+        uniqueItems: true
+        default: [1]
+        description: Base VLA's action-chunk lengths (1 is OpenVLA's own).
+      curve:
         type: array
         items: {type: integer, minimum: 1}
         uniqueItems: true
         default: []
-        description: Gradient steps of the points; empty = train.steps only.
+        description: Snapshot steps of the learning curve; the last is the cap (empty = train.steps).
       episodes_per_suite:
         type: integer
         minimum: 1
