@@ -58,7 +58,9 @@ def test_dense_targets_follow_the_segmentation_and_entity_table() -> None:
     )
     assert lab["class"][0, 7] == 0 and lab["colour"][0, 0] == IGNORE
     assert lab["size"][6, 5] == IGNORE and lab["size"][2, 2] == 0 and lab["colour"][6, 5] == 2
-    assert lab["centre"][2, 2] == 255 and lab["centre"].max() == 255  # a peak per instance
+    # exactly one pixel of value 1 per instance: the focal loss's positives (none would make
+    # the loss unnormalised)
+    assert lab["centre"][2, 2] == 255 and (lab["centre"] == 255).sum() == 2
     assert lab["centre"][6, 5] < 255 or lab["centre"][6, 6] < 255  # the plate's peak is central
 
 

@@ -93,6 +93,7 @@ class BackboneConfig:
             detect reliably; the detector evaluation counts them apart).
         brightness / contrast / saturation: jitter factors drawn from [1 - x, 1 + x].
         noise_std: the largest Gaussian pixel-noise sigma (on [0, 1] intensities).
+        centre_weight: the weight of the centre-heatmap loss against the class loss.
         seed: initialisation, frame sampling and augmentation.
     """
 
@@ -109,9 +110,12 @@ class BackboneConfig:
     contrast: float = 0.4
     saturation: float = 0.4
     noise_std: float = 0.03
+    centre_weight: float = 1.0
     seed: int = 0
 
     def __post_init__(self) -> None:
+        if not self.centre_weight >= 0:
+            raise ConfigError(f"backbone.centre_weight={self.centre_weight!r} must be >= 0")
         if len(self.channels) != 3 or min(self.channels) < 4:
             raise ConfigError(f"backbone.channels={self.channels!r}: three widths, each >= 4")
         for key in ("steps", "batch_size", "frame_stride", "max_frames", "min_pixels"):

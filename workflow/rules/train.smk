@@ -148,3 +148,34 @@ rule rollout_nominal:
 rule models:
     input:
         expand(rules.rollout_nominal.output, variant=config["variants"], seed=config["seeds"]),
+
+
+# The learned detector against the oracle on validation scenes (progal.perception.detector_eval):
+# nominal, and under the perturbations that an oracle ignores and pixels do not.
+DETECTOR_CONDITIONS = {"nominal": None, "sensor-gaussian-5": "sensor/gaussian:5",
+                       "light-intensity-5": "light/intensity:5"}  # fmt: skip
+
+
+rule evaluate_detector:
+    input:
+        rules.pretrain_backbone.output,
+    output:
+        f"{RESULTS}/detector_eval/{{condition}}.json",
+    params:
+        perturbation=lambda wc: (
+            f"--perturbation {DETECTOR_CONDITIONS[wc.condition]}"
+            if DETECTOR_CONDITIONS[wc.condition]
+            else ""
+        ),
+    log:
+        f"{LOGS}/evaluate_detector/{{condition}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/evaluate_detector_{{condition}}.tsv"
+    shell:
+        "progal detector-eval --profile {CONFIGFILE} {params.perturbation} "
+        "--episodes {config[eval][episodes_per_cell]} --out {output} > {log} 2>&1"
+
+
+rule detectors:
+    input:
+        expand(rules.evaluate_detector.output, condition=DETECTOR_CONDITIONS),

@@ -9,9 +9,10 @@ labels derived from the stored segmentation and entity table, for every object i
 - per-pixel class: background, then :data:`progal.perception.features.ENTITY_CATEGORIES`
   (block, mug, bottle, fruit, plate);
 - per-pixel colour (objects and plates) and size (objects), ignored elsewhere;
-- an object-centre heatmap: a Gaussian of width ``centre_sigma`` px at the pixel mean of each
-  instance's visible mask (CenterNet's target, Zhou et al. 2019), which lets the detector split
-  touching objects of one class.
+- an object-centre heatmap: a Gaussian of width ``centre_sigma`` px around the pixel nearest
+  the mean of each instance's visible mask, exactly 1 there (CenterNet's target and
+  penalty-reduced focal loss, Zhou et al. 2019, whose positives are the pixels where the
+  target is 1), which lets the detector split touching objects.
 
 Never which object an instruction names: the labels are the same for every instruction.
 Augmentation is one generic recipe (random crops and horizontal flips; brightness, contrast and
@@ -177,8 +178,8 @@ def dense_targets(
         colour[mask] = COLOURS.index(e["colour"])
         if e["category"] != "plate" and e.get("size") in SIZES:
             size[mask] = SIZES.index(e["size"])
-        if n >= min_pixels:
-            cv, cu = np.argwhere(mask).mean(0)
+        if n >= min_pixels:  # the peak on the pixel nearest the mask's mean, exactly 1 there
+            cv, cu = np.round(np.argwhere(mask).mean(0))
             heat = np.maximum(heat, np.exp(-((vv - cv) ** 2 + (uu - cu) ** 2) / (2 * sigma**2)))
     return {"class": cls, "colour": colour, "size": size,
             "centre": np.round(heat * 255).astype(np.uint8)}  # fmt: skip
@@ -239,7 +240,8 @@ class BackbonePretraining(nn.Module):
     A batch holds full stored frames; the random crop, flip and photometric jitter are drawn
     here from a generator seeded by (config seed, step), the step kept as a buffer in the
     state dict, so a resumed pretraining equals an unbroken one.
-    Loss = class CE (sqrt inverse-frequency weights) + colour CE + size CE + centre focal loss.
+    Loss = class CE (sqrt inverse-frequency weights) + colour CE + size CE + ``centre_weight`` x
+    the centre focal loss.
     """
 
     def __init__(self, cfg: BackboneConfig, weights: torch.Tensor) -> None:
@@ -287,7 +289,7 @@ class BackbonePretraining(nn.Module):
         l_ctr = centre_focal_loss(out["centre"][:, 0], lab["centre"].float() / 255.0)
         # a crop with no object pixels has no colour/size target: CE of an empty set is NaN
         l_col, l_size = torch.nan_to_num(l_col), torch.nan_to_num(l_size)
-        loss = l_cls + l_col + l_size + l_ctr
+        loss = l_cls + l_col + l_size + self.cfg.centre_weight * l_ctr
         return loss, {"loss": loss.detach(), "class": l_cls.detach(), "colour": l_col.detach(),
                       "size": l_size.detach(), "centre": l_ctr.detach()}  # fmt: skip
 

@@ -7,13 +7,16 @@ labelled control). Per frame:
 
 1. the :class:`progal.perception.backbone.DenseBackbone` gives per-pixel class probabilities
    and an object-centre heatmap;
-2. the pixels of each entity class form connected components (8-neighbourhood);
+2. the pixels labelled as any object category form connected components (8-neighbourhood),
+   and so do the plate pixels: objectness is decided first, the category later, so an object
+   whose pixels disagree on their category is still one instance;
 3. a component holding two or more centre peaks (local maxima over ``peak_window`` px above
    ``peak_threshold``) is split between them, each pixel to its nearest peak: touching objects
-   of one class are the errors a component-only detector makes;
-4. a component with no centre peak and fewer than ``fragment_pixels`` pixels is dropped: a
-   border fragment mislabelled as another class; masks under ``min_pixels`` are dropped too;
-5. confidence = the mean probability of the label over the mask.
+   are the errors a component-only detector makes;
+4. a component with no centre peak and fewer than ``fragment_pixels`` pixels is dropped (a
+   border fragment); masks under ``min_pixels`` are dropped too;
+5. an object's category is the object class with the largest summed probability over its
+   mask; confidence = that class's mean probability over the mask.
 
 Colour and size are not the detector's: the GSM perceives them from the mask's pixels and
 lifted points for every detector alike (:mod:`progal.perception.attributes`).
@@ -79,14 +82,18 @@ class LearnedDetector:
         peaks = (centre == ndimage.maximum_filter(centre, size=c.peak_window)) & (
             centre > c.peak_threshold
         )
+        plate = CLASSES.index("plate")
+        objects = [k for k in range(1, len(CLASSES)) if k != plate]
         out: list[Detection] = []
-        for k in range(1, len(CLASSES)):
-            comps, n = ndimage.label(label == k, structure=np.ones((3, 3), bool))
+        for region, candidates in ((np.isin(label, objects), objects), (label == plate, [plate])):
+            comps, n = ndimage.label(region, structure=np.ones((3, 3), bool))
             for j in range(1, n + 1):
                 comp = comps == j
                 for mask in self._split(comp, np.argwhere(peaks & comp)):
                     if mask.sum() < c.min_pixels:
                         continue
+                    mass = [prob[k][mask].sum() for k in candidates]
+                    k = candidates[int(np.argmax(mass))]
                     conf = float(prob[k][mask].mean())
                     out.append(Detection(mask, mask_box(mask), CLASSES[k], conf))
         return out

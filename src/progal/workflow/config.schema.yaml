@@ -128,6 +128,7 @@ properties:
       contrast: {type: number, minimum: 0, exclusiveMaximum: 1}
       saturation: {type: number, minimum: 0, exclusiveMaximum: 1}
       noise_std: {type: number, minimum: 0, maximum: 0.5}
+      centre_weight: {type: number, minimum: 0}
       seed: {type: integer, minimum: 0}
   eval:
     type: object
