@@ -13,7 +13,7 @@ demos: {episodes_per_suite: 200, workers: 2}
 train: {steps: 6000, batch_size: 128}
 eval: {episodes_per_cell: 10}
 # The shared visual backbone, pretrained once on the demo frames (progal.config.BackboneConfig).
-backbone: {steps: 5000}
+backbone: {steps: 8000, centre_weight: 0.25}
 # The recorded tuning on validation scenes (progal.training.sweep): around (lr 1e-3, width
 # 64, chunk 1) one axis at a time; every point trains once to the cap of 6000 steps and its
 # snapshots at 1500 / 3000 / 6000 steps are scored on 40 validation episodes (10 a suite);

@@ -110,6 +110,20 @@ def check_pixels_only(det, meta, traj, tiny_backbone) -> None:
     for d in a:
         assert d.mask.shape == frame.depth.shape and d.category in CLASSES[1:]
         assert 0 < d.confidence <= 1
+    # the batched pass over a demo's stored frames equals the per-frame detector
+    from progal.perception.learned_detector import StoredFramesDetector
+
+    n = traj["obs"]["sensor_data"]["base_camera"]["rgb"].shape[0]
+    cam = traj["obs"]["sensor_data"]["base_camera"]
+    stored = StoredFramesDetector(det, np.asarray(cam["rgb"]), np.asarray(cam["depth"])[..., 0])
+    for t in (0, n - 1):
+        if t:
+            for _ in range(n - 2):
+                stored.detect(frame)
+        a, b = stored.detect(Frame.from_demo(traj, t)), det.detect(Frame.from_demo(traj, t))
+        assert [(d.category, d.box, d.confidence) for d in a] == [
+            (d.category, d.box, d.confidence) for d in b
+        ]
     states = track_demo(meta, traj, detector="learned", backbone=tiny_backbone)
     assert len(states) == traj["obs"]["sensor_data"]["base_camera"]["rgb"].shape[0]
 

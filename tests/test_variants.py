@@ -112,10 +112,11 @@ def test_variant_trains_saves_loads_and_acts(name: str, demo, tmp_path) -> None:
         assert ("entropy" in out) == cfg.has_saca
 
 
-@pytest.mark.parametrize("name", ["no_gsm", "cond_L"])
+@pytest.mark.parametrize("name", ["no_gsm", "cond_L", "progal_oracle", "base_oft_oracle"])
 def test_agent_acts_in_the_real_scene(name: str, demo, tiny_backbone) -> None:
-    """The agent paths this change touched: frames for no_gsm, no H_t without SACA (cond_L
-    perceives through the learned detector, here an untrained backbone)."""
+    """The agent paths: backbone tokens for no_gsm and the baselines, the oracle's maps for
+    base_oft_oracle, no H_t without SACA (cond_L perceives through the learned detector, here
+    an untrained backbone: when it perceives nothing the agent holds still and looks again)."""
     from progal.evaluation.agents import make_agent
 
     env, _ = demo
@@ -123,8 +124,19 @@ def test_agent_acts_in_the_real_scene(name: str, demo, tiny_backbone) -> None:
     env.reset(seed=0)
     agent.reset(env)
     step = agent.act(env.unwrapped.observe())
-    assert step.actions.shape == (8, 7) and not step.clarify
-    assert (step.entropy is None) == (name == "cond_L")
+    held = step.actions.shape == (1, 7) and not step.actions[0, :6].any()
+    assert (step.actions.shape == (8, 7) or (held and name == "cond_L")) and not step.clarify
+    if not held:
+        assert (step.entropy is None) == (name in ("cond_L", "base_oft_oracle"))
+
+
+def test_rows_without_a_perceived_entity_are_not_trained_on(demo) -> None:
+    _, arrays = demo
+    blind = dict(arrays)
+    blind["entity_mask"] = arrays["entity_mask"].clone()
+    blind["entity_mask"][:3] = False
+    data = policy_inputs(blind, variant_config("progal"))
+    assert len(data["actions"]) == len(arrays["actions"]) - 3 and data["entity_mask"].any(-1).all()
 
 
 def _sees(policy, batch, field: str) -> bool:

@@ -44,6 +44,16 @@ def camera_frame(obs: dict[str, Any], size: int) -> torch.Tensor:
     return resize_frames(rgb, size)[0]
 
 
+def hold_action(obs: dict[str, Any]) -> np.ndarray:
+    """One zero-motion action that keeps the gripper as it is (closed when the fingers are
+    nearer closed than open): what an agent does on a frame in which it perceives no entity,
+    so that the rollout re-observes at the next step."""
+    fingers = np.asarray(obs["agent"]["qpos"]).reshape(-1)[-2:]
+    action = np.zeros((1, 7), np.float32)
+    action[0, 6] = -1.0 if float(fingers.mean()) < 0.02 else 1.0  # Panda fingers: 0 .. 0.04 m
+    return action
+
+
 def frame_inputs(obs: dict[str, Any], cfg: Any, backbone: str | Path | None) -> dict:
     """The image inputs a config reads from one observation, as the training arrays hold them:
     the frozen backbone's ``tokens`` (``encoder="backbone"``) or the resized ``rgb``."""
@@ -122,6 +132,8 @@ class ProgalAgent:
             inputs |= frame_inputs(obs, self.policy.config, self.backbone)
         else:
             feats, mask = self.gsm.update(Frame.from_obs(obs), self.calib).padded(MAX_ENTITIES)
+            if not mask.any():  # nothing perceived (nor remembered): hold still, look again
+                return AgentStep(hold_action(obs))
             inputs |= {"entity_feats": torch.from_numpy(feats),
                        "entity_mask": torch.from_numpy(mask)}  # fmt: skip
         out = self.policy.select_action(inputs)

@@ -92,11 +92,15 @@ def track_demo(
     demo's segmentation-id table; the learned one, the pixels through ``backbone``)."""
     det = make_detector(detector, labels=labels_from_demo(meta), backbone=backbone, noise=noise,
                         seed=int(meta["episode_seed"]))  # fmt: skip
+    cam = traj["obs"]["sensor_data"]["base_camera"]
+    if detector == "learned":  # one batched backbone pass over the demo's frames
+        from progal.perception.learned_detector import StoredFramesDetector
+
+        det = StoredFramesDetector(det, np.asarray(cam["rgb"]), np.asarray(cam["depth"])[..., 0])
     gsm = GroundedStateModule(det, config)
     gsm.reset(int(meta["episode_seed"]))
     calib = {k: np.asarray(v) for k, v in meta["nominal_camera"].items()}
-    n = traj["obs"]["sensor_data"]["base_camera"]["rgb"].shape[0]
-    return [gsm.update(Frame.from_demo(traj, t), calib) for t in range(n)]
+    return [gsm.update(Frame.from_demo(traj, t), calib) for t in range(cam["rgb"].shape[0])]
 
 
 def tcp_positions(traj: Any) -> np.ndarray:

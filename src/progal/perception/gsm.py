@@ -12,7 +12,9 @@ Node features of a detection with mask m:
 
 - category one-hot: the detector's label; colour probabilities and mean RGB from the mask's
   pixels (:mod:`progal.perception.attributes`); confidence: the detector's.
-- centroid: the visible points' mean pushed along the view ray
+- centroid: the visible points' mean (after dropping the points that lie off the object,
+  :func:`progal.perception.lifting.inlier_points`: a mask's border pixels of the gripper or the
+  table) pushed along the view ray
   (:func:`progal.perception.lifting.corrected_centroid`, the visible-surface bias of FACTS.md).
 - extent: the points' axis-aligned extent, plus one pixel footprint (median range / f) on
   the two horizontal axes: pixel centres span one pixel less than the silhouette.
@@ -46,7 +48,13 @@ from progal.perception.attributes import (
 )
 from progal.perception.detector import Detection, Detector, Frame
 from progal.perception.features import ENTITY_CATEGORIES, ENTITY_FEATURE_DIM, SLICES
-from progal.perception.lifting import SURFACE_BIAS, backproject, camera_position, corrected_centroid
+from progal.perception.lifting import (
+    SURFACE_BIAS,
+    backproject,
+    camera_position,
+    corrected_centroid,
+    inlier_points,
+)
 from progal.perception.memory import EntityMemory
 
 
@@ -123,6 +131,7 @@ def entity_features(
     pts = backproject(frame.depth, k, ext, det.mask)
     if len(pts) < min_points:
         return None
+    pts = inlier_points(pts)
     centroid, extent = corrected_centroid(pts, camera_position(ext), bias)
     depth = frame.depth[det.mask]
     pixel_m = float(np.median(depth[depth > 0])) / 1000.0 / float(k[0, 0])

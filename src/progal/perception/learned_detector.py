@@ -66,18 +66,30 @@ class LearnedDetector:
 
     def maps(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         """Per-pixel class probabilities (C, H, W) and the centre heatmap (H, W)."""
-        x = backbone_input(
-            torch.from_numpy(np.ascontiguousarray(frame.rgb))[None],
-            torch.from_numpy(np.ascontiguousarray(frame.depth))[None],
-        )
-        with torch.inference_mode():
-            out = self.backbone(x)
-        prob = out["class"][0].softmax(0).numpy()
-        return prob, torch.sigmoid(out["centre"][0, 0]).numpy()
+        prob, centre = self.maps_batch(frame.rgb[None], frame.depth[None])
+        return prob[0], centre[0]
+
+    def maps_batch(
+        self, rgb: np.ndarray, depth: np.ndarray, batch: int = 64
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`maps` of N frames at once, (N, C, H, W) and (N, H, W): one batched forward
+        pass, the same numbers frame by frame (GroupNorm: no statistic crosses frames)."""
+        probs, centres = [], []
+        for i in range(0, len(rgb), batch):
+            rgb_t = torch.as_tensor(np.ascontiguousarray(rgb[i : i + batch]))
+            x = backbone_input(rgb_t, torch.as_tensor(np.ascontiguousarray(depth[i : i + batch])))
+            with torch.inference_mode():
+                out = self.backbone(x)
+            probs.append(out["class"].softmax(1).numpy())
+            centres.append(torch.sigmoid(out["centre"][:, 0]).numpy())
+        return np.concatenate(probs), np.concatenate(centres)
 
     def detect(self, frame: Frame) -> list[Detection]:
+        return self.from_maps(*self.maps(frame))
+
+    def from_maps(self, prob: np.ndarray, centre: np.ndarray) -> list[Detection]:
+        """Instances from one frame's maps (module docstring, steps 2-5)."""
         c = self.config
-        prob, centre = self.maps(frame)
         label = prob.argmax(0)
         peaks = (centre == ndimage.maximum_filter(centre, size=c.peak_window)) & (
             centre > c.peak_threshold
@@ -112,3 +124,24 @@ class LearnedDetector:
             m[sel[:, 0], sel[:, 1]] = True
             masks.append(m)
         return masks
+
+
+class StoredFramesDetector:
+    """A :class:`LearnedDetector` over a stored frame sequence (a demo): the backbone runs once,
+    batched, over every frame; ``detect`` then answers the frames in order. The detections
+    equal the per-frame detector's."""
+
+    def __init__(self, detector: LearnedDetector, rgb: np.ndarray, depth: np.ndarray) -> None:
+        self.detector = detector
+        self.prob, self.centre = detector.maps_batch(rgb, depth)
+        self.next = 0
+
+    def reset(self, seed: int) -> None:
+        self.detector.reset(seed)
+        self.next = 0
+
+    def detect(self, frame: Frame) -> list[Detection]:
+        if self.next >= len(self.prob):
+            raise IndexError("more frames asked of a stored sequence than it holds")
+        i, self.next = self.next, self.next + 1
+        return self.detector.from_maps(self.prob[i], self.centre[i])

@@ -131,6 +131,10 @@ def policy_inputs(arrays: dict[str, Any], cfg: VariantConfig) -> dict[str, torch
             f"pretrained backbone): delete the cache file and rerun 'progal arrays' to rebuild it"
         )
     data = {k: arrays[k] for k in keys}
+    if "entity_mask" in data:  # a frame in which the GSM perceived nothing teaches nothing
+        seen = data["entity_mask"].any(-1)
+        if not bool(seen.all()):
+            data = {k: v[seen] for k, v in data.items()}
     if "rgb" in data:  # resized once here, as the agents resize every test frame
         from progal.models.vision import resize_frames
 
