@@ -131,8 +131,9 @@ def entity_features(
     pts = backproject(frame.depth, k, ext, det.mask)
     if len(pts) < min_points:
         return None
-    pts = inlier_points(pts)
-    centroid, extent = corrected_centroid(pts, camera_position(ext), bias)
+    cam = camera_position(ext)
+    pts = inlier_points(pts, cam)
+    centroid, extent = corrected_centroid(pts, cam, bias)
     depth = frame.depth[det.mask]
     pixel_m = float(np.median(depth[depth > 0])) / 1000.0 / float(k[0, 0])
     extent = extent + np.array([pixel_m, pixel_m, 0.0])

@@ -48,21 +48,22 @@ INLIER_SIGMAS = 4.0
 INLIER_FLOOR_M = 0.03
 
 
-def inlier_points(points: np.ndarray, sigmas: float = INLIER_SIGMAS) -> np.ndarray:
-    """The points of a mask that lie on one object: per axis within ``sigmas`` robust standard
-    deviations (1.4826 x the median absolute deviation) plus 3 cm of the median point.
+def inlier_points(
+    points: np.ndarray, camera: np.ndarray, sigmas: float = INLIER_SIGMAS
+) -> np.ndarray:
+    """The points of a mask that lie on one object: those whose range from the camera is
+    within ``sigmas`` robust standard deviations (1.4826 x the median absolute deviation) plus
+    3 cm of the median range.
 
     A detector's mask bleeds at its border: a few pixels of the gripper in front of an object,
-    or of the table behind it, lift to points centimetres away and drag the centroid and the
-    extent (measured on validation frames: 8-40 such pixels gave 30-50 mm centroid errors; the
-    rule took the learned detector's p95 centroid error from 27 to 17 mm). The 3 cm floor is
-    there because a block's top face can hold most of its points, so the robust spread of its
-    heights collapses; with it the oracle's exact masks lose nothing (their p95 error stayed
-    at 11.8 mm on the same frames; a 1 cm floor had raised it to 16-19 mm)."""
-    med = np.median(points, axis=0)
-    dev = np.abs(points - med)
-    scale = 1.4826 * np.median(dev, axis=0)
-    keep = (dev <= sigmas * scale + INLIER_FLOOR_M).all(1)
+    or of the table behind it, lift to points centimetres nearer or farther along the view and
+    drag the centroid and the extent (measured on validation frames: 8-40 such pixels gave
+    30-50 mm centroid errors). Range is the axis along which such pixels differ; along the
+    world axes the rule also cut a block's side faces (its top face holds most of its points,
+    so the robust spread of its heights collapses) and shrank the perceived size."""
+    rng = np.linalg.norm(points - camera, axis=1)
+    dev = np.abs(rng - np.median(rng))
+    keep = dev <= sigmas * 1.4826 * np.median(dev) + INLIER_FLOOR_M
     return points[keep] if keep.sum() >= 1 else points
 
 
