@@ -296,3 +296,20 @@ def test_first_action_of_every_policy_for_action_fit(name: str) -> None:
     assert first.shape == (3, 7) and torch.isfinite(first).all()
     if isinstance(policy.config, MonolithicConfig) and policy.config.policy == "base_oft":
         assert torch.equal(first, policy.predict(batch)[:, 0])
+
+
+def test_film_modulates_channels_of_maps_and_of_tokens() -> None:
+    """FiLM scales each channel: the channel axis is 1 for a map, the last for tokens (a grid
+    of 64 tokens of width 64 would hide the two being swapped)."""
+    from progal.models.vision import FiLM
+
+    film = FiLM(3, 4)
+    torch.nn.init.normal_(film.proj.weight)
+    cond = torch.randn(2, 3)
+    gamma, beta = film.proj(cond).chunk(2, dim=-1)
+    tokens = torch.randn(2, 5, 4)
+    assert torch.allclose(film(tokens, cond), tokens * (1 + gamma[:, None]) + beta[:, None])
+    fmap = torch.randn(2, 4, 3, 3)
+    assert torch.allclose(
+        film(fmap, cond), fmap * (1 + gamma[..., None, None]) + beta[..., None, None]
+    )

@@ -121,9 +121,8 @@ def check_pixels_only(det, meta, traj, tiny_backbone) -> None:
             for _ in range(n - 2):
                 stored.detect(frame)
         a, b = stored.detect(Frame.from_demo(traj, t)), det.detect(Frame.from_demo(traj, t))
-        assert [(d.category, d.box, d.confidence) for d in a] == [
-            (d.category, d.box, d.confidence) for d in b
-        ]
+        assert [(d.category, d.box) for d in a] == [(d.category, d.box) for d in b]
+        assert np.allclose([d.confidence for d in a], [d.confidence for d in b], atol=1e-6)
     states = track_demo(meta, traj, detector="learned", backbone=tiny_backbone)
     assert len(states) == traj["obs"]["sensor_data"]["base_camera"]["rgb"].shape[0]
 

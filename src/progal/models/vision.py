@@ -41,7 +41,10 @@ class FiLM(nn.Module):
         nn.init.zeros_(self.proj.bias)
 
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """``x``: a feature map (B, C, H, W), or tokens (B, P, C) with the channels last."""
         gamma, beta = self.proj(cond).chunk(2, dim=-1)
+        if x.dim() == 3:
+            return x * (1 + gamma[:, None]) + beta[:, None]
         shape = (x.shape[0], -1) + (1,) * (x.dim() - 2)
         return x * (1 + gamma.view(shape)) + beta.view(shape)
 

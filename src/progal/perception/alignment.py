@@ -86,17 +86,26 @@ def track_demo(
     noise: DetectorNoise | None = None,
     detector: str = "oracle",
     backbone: str | Path | None = None,
+    tokens_out: list | None = None,
 ) -> list[EntityState]:
     """E_t for every stored frame of a demo, with the nominal calibration of its json, through
     the ``detector`` of :func:`progal.perception.detector.make_detector` (the oracle reads the
-    demo's segmentation-id table; the learned one, the pixels through ``backbone``)."""
+    demo's segmentation-id table; the learned one, the pixels through ``backbone``). With the
+    learned detector and a ``tokens_out`` list, the frames' backbone tokens from the same
+    forward pass are appended to it (the image policies' inputs, computed once)."""
     det = make_detector(detector, labels=labels_from_demo(meta), backbone=backbone, noise=noise,
                         seed=int(meta["episode_seed"]))  # fmt: skip
     cam = traj["obs"]["sensor_data"]["base_camera"]
     if detector == "learned":  # one batched backbone pass over the demo's frames
+        from progal.perception.backbone import TOKEN_GRID
         from progal.perception.learned_detector import StoredFramesDetector
 
-        det = StoredFramesDetector(det, np.asarray(cam["rgb"]), np.asarray(cam["depth"])[..., 0])
+        grid = TOKEN_GRID if tokens_out is not None else None
+        det = StoredFramesDetector(
+            det, np.asarray(cam["rgb"]), np.asarray(cam["depth"])[..., 0], grid=grid
+        )
+        if tokens_out is not None:
+            tokens_out.append(det.tokens)
     gsm = GroundedStateModule(det, config)
     gsm.reset(int(meta["episode_seed"]))
     calib = {k: np.asarray(v) for k, v in meta["nominal_camera"].items()}

@@ -114,10 +114,18 @@ class DenseBackbone(nn.Module):
         bottleneck and the heads' logits, each average-pooled to a ``grid`` x ``grid`` grid.
         The heads' channels carry what pretraining made explicit (class, colour, size, centre);
         the bottleneck carries the rest."""
+        return self.heads_and_tokens(x, grid)[1]
+
+    def heads_and_tokens(
+        self, x: torch.Tensor, grid: int
+    ) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        """:meth:`forward` and :meth:`tokens` from one pass (the detector and the image
+        policies read the same frames)."""
         f1, f2, f3 = self.encode(x)
         heads = self.head(self.decode(f1, f2, f3))
         maps = [F.adaptive_avg_pool2d(f3, grid), F.adaptive_avg_pool2d(heads, grid)]
-        return torch.cat(maps, 1).flatten(2).transpose(1, 2)
+        out = dict(zip(self.HEADS, heads.split(list(self.HEADS.values()), 1), strict=True))
+        return out, torch.cat(maps, 1).flatten(2).transpose(1, 2)
 
 
 @torch.inference_mode()

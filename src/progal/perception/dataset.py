@@ -116,7 +116,10 @@ def build_training_arrays(
 
         net = load_backbone(backbone)
     for ep, (meta, traj) in enumerate(iter_demo_files(demo_paths)):
-        states = track_demo(meta, traj, config, noise, detector, backbone)
+        shared: list = []  # the learned detector's pass also gives the frames' tokens
+        share = net is not None and detector == "learned"
+        states = track_demo(meta, traj, config, noise, detector, backbone,
+                            tokens_out=shared if share else None)  # fmt: skip
         pairs = {p.subgoal: p for p in alignment_pairs(meta, traj, states)}
         actions = np.asarray(traj["expert_actions"], np.float32)
         events = gripper_events(np.asarray(traj["actions"]))
@@ -140,7 +143,9 @@ def build_training_arrays(
             cols["instr_id"].extend([instructions.index(meta["instruction"])] * len(actions))
             cols["oracle_maps"].append(oracle_maps(seg, labels_from_demo(meta), depth))
             if net is not None:
-                cols["tokens"].append(frame_tokens(net, rgb, depth))
+                cols["tokens"].append(
+                    shared[0][: len(actions)] if share else frame_tokens(net, rgb, depth)
+                )
         for t in range(len(actions)):
             feats, mask = states[t].padded(max_entities)
             k = active_subgoal(t, events)

@@ -70,19 +70,26 @@ class LearnedDetector:
         return prob[0], centre[0]
 
     def maps_batch(
-        self, rgb: np.ndarray, depth: np.ndarray, batch: int = 64
-    ) -> tuple[np.ndarray, np.ndarray]:
+        self, rgb: np.ndarray, depth: np.ndarray, batch: int = 64, grid: int | None = None
+    ) -> tuple[np.ndarray, ...]:
         """:meth:`maps` of N frames at once, (N, C, H, W) and (N, H, W): one batched forward
-        pass, the same numbers frame by frame (GroupNorm: no statistic crosses frames)."""
-        probs, centres = [], []
+        pass, the same numbers frame by frame (GroupNorm: no statistic crosses frames); with
+        ``grid``, also the frames' patch tokens (N, grid^2, token_dim) float16 from the same
+        pass (:meth:`progal.perception.backbone.DenseBackbone.tokens`)."""
+        probs, centres, tokens = [], [], []
         for i in range(0, len(rgb), batch):
             rgb_t = torch.as_tensor(np.ascontiguousarray(rgb[i : i + batch]))
             x = backbone_input(rgb_t, torch.as_tensor(np.ascontiguousarray(depth[i : i + batch])))
             with torch.inference_mode():
-                out = self.backbone(x)
+                if grid is None:
+                    out = self.backbone(x)
+                else:
+                    out, tok = self.backbone.heads_and_tokens(x, grid)
+                    tokens.append(tok.half())
             probs.append(out["class"].softmax(1).numpy())
             centres.append(torch.sigmoid(out["centre"][:, 0]).numpy())
-        return np.concatenate(probs), np.concatenate(centres)
+        maps = (np.concatenate(probs), np.concatenate(centres))
+        return maps if grid is None else (*maps, torch.cat(tokens))
 
     def detect(self, frame: Frame) -> list[Detection]:
         return self.from_maps(*self.maps(frame))
@@ -131,9 +138,14 @@ class StoredFramesDetector:
     batched, over every frame; ``detect`` then answers the frames in order. The detections
     equal the per-frame detector's."""
 
-    def __init__(self, detector: LearnedDetector, rgb: np.ndarray, depth: np.ndarray) -> None:
+    def __init__(
+        self, detector: LearnedDetector, rgb: np.ndarray, depth: np.ndarray, grid: int | None = None
+    ) -> None:
         self.detector = detector
-        self.prob, self.centre = detector.maps_batch(rgb, depth)
+        out = detector.maps_batch(rgb, depth, grid=grid)
+        self.prob, self.centre = out[:2]
+        #: with ``grid``: the frames' patch tokens from the same pass, else None
+        self.tokens = out[2] if grid is not None else None
         self.next = 0
 
     def reset(self, seed: int) -> None:

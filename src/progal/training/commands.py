@@ -136,6 +136,7 @@ def arrays_cmd(args: argparse.Namespace) -> int:
     from progal.training.data import arrays_path, training_arrays
 
     profile = load_profile(args.profile)
+    torch.set_num_threads(max(1, min(2, profile.cores)))  # the backbone's batched passes
     t0 = time.perf_counter()
     arrays = training_arrays(profile, chunk=CHUNK, detector=args.detector)
     where = arrays_path(profile, args.detector)
