@@ -102,9 +102,24 @@ bootstrap_vulkan() {
   say "render device ready"
 }
 
+bootstrap_wordnet() {
+  # pi_slow reads WordNet 3.0 (Debian's wordnet-base) for words outside its training vocabulary
+  local dir="${PROGAL_WORDNET:-/usr/share/wordnet}"
+  if [ -f "$dir/data.noun" ]; then return 0; fi
+  local cmds='apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y wordnet-base'
+  if [ "$(id -u)" -ne 0 ]; then
+    printf '[reproduce] pi_slow needs WordNet 3.0: run as root, then rerun:\n%s\n' "$cmds" >&2
+    exit 1
+  fi
+  say "installing WordNet 3.0 (Debian's wordnet-base) for the planner"
+  bash -c "$cmds" >/dev/null || die "could not install wordnet-base: install WordNet 3.0 and set PROGAL_WORDNET"
+  say "WordNet ready in $dir"
+}
+
 bootstrap() {
   bootstrap_venv
   bootstrap_vulkan
+  bootstrap_wordnet
   export PATH="$VENV/bin:$PATH"
   mkdir -p "${TMPDIR:-/tmp}/progal-xdg-$(id -u)"; chmod 700 "${TMPDIR:-/tmp}/progal-xdg-$(id -u)"
   export XDG_RUNTIME_DIR="${TMPDIR:-/tmp}/progal-xdg-$(id -u)"

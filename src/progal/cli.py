@@ -19,6 +19,7 @@ COMMAND_MODULES = [
     "progal.workflow.commands",
     "progal.envs.commands",
     "progal.planning.commands",
+    "progal.evaluation.planner_commands",
     "progal.training.commands",
     "progal.training.sweep",
     "progal.envs.perturbation_commands",

@@ -1,16 +1,17 @@
 """pi_slow's colour knowledge: colour words -> one of the four scene colours, by hue.
 
-The paper's planner (Qwen-2.5-VL) knows from pretraining that "crimson" is a red. We take
+The paper's planner (Qwen-2.5-VL) knows from pretraining that "vermilion" is a red. We take
 that knowledge from a general colour-name source instead of hand-written synonyms:
 matplotlib's colour tables, ``CSS4_COLORS`` (the 148 CSS/X11 names) and ``XKCD_COLORS`` (the
 949 most common names of the XKCD colour survey, Munroe 2010, ``xkcd:`` prefix). No entry
-was added or edited for this project.
+was added or edited for this project. :meth:`progal.planning.planner.Planner.colour` combines
+this reading with WordNet's colour hierarchy.
 
 How a word is read (:func:`colour_of`):
 
-1. Candidate names: the word itself; a phrase of two words ("navy blue") as written and
+1. Candidate names: the word itself; a phrase of two words ("sky blue") as written and
    without the space (CSS4 writes "skyblue"); adjectival forms reduced to their noun
-   ("golden" -> "gold", "reddish" -> "red", "bluish" -> "blue").
+   ("reddish" -> "red", "bluish" -> "blue").
 2. Every table entry with one of those names; the most saturated one is the reading (ties:
    brighter first, CSS4 before XKCD). That entry's RGB goes to HSV.
 3. Refuse (None) when saturation < :attr:`ColourKnowledge.min_saturation` or value <
@@ -18,16 +19,13 @@ How a word is read (:func:`colour_of`):
 4. The prototypes' hues are the circular means of the CSS4 and XKCD entries for "red",
    "green", "blue", "yellow" (0, 121, 231, 60 degrees). The nearest prototype wins if the
    hue lies within ``accept_fraction`` of the half-way point to the neighbouring prototype on
-   that side; otherwise the hue is between two of our colours (orange, cyan, purple) and the
-   word is refused.
+   that side; otherwise the hue is between two of our colours (cyan, purple) and the word is
+   refused.
 
-Checked: crimson, scarlet -> red; navy, azure (xkcd) -> blue; emerald, lime (CSS4 #00FF00,
-more saturated than xkcd lime) -> green; golden, amber -> yellow; orange, cyan, teal,
-purple, violet, magenta, pink (saturation 0.49), white, grey, black -> refused. Known
-imperfections of the rule: dark entries keep their hue (maroon -> red, olive -> yellow).
-The thresholds were set while looking at these words, including the held-out colour words
-of :mod:`progal.envs.vocabulary`; ``accept_fraction`` is what keeps amber (18 degrees from
-yellow) and refuses orange (21 degrees), so that pair sits near the boundary.
+Known imperfections of the rule: dark entries keep their hue (maroon -> red, olive ->
+yellow). The thresholds are decided on the tuning half of the sealed lexicon
+(:mod:`progal.evaluation.lexicon`, ``progal plan-eval --half tune``), never on the Language
+perturbation's word lists.
 """
 
 from __future__ import annotations
@@ -61,7 +59,7 @@ class ColourReading:
     """What the tables say about a word: the entry used, its HSV, and the colour (or None)."""
 
     word: str
-    entry: str | None  # e.g. "xkcd:navy"; None if no table names the word
+    entry: str | None  # e.g. "xkcd:cobalt"; None if no table names the word
     hsv: tuple[float, float, float] | None  # hue in degrees, saturation, value
     colour: str | None
     reason: str

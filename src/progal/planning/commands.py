@@ -1,4 +1,4 @@
-"""``progal plan``: run pi_slow on an instruction, or measure its accuracy on unseen wording."""
+"""``progal plan``: run pi_slow on an instruction (its accuracy: ``progal plan-eval``)."""
 
 from __future__ import annotations
 
@@ -6,32 +6,19 @@ import argparse
 import json
 
 from progal.cli import command
-from progal.utils.tables import print_table
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("instruction", nargs="?", help='e.g. "pick up the crimson cup"')
-    p.add_argument(
-        "--heldout",
-        type=int,
-        metavar="N",
-        help="instead: accuracy on N episodes per suite, worded with training words, held-out "
-        "words and the Language perturbation's rewrites",
-    )
-    p.add_argument("--seed", type=int, default=0, help="seed of the evaluation episodes")
+    p.add_argument("instruction", nargs="?", help='e.g. "pick up the vermilion mug"')
 
 
 @command("plan", "pi_slow: instruction -> symbolic sub-goal templates", _configure, table=True)
 def plan(args: argparse.Namespace) -> int:
-    from progal.planning.heldout import planner_accuracy
     from progal.planning.planner import default_planner
 
     planner = default_planner()
-    if args.heldout:
-        print_table(planner_accuracy(planner.plan, args.heldout, args.seed), as_json=args.json)
-        return 0
     if not args.instruction:
-        print("progal plan: give an instruction or --heldout N")
+        print("progal plan: give an instruction (accuracy on unseen words: progal plan-eval)")
         return 2
     result = planner.plan(args.instruction)
     out = result.to_json()

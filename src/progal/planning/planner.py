@@ -3,63 +3,59 @@ eq. 1; supplement "Symbolic Template Resolution").
 
 The paper's pi_slow is Qwen-2.5-VL-7B prompted to emit ``grasp_green_mug``-style templates, called
 once per episode. Its own ablation reports that a non-LLM template extractor keeps most of the
-gains; SPEC section 4 asks for that: a lexicon over the *training* words of
-:mod:`progal.envs.vocabulary`, plus knowledge for words the lexicon lacks. Departures from the
-paper: no VLM, no image input (``O_t`` and ``M_{t-1}`` of eq. 1 are unused: every suite's
-sub-goals follow from the instruction alone); the planner is deterministic.
+gains; this is that extractor: a lexicon over the *training* words of
+:mod:`progal.envs.vocabulary`, plus general-purpose knowledge for words the lexicon lacks.
+Departures from the paper: no VLM, no image input (``O_t`` and ``M_{t-1}`` of eq. 1 are unused:
+every suite's sub-goals follow from the instruction alone); the planner is deterministic.
 
-Where the knowledge for an unknown word comes from, per slot:
+What the planner knows is the training vocabulary and general resources, nothing else: it
+never reads the held-out word lists of the Language perturbation, and a test
+(``tests/test_planner_sealed.py``) fails if planning code names them or any word only they
+contain. Where the knowledge for an unknown word comes from, per slot:
 
-- colour: matplotlib's CSS4 and XKCD colour-survey tables, read by hue
-  (:mod:`progal.planning.colours`), never the sentence encoder (all-MiniLM-L6-v2 puts navy at
-  0.56 from blue and 0.54 from red). A word the tables name but that has no hue of ours
-  ("purple", "orange" as a colour) is unresolved.
-- relation: a spatial-language lexicon of direction keywords (:data:`DIRECTION_WORDS`) decides
-  the relation when the relation span holds exactly one direction class; the encoder is only a
-  fallback (it scores "on the right side of" 0.99 against both right and left). Near/closer
-  mean towards the robot (``in_front_of``), far/farther away from it (``behind``), as in the
-  frame convention of :mod:`progal.envs.episode`. *Caveat:* we wrote this lexicon knowing the
-  held-out relation phrases of vocabulary.py, so relation accuracy on held-out phrasing is
-  optimistic.
-- category, size, verb: the encoder, cosine similarity of slot-specific context sentences to the
-  training words' (no glosses: the earlier hand-written definitions were removed because they
-  were written after seeing the held-out list). *Limitation, measured:* MiniLM does not separate
-  a near-synonym from an unrelated noun: "spoon" scores 0.673 against mug and "brick" 0.660
-  against block in the same context, so a threshold that keeps brick -> block also accepts
-  spoon -> mug. A lexical resource (WordNet) would be the category analogue of the colour
-  survey; it is not in the environment. A verb's value does not decide the action (rule 3), and
-  the encoder scores almost any word >= 0.7 as a verb ("now", "make").
+- colour: matplotlib's CSS4 and XKCD colour-survey tables read by hue
+  (:mod:`progal.planning.colours`), and WordNet's colour hierarchy
+  (:func:`progal.planning.lexical.colour_noun_of`). The two are combined by
+  :meth:`Planner.colour`: two sources that name different colours are refused; where the
+  tables give no hue of ours (between two of them, or too pale) WordNet's filing decides
+  (chosen on the tuning half of the sealed lexicon: WordNet files teal under green, which the
+  hue rule leaves between green and blue); otherwise the source that speaks decides.
+- category, size, verb, relation: WordNet 3.0 (:mod:`progal.planning.lexical`): the is-a
+  hierarchy under the sense each training noun has in our scenes, the adjective clusters of
+  small and large, WordNet's verbs, and direction words from the location senses of the
+  training direction words. The sentence encoder is no longer asked to map a word to a value:
+  all-MiniLM-L6-v2 does not separate a near-synonym from an unrelated noun ("spoon" scored 0.673
+  against mug, above a true synonym of block), so a threshold on it trades refusals for silent
+  errors. It only decides whether a compound noun means what its head word means (``absorb``).
 
 How an instruction is parsed (:meth:`Planner.plan`):
 
 1. Split into sentences at ``. ? ! ;``; lower-case and tokenise each; ``,`` is a token.
 2. Per sentence, a Viterbi search over (token position x grammar state) finds the best
    segmentation of the tokens into pieces, each piece one of: a stop word (cost-free filler such
-   as "the", "on", but not inside a noun phrase after an attribute: "big red block"); an exact
-   lexicon phrase; an unknown n-gram read by its slot's knowledge (above): a verb or size is one
-   word, a colour one or two, a category a compound noun of up to 5 ("water bottle"), a relation
-   a single word or a complex preposition ending at its first "of"/"than"; an encoder match is
-   kept only at or above the slot's threshold and ahead of the runner-up value by a margin; or
-   one unresolvable token (score -100, reported). A piece scores (its number of non-stop tokens)
-   x (1 for a lexicon, colour-table or direction-keyword hit, else the cosine) minus
-   :data:`PIECE_COST`, so the parse that explains the most words with the fewest, best readings
-   wins. The grammar per clause is ``VERB NP [NP_target]`` with
-   ``NP = ATTR* CATEGORY [RELATION ATTR* CATEGORY]`` (or the pronoun "it"); clauses are joined by
-   "and then", "then", "and", "after that", ", then" or ",". Words with no content (no lexicon,
-   colour-table or direction word) are skipped at a small cost before the first verb of a
-   sentence ("could you", "finally ,") and after a complete clause ("for me"): "left of the
-   purple mug" is never skipped, but an unknown noun after a complete command is ("pick up the
-   block zxqv" gives ``grasp_block``). Skipped words are listed in :attr:`PlanResult.ignored`.
+   as "the", "on", but not inside a noun phrase after an attribute: "large red block"); an exact
+   lexicon phrase; an unknown n-gram read by its slot's knowledge (above): a verb is one word or
+   a two-word phrasal verb WordNet lists, a size one word, a colour one or two, a category a
+   compound noun of up to 5 words, a relation a single word or a complex preposition ending
+   at its first "of"/"than"; or one unresolvable token (score -100, reported). A piece scores
+   (its number of non-stop tokens) x 1 minus :data:`PIECE_COST`, so the parse that explains the
+   most words with the fewest readings wins. The grammar per clause is
+   ``VERB NP [NP_target]`` with ``NP = ATTR* CATEGORY [RELATION ATTR* CATEGORY]`` (or the
+   pronoun "it"); clauses are joined by "and then", "then", "and", "after that", ", then" or
+   ",". Words with no content (no lexicon, colour-table or direction word) are skipped at a
+   small cost before the first verb of a sentence ("could you", "finally ,") and after a
+   complete clause ("for me"): an unknown noun after a complete command is skipped ("pick up
+   the block zxqv" gives ``grasp_block``). Skipped words are listed in
+   :attr:`PlanResult.ignored`.
 3. A clause with a target NP (a plate) gives ``[grasp_<object>, place_on_<target>]`` (the
    object is omitted after "it", which refers to the held object); a clause without one gives
-   ``[grasp_<object>]``. The action is fixed by this structure; the verb must still be
-   recognised as a verb.
+   ``[grasp_<object>]`` unless its verb is a place verb. The action is fixed by this structure.
 4. Sentences (the Language perturbation adds framing, distraction and reasoning sentences,
    :mod:`progal.envs.language`): every task here ends in a placement, so the command is the
    sentences that parse and end in ``place_on``; if none does, the sentences that parse. The
-   other sentences are context ("Find the crimson cup.") and listed in ``ignored``, except that a
-   sentence that fails to parse while holding a *training* verb ("put", "pick up") is a failed
-   command and makes the whole instruction unresolved.
+   other sentences are context and listed in ``ignored``, except that a sentence that fails to
+   parse while holding a *training* verb ("put", "pick up") is a failed command and makes the
+   whole instruction unresolved.
 
 Anything that does not parse is returned as :class:`PlanResult` with ``unresolved`` naming the
 words (or ``reason`` saying why), never a silent guess.
@@ -78,6 +74,7 @@ from progal.envs import vocabulary as V
 from progal.envs.vocabulary import SubGoal
 from progal.planning.colours import ColourKnowledge, colour_of, is_colour_word
 from progal.planning.encoder import encode
+from progal.planning.lexical import category_of, colour_noun_of, direction_of, size_of, verb_of
 
 STOP_WORDS = frozenset(
     [
@@ -119,33 +116,9 @@ SKIP_SCORE = -0.01
 PIECE_COST = 0.3  # per non-filler piece: fewer, longer readings win over many weak ones
 MAX_NGRAM = 5
 
-# Slot-specific context sentences: an unknown span is compared in the same frame as the entries.
-CONTEXT: dict[str, str] = {
-    "verb": "{w} the block",
-    "size": "a {w} object",
-    "category": "a {w} on the table",
-    "relation": "{w}",
-}
-ENCODER_SLOTS = tuple(CONTEXT)
-
-# Spatial-language direction keywords (robot frame, progal.envs.episode). See the module
-# docstring for the caveat: written knowing the held-out relation phrases.
-DIRECTION_WORDS: dict[str, str] = {
-    "left": "left_of",
-    "right": "right_of",
-    "front": "in_front_of",
-    "near": "in_front_of",
-    "nearer": "in_front_of",
-    "closer": "in_front_of",
-    "close": "in_front_of",
-    "behind": "behind",
-    "back": "behind",
-    "rear": "behind",
-    "far": "behind",
-    "farther": "behind",
-    "further": "behind",
-    "beyond": "behind",
-}
+KNOWLEDGE_SLOTS = ("verb", "size", "category", "relation", "colour")
+MAX_VERB_WORDS = 2  # phrasal verbs WordNet lists ("put_down"); longer verbs are lexicon phrases
+CATEGORY_CONTEXT = "a {w} on the table"  # the encoder's frame for the compound-noun test
 
 
 def _lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
@@ -169,6 +142,14 @@ def _lexicon() -> dict[tuple[str, ...], tuple[str, str]]:
 LEXICON = _lexicon()
 LEXICON_WORDS = frozenset(w for phrase in LEXICON for w in phrase)
 TRAIN_VERB_WORDS = frozenset(w for p, (slot, _) in LEXICON.items() if slot == "verb" for w in p)
+RECEPTACLE_WORDS = frozenset(
+    w
+    for p, (slot, value) in LEXICON.items()
+    if slot == "category" and value in V.RECEPTACLES
+    for w in p
+)
+COMMAND_WORDS = TRAIN_VERB_WORDS | RECEPTACLE_WORDS  # a sentence holding one is a command
+NO_SKIP = frozenset({"and", "then"})  # skipping across a conjunction would lose a clause
 NON_RELATION_WORDS = frozenset(
     w for p, (slot, _) in LEXICON.items() if slot != "relation" for w in p if w not in STOP_WORDS
 )
@@ -192,37 +173,23 @@ GRAMMAR: dict[str, dict[str, str]] = {
 CLAUSE_ENDS = frozenset({"H1", "RH1", "H2", "RH2"})
 END_STATES = CLAUSE_ENDS | {"Z"}
 RELATION_ENDS = frozenset({"of", "than"})  # complex prepositions end in these
-MID_NP = frozenset({"A1", "A2", "RA1", "RA2"})  # after an attribute: "big red block", no fillers
+MID_NP = frozenset({"A1", "A2", "RA1", "RA2"})  # after an attribute: "large red block", no fillers
 
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    """Thresholds on the cosine similarity for mapping an unknown span to a lexicon entry.
+    """The planner's two tunable rules, decided on the tuning half of the sealed lexicon.
 
-    They were set on the training vocabulary's own context sentences and a handful of checks
-    during development (see the module docstring); a span below its slot's threshold is
-    reported as unresolved. ``colours`` holds the hue rule's thresholds.
+    ``absorb``: the cosine (sentence encoder) at or above which a compound noun unknown to
+    WordNet ("plastic block") reads as its head word; ``colours``: the hue rule's thresholds.
     """
 
-    thresholds: dict[str, float] = field(
-        default_factory=lambda: {"verb": 0.70, "size": 0.80, "category": 0.62, "relation": 0.75}
-    )
-    margin: float = 0.04
     absorb: float = 0.85
     colours: ColourKnowledge = field(default_factory=ColourKnowledge)
 
     def __post_init__(self) -> None:
-        if set(self.thresholds) != set(CONTEXT):
-            raise ConfigError(
-                f"PlannerConfig.thresholds has keys {sorted(self.thresholds)}; "
-                f"it needs exactly {sorted(CONTEXT)}"
-            )
-        for name, v in (("margin", self.margin), ("absorb", self.absorb)):
-            if not 0.0 <= v <= 1.0:
-                raise ConfigError(f"PlannerConfig.{name}={v!r} is not in [0, 1]")
-        for slot, thr in self.thresholds.items():
-            if not 0.0 < thr <= 1.0:
-                raise ConfigError(f"PlannerConfig.thresholds[{slot!r}]={thr!r} is not in (0, 1]")
+        if not 0.0 <= self.absorb <= 1.0:
+            raise ConfigError(f"PlannerConfig.absorb={self.absorb!r} is not in [0, 1]")
 
 
 @dataclass(frozen=True)
@@ -232,7 +199,7 @@ class Mapping:
     text: str
     slot: str
     value: str | None
-    score: float  # words x 1.0 for a lexicon/table/keyword hit, x cosine for the encoder
+    score: float  # non-stop words x 1.0, minus PIECE_COST
 
 
 @dataclass(frozen=True)
@@ -270,42 +237,44 @@ def sentences(text: str) -> list[str]:
 
 
 class Planner:
-    """The lexicon + colour tables + direction keywords + encoder extractor (module doc)."""
+    """The lexicon + colour tables + WordNet extractor (module docstring)."""
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
         self.config = config or PlannerConfig()
-        self._protos: dict[str, list[tuple[str, str]]] = {}  # slot -> [(value, context)]
-        for words, (slot, value) in LEXICON.items():
-            if slot in CONTEXT:
-                self._protos.setdefault(slot, []).append(
-                    (value, CONTEXT[slot].format(w=" ".join(words)))
-                )
-        self._proto_emb = {s: encode([c for _, c in p]) for s, p in self._protos.items()}
 
-    def ranked(self, span: str, slot: str) -> list[tuple[str, float]]:
-        """The canonical values of encoder ``slot`` by cosine similarity to ``span``."""
-        q = encode([CONTEXT[slot].format(w=span)])[0]
-        sims = self._proto_emb[slot] @ q
-        best: dict[str, float] = {}
-        for (value, _), s in zip(self._protos[slot], sims, strict=True):
-            best[value] = max(best.get(value, -1.0), float(s))
-        return sorted(best.items(), key=lambda kv: -kv[1])
+    def colour(self, span: str) -> str | None:
+        """Colour tables and WordNet combined (module docstring): refuse on any conflict."""
+        table = colour_of(span, self.config.colours)
+        net = colour_noun_of(span).value
+        if table.entry is None:
+            return net
+        if table.colour is None:
+            return net  # a hue between two of ours, or no hue: WordNet's filing decides
+        return table.colour if net in (None, table.colour) else None
 
-    def mapped(self, span: str, slot: str) -> tuple[str | None, float]:
-        """The value ``span`` maps to in ``slot`` and how sure (1.0 for a table/keyword hit);
-        None below the encoder's threshold or margin, or when the knowledge source refuses."""
+    def mapped(self, span: str, slot: str) -> str | None:
+        """The value ``span`` maps to in ``slot``, or None when the knowledge refuses."""
+        words = span.split()
         if slot == "colour":
-            return colour_of(span, self.config.colours).colour, 1.0
+            return self.colour(span)
         if slot == "relation":
-            keyword = _direction(span.split())
-            if keyword is not None:
-                return (keyword or None), 1.0  # "" = two directions: refuse
-        ranked = self.ranked(span, slot)
-        (value, sim), runner_up = ranked[0], ranked[1][1] if len(ranked) > 1 else -1.0
-        # The verb's value does not decide the action (rule 3), so it needs no margin.
-        margin = 0.0 if slot == "verb" else self.config.margin
-        ok = sim >= self.config.thresholds[slot] and sim - runner_up >= margin
-        return (value if ok else None), sim
+            return _direction(words) or None  # "" = two directions: refuse
+        if slot == "size":
+            return size_of(span).value
+        if slot == "verb":
+            reading = verb_of(span)
+            return (
+                None
+                if reading.value is None
+                else ("place" if reading.value == "place" else "grasp")
+            )
+        reading = category_of(span)
+        if reading.known or len(words) == 1:
+            return reading.value
+        head = LEXICON.get((words[-1],))
+        if head is not None and head[0] == "category":
+            return head[1]
+        return category_of(words[-1]).value
 
     def plan(self, instruction: str) -> PlanResult:
         """Parse each sentence and keep the command sentences (module docstring, rule 4)."""
@@ -315,7 +284,7 @@ class Planner:
         ok = [(s, r) for s, r in parsed if r.ok]
         placing = [(s, r) for s, r in ok if r.subgoals[-1].action == "place_on"]
         commands = placing or ok
-        failed = [r for s, r in parsed if not r.ok and set(tokenize(s)) & TRAIN_VERB_WORDS]
+        failed = [r for s, r in parsed if not r.ok and set(tokenize(s)) & COMMAND_WORDS]
         if failed or not commands:
             worst = failed[0] if failed else max((r for _, r in parsed), key=_content)
             return PlanResult(instruction, (), worst.unresolved, worst.pieces, worst.reason)
@@ -370,7 +339,7 @@ class Planner:
         tok = tokens[i]
         if tok in STOP_WORDS and state not in MID_NP:
             yield i + 1, state, Mapping(tok, "stop", tok, 0.0)
-        if state in END_STATES | {"S0"} and not self._has_content(tok):
+        if state in END_STATES | {"S0"} and not self._has_content(tok) and tok not in NO_SKIP:
             yield i + 1, ("S0" if state == "S0" else "Z"), Mapping(tok, "skip", tok, SKIP_SCORE)
         if state == "Z":
             return
@@ -383,6 +352,7 @@ class Planner:
         def nxt(slot: str) -> str | None:
             return allowed.get("attr" if slot in ATTR_SLOTS else slot)
 
+        munch = self._longest_compound(tokens, i)
         for k in range(1, MAX_NGRAM + 1):
             span = tokens[i : i + k]
             if len(span) < k or any(t == "," for t in span):
@@ -397,30 +367,46 @@ class Planner:
                 continue
             if content == 0 or span[0] in ("and", "then"):
                 continue
-            for slot in (*ENCODER_SLOTS, "colour"):
+            for slot in KNOWLEDGE_SLOTS:
                 if nxt(slot) is None or not self._span_allowed(span, slot):
                     continue
-                value, sim = self.mapped(text, slot)
+                if slot == "category" and k < munch:
+                    continue  # a WordNet compound starts here: its head alone is not the noun
+                value = self.mapped(text, slot)
                 if value is not None:
-                    yield i + k, nxt(slot), Mapping(text, slot, value, content * sim - PIECE_COST)
+                    yield i + k, nxt(slot), Mapping(text, slot, value, content - PIECE_COST)
                 elif k == 1 or (slot == "colour" and is_colour_word(text)):
                     yield i + k, nxt(slot), Mapping(text, slot, None, UNRESOLVED_SCORE)
 
     @staticmethod
+    def _longest_compound(tokens: list[str], i: int) -> int:
+        """The length of the longest WordNet compound noun (>= 2 words) at ``i``, else 0.
+
+        Longest match: a compound is one noun, so its first word alone (which WordNet may file
+        under one of our categories: a bean is a fruit) may not be read there, even when the
+        compound itself is refused.
+        """
+        for k in range(min(MAX_NGRAM, len(tokens) - i), 1, -1):
+            span = tokens[i : i + k]
+            if "," not in span and not set(span) & STOP_WORDS and category_of(" ".join(span)).known:
+                return k
+        return 0
+
+    @staticmethod
     def _has_content(token: str) -> bool:
         """Whether a token may not be skipped around a command (module docstring, step 2)."""
-        return token in LEXICON_WORDS or token in DIRECTION_WORDS or is_colour_word(token)
+        return token in LEXICON_WORDS or direction_of(token) is not None or is_colour_word(token)
 
     def _span_allowed(self, span: list[str], slot: str) -> bool:
         """Which unknown n-grams may fill ``slot``.
 
         Relation phrases may begin with prepositions and, when longer than a word, end
-        with one ("in back of", "closer to the robot than"), and hold no other slot's word;
-        colour phrases are one or two words ("navy blue"); other slots' spans may not
+        with one ("at the rear of", "nearer to the camera than"), and hold no other slot's
+        word; colour phrases are one or two words ("sky blue"); other slots' spans may not
         begin or end with a stop word (else "than the" reads as a category). A multi-token
-        category span ("water bottle") is a compound whose modifiers are absorbed only when
+        category span ("beer bottle") is a compound whose modifiers are absorbed only when
         the compound means what its head word means (cosine >= ``absorb``) and no modifier
-        reads as an attribute: "crimson cup" is colour + category, never one noun.
+        reads as an attribute: "vermilion mug" is colour + category, never one noun.
         """
         if slot == "relation":
             others = any(t in NON_RELATION_WORDS for t in span)
@@ -430,21 +416,27 @@ class Planner:
             return False
         if slot == "colour":
             return len(span) <= 2
+        if slot == "verb":
+            return len(span) == 1 or (len(span) <= MAX_VERB_WORDS and verb_of(" ".join(span)).known)
         if len(span) == 1 or slot != "category":
             return len(span) == 1
+        if category_of(" ".join(span)).known:
+            return True  # a compound WordNet lists ("beer mug")
         modifiers = span[:-1]
         if any(t in STOP_WORDS or t in LEXICON_WORDS or t == "," for t in modifiers):
             return False
-        if any(self.mapped(t, a)[0] is not None for t in modifiers for a in ATTR_SLOTS):
+        if any(is_colour_word(t) or colour_noun_of(t).known for t in modifiers):
+            return False  # a colour word, even one we refuse, is never part of a noun
+        if any(size_of(t).value is not None for t in modifiers):
             return False
-        ctx = CONTEXT["category"]
+        ctx = CATEGORY_CONTEXT
         a, b = encode([ctx.format(w=" ".join(span)), ctx.format(w=span[-1])])
         return float(a @ b) >= self.config.absorb
 
 
 def _direction(span: list[str]) -> str | None:
-    """The relation named by direction keywords in ``span``: None if none, "" if several."""
-    found = {DIRECTION_WORDS[t] for t in span if t in DIRECTION_WORDS}
+    """The relation named by direction words in ``span``: None if none, "" if several."""
+    found = {d for d in map(direction_of, span) if d is not None}
     if not found:
         return None
     return found.pop() if len(found) == 1 else ""
@@ -471,10 +463,14 @@ def _subgoals(pieces: list[Mapping]) -> tuple[list[SubGoal], str]:
                 return [], "'it' needs a place target"
             if verb.value != "grasp":
                 return [], f"'{verb.text}' needs a place target"
+            if obj.category in V.RECEPTACLES:
+                return [], "a plate is a place target, not an object to grasp"
             out.append(obj)
             continue
         if target.category not in V.RECEPTACLES:
             return [], f"place target {target.template[6:]!r} is not a receptacle"
+        if obj is not None and obj.category in V.RECEPTACLES:
+            return [], "a plate is a place target, not an object to grasp"
         if obj is not None:
             out.append(obj)
         out.append(

@@ -87,3 +87,79 @@ def planner_accuracy(
             rows.append({"set": s, "form": form, "n": n, "accuracy": correct / n,
                          "unresolved": unresolved / n, "wrong": wrong / n})  # fmt: skip
     return rows
+
+
+# --- The sealed lexicon (progal.evaluation.lexicon): per slot and per instruction form. ---
+
+OUTCOMES: tuple[str, ...] = ("correct", "refused", "wrong")
+SLOT_PRESENT: dict[str, Callable[[tuple], bool]] = {
+    "category": lambda goals: True,
+    "receptacle": lambda goals: True,
+    "verb": lambda goals: True,
+    "colour": lambda goals: any(g.colour or (g.ref and g.ref.colour) for g in goals),
+    "size": lambda goals: any(g.size or (g.ref and g.ref.size) for g in goals),
+    "relation": lambda goals: any(g.relation for g in goals),
+}
+
+
+def _outcome(plan: Callable[[str], object], text: str, templates: tuple[str, ...]) -> str:
+    result = plan(text)
+    if not result.ok:
+        return "refused"
+    return "correct" if tuple(result.templates) == templates else "wrong"
+
+
+def sealed_items(lexicon, half: str, n: int, seed: int = 0) -> list[dict]:
+    """Instructions worded with ``half`` of the sealed lexicon, with the true templates.
+
+    ``scope="slot"``: only that slot's words come from the half (the rest are training words),
+    ``n`` instructions per slot drawn from episodes that name the slot; ``scope="form"``: every
+    slot from the half, ``n`` instructions per instruction form. Same arguments, same list.
+    """
+    from progal.evaluation.lexicon import SLOTS
+
+    items = []
+    for k, (suite, form) in enumerate(FORMS.items()):
+        whole = lexicon.lexicon(half)
+        for i in range(n):
+            spec = sample_episode(suite, seed * 100_000 + i)
+            rng = np.random.default_rng([seed, 1, k, i])
+            text = realise_instruction(spec.subgoals, spec.instruction_type, rng, whole)
+            items.append({"scope": "form", "key": form, "text": text, "templates": spec.templates})
+    for k, slot in enumerate(SLOTS):
+        only = lexicon.lexicon(half, (slot,))
+        found, i = 0, 0
+        while found < n:
+            suite = tuple(FORMS)[i % len(FORMS)]
+            spec = sample_episode(suite, seed * 100_000 + 50_000 + i)
+            i += 1
+            if not SLOT_PRESENT[slot](spec.subgoals):
+                continue
+            rng = np.random.default_rng([seed, 2, k, i])
+            text = realise_instruction(spec.subgoals, spec.instruction_type, rng, only)
+            items.append({"scope": "slot", "key": slot, "text": text, "templates": spec.templates})
+            found += 1
+    return items
+
+
+def sealed_accuracy(
+    plan: Callable[[str], object], lexicon, half: str, n: int = 100, seed: int = 0
+) -> list[dict]:
+    """Rows (scope, key, n, correct, refused, wrong): per slot, per form and over all forms."""
+    tallies: dict[tuple[str, str], dict[str, int]] = {}
+    for item in sealed_items(lexicon, half, n, seed):
+        outcome = _outcome(plan, item["text"], item["templates"])
+        keys = [(item["scope"], item["key"])]
+        if item["scope"] == "form":
+            keys.append(("form", "all"))
+        for key in keys:
+            t = tallies.setdefault(key, dict.fromkeys(OUTCOMES, 0))
+            t[outcome] += 1
+    rows = []
+    for (scope, key), t in tallies.items():
+        total = sum(t.values())
+        rows.append(
+            {"half": half, "scope": scope, "key": key, "n": total}
+            | {o: t[o] / total for o in OUTCOMES}
+        )
+    return rows
