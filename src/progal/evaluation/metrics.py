@@ -1,15 +1,21 @@
-"""Metrics with the definitions fixed in SPEC section 6, each checked by a hand-computed test.
+"""The evaluation metrics, each checked by a hand-computed test (tests/test_metrics.py).
 
-Conventions (SPEC section 6): for ambiguity detection the positive class is *ambiguous* and
-the score grows with ambiguity (SACA entropy H_t, or the Base VLA's action-token entropy).
-Library functions are used where they are right; FACTS.md lists the traps avoided here
-(trapezoid AUPR, binary ECE, FPR@95 with ``drop_intermediate``, Recall@K ties, BCa on 20/20).
+Conventions: for ambiguity detection on CAB the positive class is *ambiguous* (the event the
+clarify gate must catch) and the score grows with ambiguity (SACA entropy H_t, or the Base
+VLA's action-token entropy). Library functions are used where they are right; the traps
+avoided here: the trapezoid area of the precision-recall curve is not average precision,
+binary ECE functions measure the calibration of p(positive) instead of the top-label ECE,
+``roc_curve`` drops the thresholds an exact FPR@95 needs unless ``drop_intermediate=False``,
+torchmetrics' ``RetrievalRecall`` ignores positives whose logit is <= 0 and Recall@K needs a tie
+rule, and BCa bootstrap intervals are undefined at 20/20 successes.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import lru_cache
+from math import comb
 
 import numpy as np
 from sklearn.metrics import average_precision_score, roc_auc_score, roc_curve
@@ -20,7 +26,7 @@ ECE_BINS = 15
 
 @dataclass(frozen=True)
 class Rate:
-    """A success rate with its Wilson 95% interval (per cell; SPEC section 6)."""
+    """A success rate with its Wilson 95% interval (one per table cell)."""
 
     successes: int
     n: int
@@ -36,7 +42,7 @@ class Rate:
 
 
 def wilson(successes: int, n: int, alpha: float = 0.05) -> Rate:
-    """Wilson score interval; well defined at 0/n and n/n (unlike BCa, FACTS.md)."""
+    """Wilson score interval; well defined at 0/n and n/n (where BCa bootstrap gives NaN)."""
     if n == 0:
         return Rate(0, 0, float("nan"), float("nan"))
     low, high = proportion_confint(successes, n, alpha=alpha, method="wilson")
@@ -53,13 +59,22 @@ def _check_binary(y: np.ndarray, score: np.ndarray) -> tuple[np.ndarray, np.ndar
     return y, score
 
 
+def prevalence(y: np.ndarray) -> float:
+    """Share of positive (ambiguous) labels: the chance level of AUPR."""
+    y, _ = _check_binary(y, np.zeros(np.size(y)))
+    return float(y.mean())
+
+
 def auroc(y: np.ndarray, score: np.ndarray) -> float:
     y, score = _check_binary(y, score)
     return float(roc_auc_score(y, score))
 
 
 def aupr(y: np.ndarray, score: np.ndarray) -> float:
-    """Average precision (step-wise), not the trapezoid area (FACTS.md)."""
+    """Average precision (step-wise), not the trapezoid area under the PR curve.
+
+    Its chance level is the prevalence of the positive (ambiguous) class, :func:`prevalence`.
+    """
     y, score = _check_binary(y, score)
     return float(average_precision_score(y, score))
 
@@ -75,8 +90,8 @@ def ece_percent(y: np.ndarray, p_ambiguous: np.ndarray, n_bins: int = ECE_BINS) 
     """Top-label ECE of a two-class prediction, in percent, over ``n_bins`` equal-width bins.
 
     The prediction is "ambiguous" when p >= 0.5; its confidence is max(p, 1 - p). This is the
-    top-label ECE of SPEC section 6, not the calibration of p(positive) that binary ECE
-    functions in torchmetrics/netcal measure (FACTS.md: 15.7% against 2.8% on one test).
+    top-label ECE, not the calibration of p(positive) that binary ECE functions in
+    torchmetrics/netcal measure (on one test those gave 15.7% where the top-label ECE is 2.8%).
     """
     y, p = _check_binary(y, p_ambiguous)
     if np.any((p < 0) | (p > 1)):
@@ -122,27 +137,146 @@ def coverage_at_risk(confidence: np.ndarray, loss: np.ndarray, max_risk: float =
     return float(cov[ok].max()) if ok.any() else 0.0
 
 
-def recall_at_k(scores: np.ndarray, positive: np.ndarray, k: int, seed: int = 0) -> float:
-    """Recall@K over candidate sets: ``scores`` is (queries, N), ``positive`` the true column.
+def recall_at_k(scores: np.ndarray, positive: np.ndarray, k: int, n: int | None = None) -> float:
+    """Recall@K with candidate sets of ``n``: the share of queries whose true candidate ranks
+    in the top ``k``, in expectation over the random parts of the protocol.
 
-    Ties are broken at random (seeded) so that all-tied scores score at chance, k/N
-    (FACTS.md: torchmetrics' RetrievalRecall drops non-positive logits; ties need a rule).
+    ``scores`` is (queries, C), ``positive`` the true column of each row. The other C - 1
+    columns are the pool of negatives (drawn from the marginal of test entities, so that
+    log N - L_GAC is a valid bound); a candidate set of ``n`` (default C) is the true candidate
+    plus ``n - 1`` negatives drawn uniformly without replacement from that pool. Ties with the
+    true candidate are broken uniformly at random. Both are averaged exactly (hypergeometric
+    counts, no sampling), so the value is deterministic and all-tied scores give k / n.
     """
     scores = np.asarray(scores, dtype=float)
-    positive = np.asarray(positive, dtype=int)
-    rng = np.random.default_rng(seed)
-    jitter = rng.random(scores.shape)
-    # rank = number of candidates strictly better, plus tied ones that win the coin flip
-    pos_score = scores[np.arange(len(scores)), positive][:, None]
-    pos_jit = jitter[np.arange(len(scores)), positive][:, None]
-    better = (scores > pos_score) | ((scores == pos_score) & (jitter > pos_jit))
-    rank = better.sum(axis=1)
-    return float(np.mean(rank < k))
+    positive = np.asarray(positive, dtype=int).ravel()
+    queries, c = scores.shape
+    n = c if n is None else n
+    if not (k >= 1 and 2 <= n <= c):
+        raise ValueError(f"need k >= 1 and 2 <= n <= {c} candidates, got k={k}, n={n}")
+    pos = scores[np.arange(queries), positive][:, None]
+    better = (scores > pos).sum(axis=1)
+    tied = (scores == pos).sum(axis=1) - 1
+    hits = [
+        _hit_probability(int(b), int(t), c - 1, n - 1, k) for b, t in zip(better, tied, strict=True)
+    ]
+    return float(np.mean(hits))
+
+
+@lru_cache(maxsize=4096)
+def _hit_probability(better: int, tied: int, pool: int, draws: int, k: int) -> float:
+    """P(rank < k) when ``draws`` of ``pool`` negatives are drawn (``better`` of them score
+    above the true candidate, ``tied`` equal) and ties are ordered at random: with b better and
+    u tied negatives drawn, the true candidate is in the top k with probability
+    min(1, (k - b) / (u + 1)) for b < k."""
+    worse, sets = pool - better - tied, comb(pool, draws)
+    p = 0.0
+    for b in range(min(better, draws, k - 1) + 1):
+        for u in range(min(tied, draws - b) + 1):
+            ways = comb(better, b) * comb(tied, u) * comb(worse, draws - b - u)  # 0 if too few
+            p += ways / sets * min(1.0, (k - b) / (u + 1))
+    return p
+
+
+def clar_at_ambig(y: np.ndarray, clarify: np.ndarray) -> float:
+    """Clar@Ambig: the share of ambiguous instructions on which the agent asks ([CLARIFY])."""
+    y, clarify = _check_binary(y, clarify)
+    return float(clarify[y == 1].mean())
+
+
+def unambig_sr(y: np.ndarray, correct: np.ndarray, clarify: np.ndarray) -> float:
+    """Unambig SR: the share of unambiguous instructions done right without a clarify
+    (CAB's unambiguous success: the correct pick and no [CLARIFY])."""
+    y, clarify = _check_binary(y, clarify)
+    correct = np.asarray(correct, dtype=float).ravel()
+    return float(((correct == 1) & (clarify == 0))[y == 0].mean())
+
+
+#: How each CAB metric enters Total: mapped onto [0, 1] with 1 best.
+CAB_TOTAL_TERMS: dict[str, Callable[[float], float]] = {
+    "auroc": lambda v: v,
+    "aupr": lambda v: v,
+    "ece_percent": lambda v: 1 - v / 100,
+    "cov_at_95": lambda v: v,
+    "fpr_at_95": lambda v: 1 - v,
+    "clar_at_ambig": lambda v: v,
+    "unambig_sr": lambda v: v,
+}
+
+
+def cab_total(metrics: Mapping[str, float]) -> float:
+    """Total: the mean of the seven CAB metrics, each normalised to [0, 1] with 1 best.
+
+    The paper's tab:cab-ambiguity defines Total as "the macro average of all normalized
+    ambiguity metrics" without the normalisation; this reading (AUROC, AUPR, 1 - ECE/100,
+    Cov@95, 1 - FPR@95, Clar@Ambig, Unambig SR) reproduces the table's OpenVLA row from its
+    own columns (0.470 against 0.47) but none of the other three (0.656, 0.726, 0.836 against
+    0.64, 0.69, 0.79).
+    """
+    return float(np.mean([f(float(metrics[name])) for name, f in CAB_TOTAL_TERMS.items()]))
+
+
+def cab_metrics(
+    score: np.ndarray,
+    is_ambiguous: np.ndarray,
+    correct: np.ndarray,
+    threshold: float | None = None,
+    max_risk: float = 0.05,
+) -> dict[str, float | int | None]:
+    """Every CAB metric of one agent from its per-instruction ambiguity scores.
+
+    ``score`` grows with ambiguity; ``is_ambiguous`` is 1 for an ambiguous instruction (the
+    positive class); ``correct`` is 1 where acting (not clarifying) would succeed, so it is 0 on
+    every ambiguous instruction (acting under ambiguity is a failure).
+
+    - Detection: AUROC, AUPR (chance level ``aupr_chance`` = the prevalence), FPR@95.
+    - ECE (15 bins, top-label, in percent) reads ``score`` as p(ambiguous), so it is reported
+      only when every score lies in [0, 1] (a calibrated probability, or the normalised entropy
+      H_t / log n); otherwise ``None``.
+    - Selective prediction: the agent acts on the least ambiguous instructions first
+      (confidence = -score, loss = 1 - correct); Cov@95 is the largest coverage whose selective
+      risk is <= ``max_risk``, AURC the area under that risk-coverage curve.
+    - Clarify: the agent clarifies when ``score >= threshold`` (as the clarify gates decide).
+      Without a threshold it is 1/2 when the scores are probabilities (the Bayes decision for
+      0-1 loss, as the calibrated gate decides) and undefined otherwise: Clar@Ambig, Unambig SR
+      and Total are then ``None``.
+    """
+    y, score = _check_binary(is_ambiguous, score)
+    correct = np.asarray(correct, dtype=int).ravel()
+    if set(np.unique(correct)) - {0, 1} or np.any(correct[y == 1] == 1):
+        raise ValueError("correct must be 0 or 1, and 0 on every ambiguous instruction")
+    probabilities = bool(np.all((score >= 0) & (score <= 1)))
+    if threshold is None and probabilities:
+        threshold = 0.5
+    confidence, loss = -score, 1 - correct
+    out: dict[str, float | int | None] = {
+        "n": len(y),
+        "n_ambiguous": int(y.sum()),
+        "prevalence": prevalence(y),
+        "auroc": auroc(y, score),
+        "aupr": aupr(y, score),
+        "aupr_chance": prevalence(y),
+        "ece_percent": ece_percent(y, score) if probabilities else None,
+        "cov_at_95": coverage_at_risk(confidence, loss, max_risk),
+        "fpr_at_95": fpr_at_95(y, score),
+        "aurc": aurc(confidence, loss),
+        "threshold": None if threshold is None else float(threshold),
+        "clar_at_ambig": None,
+        "unambig_sr": None,
+        "total": None,
+    }
+    if threshold is not None:
+        clarify = (score >= threshold).astype(int)
+        out["clar_at_ambig"] = clar_at_ambig(y, clarify)
+        out["unambig_sr"] = unambig_sr(y, correct, clarify)
+        if out["ece_percent"] is not None:
+            out["total"] = cab_total(out)
+    return out
 
 
 MetricFn = Callable[[np.ndarray, np.ndarray], float]
 
-#: The CAB detection metrics by name (SPEC section 6), so tables and tests iterate over them.
+#: The CAB detection metrics by name, so tables and tests iterate over them.
 DETECTION_METRICS: dict[str, MetricFn] = {
     "AUROC": auroc,
     "AUPR": aupr,
