@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "progal.envs.perturbation_commands",
     "progal.perception.commands",
     "progal.models.commands",
+    "progal.theory.commands",
 ]
 
 
