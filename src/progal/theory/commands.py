@@ -29,6 +29,14 @@ def _configure(p: argparse.ArgumentParser) -> None:
         "(default 2 4 8 16 32)",
     )
     p.add_argument("--replicates", type=int, default=30, help="validate: independent draws per row")
+    p.add_argument(
+        "--estimator",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="validate: only these estimators (plugin-mm, plugin-raw, ksg, ksg-cmi, "
+        "mixed-ennemi, mixed-cmi-ennemi, g-test, permutation)",
+    )
     p.add_argument("--trials", type=int, default=20000, help="infonce: queries per row")
 
 
@@ -42,7 +50,12 @@ def theory(args: argparse.Namespace) -> int:
     if args.check == "validate":
         from progal.theory.validation import validate
 
-        rows = validate(ns=args.n or (500, 2000), replicates=args.replicates, seed=args.seed)
+        rows = validate(
+            ns=args.n or (500, 2000),
+            replicates=args.replicates,
+            seed=args.seed,
+            only=args.estimator,
+        )
         print_table([r.to_json() for r in rows], as_json=args.json)
         return 0 if all(r.passes for r in rows) else 1
     from progal.theory.infonce import NS, check_bound
