@@ -14,6 +14,7 @@ from progal.theory.validation import (
     binary_gaussian_mixture_mi,
     estimators,
     gaussian_mi,
+    interval_coverage,
     symmetric_channel_mi,
     validate,
 )
@@ -107,6 +108,12 @@ def test_permutation_test_size_and_power():
     by = {r.dataset: r for r in perm}
     assert by["ci-mixed-null"].passes and by["ci-mixed-null"].estimate <= 0.2
     assert by["ci-mixed-alt"].passes and by["ci-mixed-alt"].estimate >= 0.8
+
+
+def test_single_sample_intervals_cover_the_truth():
+    cov = interval_coverage(ns=(500,), replicates=10, seed=0)
+    assert len(cov) == 3
+    assert all(r.passes and r.estimate >= 0.8 for r in cov)
 
 
 def test_knn_intervals():

@@ -35,7 +35,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="NAME",
         help="validate: only these estimators (plugin-mm, plugin-raw, ksg, ksg-cmi, "
-        "mixed-ennemi, mixed-cmi-ennemi, g-test, permutation)",
+        "mixed-ennemi, mixed-cmi-ennemi, g-test, permutation, and the interval-coverage "
+        "rows 'plugin-mm bootstrap-ci', 'ksg half-sample-ci', 'mixed-ennemi half-sample-ci')",
     )
     p.add_argument("--trials", type=int, default=20000, help="infonce: queries per row")
 

@@ -28,6 +28,11 @@ Datasets and their truth (nats):
 For the tests (G-test, permutation test) ``estimate`` is the rejection rate at
 ``alpha = 0.05`` over the replicates, ``[lo, hi]`` its Wilson 95% interval; under the null
 the target ``truth`` is ``alpha`` (the test's size), under the alternative it is 1 (power).
+The ``*-ci`` rows (:func:`interval_coverage`) check the single-sample intervals the real
+checks report: their coverage rate against the nominal 0.95.
+
+Each estimator's tolerance and the verdict rule are in :class:`EstimatorSpec` and
+:func:`estimators`.
 """
 
 from __future__ import annotations
@@ -359,10 +364,12 @@ def validate(
     *,
     n_perm: int = 49,
     perm_replicates: int = 20,
+    coverage_replicates: int = 20,
     only: Sequence[str] | None = None,
 ) -> list[ValidationRow]:
-    """Every estimator on every dataset of its kind, at every ``n``; ``only`` filters by
-    estimator name. Deterministic for a fixed ``seed``.
+    """Every estimator on every dataset of its kind, at every ``n``, then the coverage of
+    the single-sample intervals (:func:`interval_coverage`); ``only`` filters by estimator
+    name. Deterministic for a fixed ``seed``.
 
     The permutation test costs ``n_perm + 1`` kNN estimates per replicate, so it runs
     ``perm_replicates`` replicates with ``n_perm`` permutations (p-values resolve down to
@@ -379,4 +386,70 @@ def validate(
             for n in ns:
                 reps = perm_replicates if spec.name == "permutation" else replicates
                 rows.append(run_one(spec, data, n, reps, seed))
+    rows += interval_coverage(ns, coverage_replicates, seed, only=only)
+    return rows
+
+
+# Single-sample intervals of the real checks: (row name, estimator, interval, dataset).
+COVERAGE_LEVEL = 0.95
+COVERAGE_TOL = 0.15
+INTERVALS: tuple[tuple[str, Callable[..., float], str, str], ...] = (
+    ("plugin-mm bootstrap-ci", est.plugin_mi, "bootstrap", "ksc K=4 eps=0.2"),
+    ("ksg half-sample-ci", est.ksg_mi, "half-sample", "gaussian rho=0.6"),
+    ("mixed-ennemi half-sample-ci", est.mixed_mi, "half-sample", "mixed mu=1"),
+)
+
+
+def interval_coverage(
+    ns: Sequence[int] = (500, 2000),
+    replicates: int = 20,
+    seed: int = 0,
+    *,
+    only: Sequence[str] | None = None,
+) -> list[ValidationRow]:
+    """How often the 95% interval from *one* sample covers the truth.
+
+    The real checks have one set of rollouts, so their intervals come from
+    :func:`~progal.theory.estimators.bootstrap_interval` (plug-in) or
+    :func:`~progal.theory.estimators.subsample_interval` (kNN). Each row draws
+    ``replicates`` samples, builds the interval on each, and reports the coverage rate
+    (``truth`` = 0.95, ``[lo, hi]`` its Wilson interval). Verdict: coverage at least
+    ``0.95 - 0.15``; with 20 replicates a calibrated interval falls below 0.80 with
+    probability 0.016. Over-coverage passes (a conservative interval).
+    """
+    by_name = {d.name: d for d in datasets()}
+    rows = []
+    for name, fn, kind, dataset in INTERVALS:
+        if only and name not in only:
+            continue
+        data = by_name[dataset]
+        for n in ns:
+            covered = 0
+            for child in _seed(seed, name, dataset, n).spawn(replicates):
+                arrays = data.sample(np.random.default_rng(child), n)
+                sub_seed = int(child.generate_state(1)[0])
+                if kind == "bootstrap":
+                    lo, hi = est.bootstrap_interval(fn, arrays, n_boot=100, seed=sub_seed)
+                else:
+                    lo, hi = est.subsample_interval(fn, arrays, n_sub=30, seed=sub_seed)
+                covered += lo <= data.truth <= hi
+            rate = covered / replicates
+            w_lo, w_hi = _wilson(covered, replicates)
+            rows.append(
+                ValidationRow(
+                    estimator=name,
+                    dataset=dataset,
+                    quantity=f"coverage of the {COVERAGE_LEVEL:.0%} interval",
+                    truth=COVERAGE_LEVEL,
+                    estimate=round(rate, 6),
+                    lo=round(w_lo, 6),
+                    hi=round(w_hi, 6),
+                    n=n,
+                    rho=data.rho,
+                    replicates=replicates,
+                    bias=round(rate - COVERAGE_LEVEL, 6),
+                    tolerance=COVERAGE_TOL,
+                    passes=rate >= COVERAGE_LEVEL - COVERAGE_TOL,
+                )
+            )
     return rows
