@@ -41,6 +41,10 @@ What the rows show:
   the MI. A GAC loss over the entities of one scene is of this kind, so its value can be
   read as Thm. 1's bound only with marginal negatives.
 
+``marginal_negatives`` says whether the row meets Thm. 1's assumption; where it does not,
+a ``holds`` verdict only means the number happens to lie below ``I(S; E)``, not that it
+bounds it. ``saturated``: ``log N - L >= 0.9 log N``.
+
 Verdict per row, from the 95% interval ``[lo, hi]`` of ``log N - L`` over ``trials``
 independent queries (normal approximation, ``1.96`` standard errors): ``holds`` if
 ``hi <= I(S; E)``, ``fails`` if ``lo > I(S; E)``, ``inconclusive`` otherwise.
@@ -77,6 +81,7 @@ class InfoNCERow:
     lo: float
     hi: float
     trials: int
+    marginal_negatives: bool
     saturated: bool
     verdict: str
 
@@ -223,6 +228,7 @@ def check_bound(ns: Sequence[int] = NS, trials: int = 20000, seed: int = 0) -> l
                     lo=_r(lo),
                     hi=_r(hi),
                     trials=trials,
+                    marginal_negatives=sampler == "marginal",
                     saturated=bool(bound >= 0.9 * math.log(n)),
                     verdict=verdict(lo, hi, mi),
                 )
