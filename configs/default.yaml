@@ -4,7 +4,7 @@
 name: default
 description: the committed results; 3 seeds, every variant, on the 2-core CPU
 seeds: [0, 1, 2]
-variants: [progal, no_gac, no_slow, lang_to_fast, no_gsm, cond_L, cond_s, cond_g, entropy_only,
+variants: [progal, no_gac, no_slow, no_slow_phase, lang_to_fast, no_gsm, cond_L, cond_s, cond_g, entropy_only,
   progal_oracle, base_vla, base_oft, base_oft_oracle]
 cores: 2
 device: cpu

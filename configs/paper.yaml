@@ -3,7 +3,7 @@
 name: paper
 description: GPU or cluster scale; more seeds, >= 50 episodes a cell
 seeds: [0, 1, 2, 3, 4]
-variants: [progal, no_gac, no_slow, lang_to_fast, no_gsm, cond_L, cond_s, cond_g, entropy_only,
+variants: [progal, no_gac, no_slow, no_slow_phase, lang_to_fast, no_gsm, cond_L, cond_s, cond_g, entropy_only,
   progal_oracle, base_vla, base_oft, base_oft_oracle]
 cores: 16
 device: auto

@@ -41,6 +41,7 @@ def _batch(cfg, b: int = 3, n: int = 5, seed: int = 0) -> dict[str, torch.Tensor
         "q": torch.randn(b, cfg.q_dim, generator=g),
         "actions": torch.rand(b, cfg.chunk, cfg.action_dim, generator=g) * 2 - 1,
         "positive": torch.tensor([1, -1, 4][:b]),
+        "phase": torch.tensor([0, 1, 2][:b]),
         # no_gsm reads the frame's tokens, and its GAC positive is the patch holding e+
         **images,
         "positive_uv": torch.tensor([[0.3, 0.6], [-1.0, -1.0], [0.9, 0.1]][:b]),
@@ -73,6 +74,7 @@ def test_forward_shapes_and_backward(name: str) -> None:
     if isinstance(cfg, ProgalConfig):
         assert set(info) >= {"l_action", "l_gac"} | ({"entropy"} if cfg.has_saca else set())
         expected = info["l_action"] + cfg.gac_weight * info["l_gac"]
+        expected += info.get("l_ref_gate", 0.0)  # the planner-free variants' hop gate
         assert info["loss"] == pytest.approx(expected, rel=1e-5)
     labels = ("actions", "positive", "positive_uv")
     obs = {k: v[0] for k, v in _batch(cfg).items() if k not in labels}

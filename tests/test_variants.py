@@ -130,6 +130,41 @@ def test_agent_acts_in_the_real_scene(name: str, demo, tiny_backbone) -> None:
         assert (step.entropy is None) == (name in ("cond_L", "base_oft_oracle"))
 
 
+@pytest.mark.parametrize("name", ["no_slow", "no_slow_phase"])
+def test_planner_free_variants_never_call_the_planner(name, demo, tiny_backbone, monkeypatch):
+    """Without pi_slow nothing refuses and nothing is parsed: the agent acts even where the
+    planner would fail, and no_slow_phase's phase comes from gripper events alone."""
+    from progal.evaluation.agents import make_agent
+    from progal.planning.planner import Planner
+
+    def called(*args, **kwargs):
+        raise AssertionError("pi_slow was called")
+
+    monkeypatch.setattr(Planner, "plan", called)
+    env, _ = demo
+    cfg = variant_config(name, detector="oracle")
+    agent = make_agent(make_policy(cfg), name, backbone=tiny_backbone)
+    env.reset(seed=0)
+    agent.reset(env)
+    obs = env.unwrapped.observe()
+    step = agent.act(obs)
+    assert step.actions.shape == (cfg.chunk, 7) and not step.clarify
+    agent.observe_step(obs)
+    assert agent.scheduler.index == 0
+
+
+def test_phase_index_counts_sub_goal_changes_within_each_episode(demo) -> None:
+    from progal.training.data import phase_index
+
+    ep = torch.tensor([0, 0, 0, 0, 1, 1, 1, 2, 2, 2, 2, 2])
+    tok = torch.tensor([[1], [1], [2], [2], [1], [3], [3], [5], [6], [6], [5], [5]])
+    expected = [0, 0, 1, 1, 0, 1, 1, 0, 1, 1, 2, 2]
+    assert phase_index({"episode": ep, "template_tokens": tok}).tolist() == expected
+    _, arrays = demo
+    phase = policy_inputs(arrays, variant_config("no_slow_phase"))["phase"]
+    assert int(phase.min()) == 0 and int(phase.max()) >= 1
+
+
 def test_rows_without_a_perceived_entity_are_not_trained_on(demo) -> None:
     _, arrays = demo
     blind = dict(arrays)

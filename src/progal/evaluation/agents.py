@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from progal.evaluation.rollout import AgentStep
-from progal.models.configuration import MonolithicConfig, ProgalConfig
+from progal.models.configuration import PHASES, MonolithicConfig, ProgalConfig
 
 
 def proprio(obs: dict[str, Any]) -> np.ndarray:
@@ -71,7 +71,14 @@ def frame_inputs(obs: dict[str, Any], cfg: Any, backbone: str | Path | None) -> 
 
 
 class ProgalAgent:
-    """pi_slow -> GSM -> SACA -> pi_fast, the full model and its ablations."""
+    """pi_slow -> GSM -> SACA -> pi_fast, the full model and its ablations.
+
+    The planner-free variants (``no_slow``, ``no_slow_phase``: ``query_from`` is not
+    ``template``) never call pi_slow: no refusal on an unparsed instruction and no sub-goal
+    templates; ``no_slow_phase`` counts its phase with the scheduler's gripper-event rule over
+    an open-ended alternation of grasp and place_on (every task here is pick-and-place), which
+    reads q_t only.
+    """
 
     def __init__(
         self,
@@ -106,28 +113,40 @@ class ProgalAgent:
                                  labels=labels_from_env(env) if oracle else None)  # fmt: skip
         self.gsm = GroundedStateModule(detector)
         self.gsm.reset(int(u._episode_seed[0]) if hasattr(u, "_episode_seed") else 0)
-        self.plan = self.planner.plan(u.instruction)
-        self.tokens = [template_tokens(g) for g in self.plan.subgoals] if self.plan.ok else []
         self.instruction_emb = torch.from_numpy(
             np.asarray(instruction_embedding(u.instruction), np.float32)
         )
+        self.planner_free = self.policy.config.query_from != "template"
+        if self.planner_free:
+            self.plan = None
+            self.tokens = []
+            self.scheduler = SubgoalScheduler(("grasp", "place_on") * PHASES)
+            return
+        self.plan = self.planner.plan(u.instruction)
+        self.tokens = [template_tokens(g) for g in self.plan.subgoals] if self.plan.ok else []
         if self.plan.ok:
             self.scheduler = SubgoalScheduler([g.action for g in self.plan.subgoals])
 
     def observe_step(self, obs: dict[str, Any]) -> None:
         """q_t after every control step, for the sub-goal scheduler."""
-        if self.plan.ok:
+        if self.planner_free or self.plan.ok:
             self.scheduler.step(np.asarray(obs["agent"]["qpos"]).reshape(-1))
 
     def act(self, obs: dict[str, Any]) -> AgentStep:
         from progal.perception.dataset import MAX_ENTITIES
         from progal.perception.detector import Frame
 
-        if not self.plan.ok:
+        inputs: dict[str, torch.Tensor] = {
+            "instruction_emb": self.instruction_emb,
+            "q": torch.from_numpy(proprio(obs)),
+        }
+        if self.planner_free:
+            inputs["phase"] = torch.tensor(min(self.scheduler.index, PHASES - 1))
+        elif not self.plan.ok:
             return AgentStep(np.zeros((0, 7), np.float32), clarify=True)
-        k = min(self.scheduler.index, len(self.tokens) - 1)
-        inputs = {"template_tokens": self.tokens[k], "instruction_emb": self.instruction_emb,
-                  "q": torch.from_numpy(proprio(obs))}  # fmt: skip
+        else:
+            k = min(self.scheduler.index, len(self.tokens) - 1)
+            inputs["template_tokens"] = self.tokens[k]
         if self.policy.config.key_source == "patches":  # no_gsm: SACA reads the camera frame
             inputs |= frame_inputs(obs, self.policy.config, self.backbone)
         else:

@@ -17,7 +17,10 @@ from progal.config import ConfigError
 from progal.perception.detector import DETECTOR_KINDS
 from progal.perception.features import ENTITY_FEATURE_DIM
 
-QUERY_SOURCES = ("template", "instruction")
+QUERY_SOURCES = ("template", "instruction", "instruction_phase")
+#: Phase slots of ``no_slow_phase``'s query (sub-goal index from gripper events, clipped): the
+#: longest task here has 4 sub-goals (Long: two pick-and-place pairs).
+PHASES = 4
 #: What SACA's keys and values come from: GSM entity nodes, or image patch tokens (``no_gsm``).
 KEY_SOURCES = ("entities", "patches")
 #: pi_fast's conditioning vector: the verified g_t (SACA), or, for the fig:success_LI
@@ -40,7 +43,8 @@ class ProgalConfig:
     the same layout. ``chunk`` is K, the number of future actions pi_fast predicts.
 
     Ablation switches (the defaults are the full model; SPEC section 4 "Variants"):
-    ``query_from`` (``no_slow``: Q = Embed_sym(L)), ``gac_weight`` (``no_gac``: 0),
+    ``query_from`` (``no_slow``: Q = Embed_sym(L); ``no_slow_phase``: Q = Embed_sym(L, phase)
+    with the phase index counted from gripper events, no parsing), ``gac_weight`` (``no_gac``: 0),
     ``fast_gets_language`` (``lang_to_fast``), ``key_source`` (``no_gsm``: SACA over
     ``image_size``-px patch tokens), ``fast_condition`` with ``use_obs_features``/``obs_dim``
     (``cond_L``/``cond_s``/``cond_g``: O_t is a DeepSets encoding of the GSM entity set, width
@@ -151,6 +155,8 @@ class ProgalConfig:
         image = "tokens" if self.encoder == "backbone" else "rgb"
         scene = (image,) if self.key_source == "patches" else ("entity_feats", "entity_mask")
         keys = (*scene, "q", "actions", "template_tokens", "instruction_emb", "positive")
+        if self.query_from == "instruction_phase":
+            keys = (*keys, "phase")
         return (*keys, "positive_uv") if self.key_source == "patches" else keys
 
     def to_dict(self) -> dict[str, Any]:
@@ -253,6 +259,7 @@ VARIANTS: dict[str, Callable[[], VariantConfig]] = {
     "progal": lambda: ProgalConfig(),
     "no_gac": lambda: ProgalConfig(name="no_gac", gac_weight=0.0),
     "no_slow": lambda: ProgalConfig(name="no_slow", query_from="instruction"),
+    "no_slow_phase": lambda: ProgalConfig(name="no_slow_phase", query_from="instruction_phase"),
     "lang_to_fast": lambda: ProgalConfig(name="lang_to_fast", fast_gets_language=True),
     "no_gsm": lambda: ProgalConfig(name="no_gsm", key_source="patches"),
     "cond_L": lambda: ProgalConfig(
@@ -264,6 +271,7 @@ VARIANTS: dict[str, Callable[[], VariantConfig]] = {
     "cond_g": lambda: ProgalConfig(name="cond_g", **OBS_FEATURES),
     "entropy_only": lambda: ProgalConfig(name="entropy_only", clarify_gate="entropy"),
     "progal_oracle": lambda: ProgalConfig(name="progal_oracle", detector="oracle"),
+    "progal_graph": lambda: ProgalConfig(name="progal_graph", relational_keys=True),
     "base_vla": lambda: MonolithicConfig(name="base_vla", policy="base_vla", chunk=1),
     "base_oft": lambda: MonolithicConfig(name="base_oft", policy="base_oft"),
     "base_oft_oracle": lambda: MonolithicConfig(
@@ -302,8 +310,15 @@ VARIANT_INFO: dict[str, VariantInfo] = {
         "Table tab:cab-ambiguity / tab:core: ProGAL (w/o L_GAC)",
     ),
     "no_slow": VariantInfo(
-        "Q = Embed_sym(L) from the instruction embedding instead of Embed_sym(s_t)",
+        "Q = Embed_sym(L) from the instruction embedding instead of Embed_sym(s_t); no planner "
+        "at test time (nothing refuses, nothing schedules); the reference hop's gate is "
+        "predicted from L (trained on the demos' sub-goals) instead of read from s_t",
         "Ablation 'ProGAL-VLA without pi_slow' (section Ablation Studies)",
+    ),
+    "no_slow_phase": VariantInfo(
+        "no_slow plus the sub-goal phase index (counted from gripper events, no parsing) in "
+        "the query: Q = Embed_sym(L, phase); separates sequencing from lexical grounding",
+        "none (a control for the no_slow row)",
     ),
     "lang_to_fast": VariantInfo(
         "pi_fast also reads the instruction embedding L (the bottleneck is opened)",
@@ -337,6 +352,11 @@ VARIANT_INFO: dict[str, VariantInfo] = {
         "and id table) instead of the learned one: a control, reported as 'oracle perception'",
         "none (a control: the paper's GSM uses pretrained detectors)",
     ),
+    "progal_graph": VariantInfo(
+        "the GSM graph's edges: one round of entity-to-entity messages before SACA's keys "
+        "(relational_keys); the control that decides whether the default keeps them off",
+        "none (a design control; the paper's GSM is 'a 3D entity-centric graph')",
+    ),
     "base_vla": VariantInfo(
         "monolithic image + instruction-token policy (the pretrained backbone's frozen patch "
         "tokens), 7 x 256 action bins (no grounding)",
@@ -366,6 +386,7 @@ ALLOWED_DIFFERENCES: dict[str, frozenset[str]] = {
     "progal": frozenset(),
     "no_gac": frozenset({"gac_weight"}),
     "no_slow": frozenset({"query_from"}),
+    "no_slow_phase": frozenset({"query_from"}),
     "lang_to_fast": frozenset({"fast_gets_language"}),
     "no_gsm": frozenset({"key_source"}),
     "cond_g": frozenset({"use_obs_features", "obs_dim", "fast_geometry"}),
@@ -377,6 +398,7 @@ ALLOWED_DIFFERENCES: dict[str, frozenset[str]] = {
     ),
     "entropy_only": frozenset({"clarify_gate"}),
     "progal_oracle": frozenset({"detector"}),
+    "progal_graph": frozenset({"relational_keys"}),
     "base_oft": frozenset(),  # its own reference: a different policy class
     "base_vla": frozenset({"policy", "chunk"}),
     "base_oft_oracle": frozenset({"oracle_maps"}),

@@ -52,7 +52,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from progal.envs.vocabulary import ACTIONS, COLOURS, RELATIONS, SIZES, SubGoal
-from progal.models.configuration import ProgalConfig, VariantConfig
+from progal.models.configuration import PHASES, ProgalConfig, VariantConfig
 from progal.models.vision import PatchEncoder, TokenProjector, image_input
 from progal.perception.features import (
     ENTITY_CATEGORIES,
@@ -196,7 +196,12 @@ class ReferenceHop(nn.Module):
                 nn.Embedding(len(TEMPLATE_FIELDS[i][1]) + 1, d) for i in self.REF_FIELDS
             )
         else:
-            self.from_language = mlp(instruction_dim, hidden, d)
+            width = language_query_dim(query_from, instruction_dim)
+            self.from_language = mlp(width, hidden, d)
+            # Without pi_slow nothing says whether s_t has a reference: a gate predicted from
+            # the same input stands in for has_ref (trained on the demos' sub-goals,
+            # ProgalPolicy.forward), so the hop acts where the full model's would.
+            self.gate = mlp(width, self.HIDDEN, 1)
         self.query_from = query_from
         desc = sum(SLICES[s].stop - SLICES[s].start for s in ("category", "colour", "extent"))
         self.keys = mlp(desc, self.HIDDEN, d)
@@ -211,9 +216,10 @@ class ReferenceHop(nn.Module):
             tokens = batch["template_tokens"]
             q = sum(t(tokens[:, i]) for t, i in zip(self.tables, self.REF_FIELDS, strict=True))
             has_ref = (tokens[:, self.REF_FIELDS[0]] > 0).float()
-        else:  # no_slow: no symbolic template, so every instruction gets the hop
-            q = self.from_language(batch["instruction_emb"])
-            has_ref = torch.ones(len(feats), device=feats.device)
+        else:  # no_slow / no_slow_phase: no template; the gate predicts has_ref
+            x = language_query_input(batch, self.query_from)
+            q = self.from_language(x)
+            has_ref = torch.sigmoid(self.gate(x)).squeeze(-1)
         desc = torch.cat([feats[..., SLICES[s]] for s in ("category", "colour", "extent")], -1)
         logits = (self.keys(desc) @ q.unsqueeze(-1)).squeeze(-1) / math.sqrt(self.d)
         a = logits.masked_fill(~mask, float("-inf")).softmax(-1)
@@ -221,6 +227,26 @@ class ReferenceHop(nn.Module):
         c_ref = (a.unsqueeze(-1) * centroid).sum(1, keepdim=True)
         offset = (centroid - c_ref) * FastPolicy.GEO_SCALE
         return self.relation(offset) * has_ref[:, None, None], a
+
+
+def language_query_dim(query_from: str, instruction_dim: int) -> int:
+    """The width of the query input of the planner-free variants: L, or L and the phase."""
+    return instruction_dim + (PHASES if query_from == "instruction_phase" else 0)
+
+
+def language_query_input(batch: dict[str, torch.Tensor], query_from: str) -> torch.Tensor:
+    """L (``no_slow``), or L with the one-hot phase index (``no_slow_phase``; clipped to
+    ``PHASES - 1``): what Embed_sym reads in place of s_t."""
+    emb = batch["instruction_emb"]
+    if query_from != "instruction_phase":
+        return emb
+    phase = batch["phase"].long().clamp(0, PHASES - 1)
+    return torch.cat([emb, F.one_hot(phase, PHASES).to(emb.dtype)], -1)
+
+
+def has_reference(template_tokens: torch.Tensor) -> torch.Tensor:
+    """1.0 where the sub-goal's template names a reference entity (a spatial grasp)."""
+    return (template_tokens[:, ReferenceHop.REF_FIELDS[0]] > 0).float()
 
 
 @dataclass
@@ -441,8 +467,9 @@ class ProgalModel(nn.Module):
     def __init__(self, cfg: ProgalConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        if cfg.has_saca and cfg.query_from == "instruction":
-            self.embed_sym: nn.Module = mlp(cfg.instruction_dim, cfg.hidden, cfg.d)
+        if cfg.has_saca and cfg.query_from != "template":
+            width = language_query_dim(cfg.query_from, cfg.instruction_dim)
+            self.embed_sym: nn.Module = mlp(width, cfg.hidden, cfg.d)
         elif cfg.has_saca or cfg.fast_condition == "template":
             self.embed_sym = SymbolEmbedding(cfg.d, cfg.hidden)
         if cfg.has_saca and cfg.key_source == "entities":
@@ -461,8 +488,9 @@ class ProgalModel(nn.Module):
         self.pi_fast = FastPolicy(cfg)
 
     def query(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        key = "template_tokens" if self.cfg.query_from == "template" else "instruction_emb"
-        return self.embed_sym(batch[key])
+        if self.cfg.query_from == "template":
+            return self.embed_sym(batch["template_tokens"])
+        return self.embed_sym(language_query_input(batch, self.cfg.query_from))
 
     def ground(
         self, batch: dict[str, torch.Tensor]
@@ -535,11 +563,22 @@ class ProgalPolicy(nn.Module):
             q, out.keys, mask, positive, self.config.tau, self.config.marginal_negatives
         )
         loss = l_action + self.config.gac_weight * l_gac
+        extra = {}
+        if self.config.query_from != "template" and self.config.uses_reference_hop:
+            # the planner-free variants learn where s_t would have had a reference
+            x = language_query_input(batch, self.config.query_from)
+            logit = self.model.reference.gate(x).squeeze(-1)
+            l_ref = F.binary_cross_entropy_with_logits(
+                logit, has_reference(batch["template_tokens"])
+            )
+            loss = loss + l_ref
+            extra["l_ref_gate"] = l_ref.item()
         return loss, {
             "loss": loss.item(),
             "l_action": l_action.item(),
             "l_gac": l_gac.item(),
             "entropy": out.entropy.mean().item(),
+            **extra,
         }
 
     @torch.no_grad()

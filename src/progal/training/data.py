@@ -114,6 +114,30 @@ def training_arrays(
     return arrays
 
 
+def phase_index(arrays: dict[str, Any]) -> torch.Tensor:
+    """(B,) the active sub-goal's index within its episode, from the arrays' own columns.
+
+    The arrays store each frame's active template, in (episode, step) order; consecutive
+    sub-goals always differ (grasp, then place_on), so the index is the number of template
+    changes since the episode's first frame: the count of gripper events a scheduler makes
+    online (``no_slow_phase`` reads it, clipped, as its phase).
+    """
+    ep, tokens = arrays["episode"], arrays["template_tokens"]
+    if len(ep) > 1 and not bool((ep[1:] >= ep[:-1]).all()):
+        raise ConfigError("the training arrays are not in episode order: rebuild them")
+    change = torch.zeros(len(ep), dtype=torch.long)
+    if len(ep) > 1:
+        same_episode = ep[1:] == ep[:-1]
+        differs = (tokens[1:] != tokens[:-1]).any(-1)
+        change[1:] = (same_episode & differs).long()
+    total = change.cumsum(0)
+    first = torch.ones(len(ep), dtype=torch.bool)
+    first[1:] = ep[1:] != ep[:-1]
+    # the count at each episode's first frame, carried forward (counts never decrease)
+    start = torch.cummax(torch.where(first, total, -1), 0).values
+    return total - start
+
+
 def policy_inputs(arrays: dict[str, Any], cfg: VariantConfig) -> dict[str, torch.Tensor]:
     """The tensors variant ``cfg`` trains on (all rows; the trainer batches them): the image
     baselines' keys, or ``ProgalConfig.input_keys`` (``no_gsm`` reads frames, not E_t)."""
@@ -124,6 +148,8 @@ def policy_inputs(arrays: dict[str, Any], cfg: VariantConfig) -> dict[str, torch
         keys = (image, "q", "instr_id", "actions", *extra)
     else:
         keys = cfg.input_keys
+    if "phase" in keys and "phase" not in arrays:
+        arrays = {**arrays, "phase": phase_index(arrays)}
     missing = [k for k in keys if k not in arrays]
     if missing:
         raise ConfigError(

@@ -141,33 +141,43 @@ def _configure_point(p: argparse.ArgumentParser) -> None:
 @command("sweep-point", "train one sweep point to the cap and score its learning-curve "
          "snapshots on validation scenes", _configure_point, table=True)  # fmt: skip
 def sweep_point_cmd(args: argparse.Namespace) -> int:
-    from progal.envs.episode import SUITE_NAMES
-    from progal.training.commands import rollout_suites, train_variant
-
     profile = load_profile(args.profile)
     if args.variant not in profile.sweep.variants:
         raise ConfigError(f"profile {profile.name!r} does not sweep {args.variant!r}")
     lr, width, chunk = parse_point(profile, args.variant, args.point)
     out = sweep_dir(profile, args.variant) / args.point
+    rows = learning_curve(profile, args.variant, args.point, lr, width, chunk, out)
+    print_table(rows, as_json=args.json, title=f"{args.variant} {args.point}, validation scenes")
+    return 0
+
+
+def learning_curve(
+    profile: Profile, variant: str, point: str, lr: float, width: int, chunk: int, out: Path
+) -> list[dict]:
+    """Train ``variant`` once to the cap with snapshots at every ``curve`` step, roll each
+    snapshot out on the validation scenes, write ``out/point.json``; return the rows."""
+    from progal.envs.episode import SUITE_NAMES
+    from progal.training.commands import rollout_suites, train_variant
+
     seed, steps = profile.sweep.seed, curve(profile)
     tcfg = dataclasses.replace(profile.train, lr=lr, steps=steps[-1],
                                warmup_steps=min(profile.train.warmup_steps, steps[-1]))  # fmt: skip
-    summary = train_variant(profile, args.variant, seed, out, tcfg, snapshots=steps[:-1],
-                            **point_overrides(args.variant, width, chunk))  # fmt: skip
+    summary = train_variant(profile, variant, seed, out, tcfg, snapshots=steps[:-1],
+                            **point_overrides(variant, width, chunk))  # fmt: skip
     rows, results = [], []
     for n in steps:
         rows += [
             {"steps": n, **r}
             for r in rollout_suites(
                 profile,
-                args.variant,
+                variant,
                 seed,
                 snapshot_path(out, n, steps[-1]),
                 SUITE_NAMES,
                 profile.sweep.episodes_per_suite,
                 out=out / f"s{n}",
             )
-        ]  # fmt: skip (validation)
+        ]  # validation scenes (rollout_suites' default split)
         files = [read_json(out / f"s{n}" / f"{s}.json") for s in SUITE_NAMES]
         successes, total = sum(f["successes"] for f in files), sum(f["n"] for f in files)
         per_suite = {s: f["successes"] for s, f in zip(SUITE_NAMES, files, strict=True)}
@@ -175,10 +185,45 @@ def sweep_point_cmd(args: argparse.Namespace) -> int:
                         "validation_episodes": total, "validation_rate": successes / total,
                         "per_suite": per_suite})  # fmt: skip
     atomic_write_json(out / "point.json", {
-        "variant": args.variant, "point": args.point, "lr": lr, "width": width, "chunk": chunk,
+        "variant": variant, "point": point, "lr": lr, "width": width, "chunk": chunk,
         "seed": seed, "batch_size": tcfg.batch_size, "samples": summary["samples"],
         "train_seconds": summary["train_seconds"], "curve": results})  # fmt: skip
-    print_table(rows, as_json=args.json, title=f"{args.variant} {args.point}, validation scenes")
+    return rows
+
+
+def ablation_point(profile: Profile) -> str:
+    """The full model's point that its ablations train at: its selection, else its base."""
+    best = sweep_dir(profile, "progal") / "best.json"
+    if best.exists():
+        return str(read_json(best)["point"])
+    return grid(profile, "progal")[0]
+
+
+def _configure_ablation(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--variant", required=True, help="a variant of the full model (ProgalConfig)")
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--point", help="the full model's grid point (default: its selected one)")
+
+
+@command("ablation-curve", "an ablation's own learning curve on validation scenes, at the full "
+         "model's hyperparameters", _configure_ablation, table=True)  # fmt: skip
+def ablation_curve_cmd(args: argparse.Namespace) -> int:
+    """Each ablation gets its budget from its own validation curve (the same snapshots as the
+    full model's sweep), so that none is judged at a step count tuned for another."""
+    from progal.models.configuration import SHARED_NETWORK, ProgalConfig, variant_config
+
+    profile = load_profile(args.profile)
+    if not isinstance(variant_config(args.variant), ProgalConfig):
+        raise ConfigError(f"{args.variant} is not a variant of the full model: sweep it instead")
+    if args.variant in SHARED_NETWORK:
+        raise ConfigError(
+            f"{args.variant} trains nothing: it rolls out {SHARED_NETWORK[args.variant]}"
+        )
+    point = args.point or ablation_point(profile)
+    lr, width, chunk = parse_point(profile, "progal", point)
+    out = profile.results_dir / "ablations" / args.variant / point
+    rows = learning_curve(profile, args.variant, point, lr, width, chunk, out)
+    print_table(rows, as_json=args.json, title=f"{args.variant} at {point}, validation scenes")
     return 0
 
 
