@@ -26,6 +26,7 @@ COMMAND_MODULES = [
     "progal.perception.commands",
     "progal.models.commands",
     "progal.evaluation.commands",
+    "progal.evaluation.eval_commands",
     "progal.theory.commands",
 ]
 

@@ -1,0 +1,131 @@
+"""``progal eval``: a benchmark's episodes for one variant or any protocol policy.
+
+Rows go to ``results/<profile>/eval/<benchmark>/<name>/seed<k>.jsonl``
+(:mod:`progal.evaluation.evaluator`); the command then prints success per dimension with
+Wilson intervals and both totals: the episode-weighted micro-average (LIBERO-Plus's) and the
+mean of the dimensions.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from progal.cli import command
+from progal.config import ConfigError, load_profile
+from progal.utils.tables import print_table
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value}: give a positive integer")
+    return value
+
+
+def _configure(p: argparse.ArgumentParser) -> None:
+    from progal.evaluation.evaluator import BENCHMARKS
+
+    p.add_argument("--benchmark", choices=BENCHMARKS, default="perturbations", help="what to run")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--variant", help="a trained variant of the profile (its checkpoints)")
+    who.add_argument("--policy", help="any policy class, package.module:Class (the protocol)")
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--seeds", type=int, nargs="+", help="training seeds (default: the profile's)")
+    p.add_argument("--episodes-per-cell", type=_positive, help="default: the profile's eval size")
+    p.add_argument("--only", help="perturbations whose name starts with this (e.g. camera)")
+    p.add_argument(
+        "--split",
+        choices=("validation", "evaluation"),
+        default="validation",
+        help="scene seeds; evaluation needs --final",
+    )
+    p.add_argument("--final", action="store_true", help="the final evaluation's one read")
+    p.add_argument(
+        "--recalibrated",
+        action="store_true",
+        help="Camera mode: the GSM gets the true calibration (labelled rows)",
+    )
+    p.add_argument("--workers", type=_positive, help="worker processes (default: profile cores)")
+    p.add_argument("--out", type=Path, help="row directory (default under results/<profile>/eval)")
+
+
+@command(
+    "eval",
+    "evaluate a variant or any policy on a benchmark: tidy rows, resumable",
+    _configure,
+    table=True,
+)
+def eval_cmd(args: argparse.Namespace) -> int:
+    from progal.config import git_commit
+    from progal.evaluation.evaluator import (
+        AgentSpec,
+        config_hash,
+        plan_cells,
+        run_cells,
+        summarise,
+    )
+    from progal.evaluation.seeds import split_base
+
+    profile = load_profile(args.profile)
+    if args.split == "evaluation" and not args.final:
+        raise ConfigError(
+            "the evaluation block is read once, by the final evaluation: "
+            "develop on --split validation, or pass --final"
+        )
+    seeds = args.seeds if args.seeds is not None else list(profile.seeds)
+    per_cell = args.episodes_per_cell or profile.eval.episodes_per_cell
+    cells = plan_cells(args.benchmark, seeds, per_cell, split_base(args.split), only=args.only)
+    name = args.variant or args.policy.replace(":", ".")
+    mode = f"{args.benchmark}_recalibrated" if args.recalibrated else args.benchmark
+    out = args.out or profile.results_dir / "eval" / mode / args.split / name
+    workers = args.workers or profile.cores
+    rows = []
+    for seed in seeds:
+        seed_cells = [c for c in cells if c.seed == seed]
+        if args.variant:
+            spec, identity = _variant_spec(profile, args.variant, seed, args.recalibrated)
+        else:
+            spec = AgentSpec(name, policy=args.policy, recalibrated=args.recalibrated)
+            identity = {
+                "policy": name,
+                "checkpoint_sha256": "",
+                "config_hash": config_hash({"policy": args.policy}),
+            }
+        identity["split"] = args.split
+        files = run_cells(
+            spec,
+            seed_cells,
+            out,
+            identity,
+            workers=workers,
+            resolution=profile.render.resolution,
+            final=args.final,
+            extra={"commit": git_commit()["commit"]},
+        )
+        rows += list(files[seed].rows.values())
+    print_table(summarise(rows), as_json=args.json, title=f"{name}: {args.benchmark}, {out}")
+    return 0
+
+
+def _variant_spec(profile, variant: str, seed: int, recalibrated: bool):
+    from progal.evaluation.evaluator import AgentSpec, config_hash, file_sha256
+    from progal.models.checkpoint import load_checkpoint
+    from progal.models.configuration import trained_as
+    from progal.training.commands import run_dir
+    from progal.training.data import backbone_path
+
+    ckpt = run_dir(profile, trained_as(variant), seed) / "policy.pt"
+    _, meta = load_checkpoint(ckpt)  # a clear error when missing or corrupt
+    spec = AgentSpec(
+        variant,
+        checkpoint=str(ckpt),
+        backbone=str(backbone_path(profile)),
+        recalibrated=recalibrated,
+    )
+    identity = {
+        "policy": variant,
+        "checkpoint_sha256": file_sha256(ckpt),
+        "config_hash": config_hash(meta.get("config", {})),
+    }
+    return spec, identity

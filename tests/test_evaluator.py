@@ -1,0 +1,107 @@
+"""The evaluator: cells, resumable row files, the policy protocol (the expert through it)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from progal.config import ConfigError
+from progal.evaluation.evaluator import RowFile, plan_cells, summarise
+from progal.evaluation.seeds import EVAL_SEED_BASE, VALIDATION_SEED_BASE
+
+
+def test_cells_spread_suites_pair_scenes_and_filter() -> None:
+    cells = plan_cells("perturbations", [0], 2, VALIDATION_SEED_BASE)
+    assert len(cells) == 24 * 5 * 2 and len({c.key for c in cells}) == len(cells)
+    assert {c.suite for c in cells} == {"object", "spatial", "goal", "long"}
+    # the same episode index is the same scene under every perturbation (paired design)
+    assert {c.scene_seed for c in cells if c.episode == 0} == {VALIDATION_SEED_BASE}
+    cam = plan_cells("perturbations", [0, 1], 1, VALIDATION_SEED_BASE, only="camera/viewpoint")
+    assert {c.perturbation for c in cam} == {f"camera/viewpoint:{k}" for k in range(1, 6)}
+    assert {c.scene_seed for c in cam if c.seed == 1} == {VALIDATION_SEED_BASE + 10_000}
+    with pytest.raises(ConfigError, match="matches no perturbation"):
+        plan_cells("perturbations", [0], 1, VALIDATION_SEED_BASE, only="nonsense")
+    with pytest.raises(ConfigError, match="at least 1"):
+        plan_cells("nominal", [0], 0, VALIDATION_SEED_BASE)
+
+
+def _row(key: str, perturbation: str = "", episode: int = 0, **kw) -> dict:
+    return {"key": key, "perturbation": perturbation, "episode": episode, **kw}
+
+
+def test_row_file_resumes_cuts_a_torn_line_and_refuses_another_checkpoint(tmp_path) -> None:
+    path = tmp_path / "seed0.jsonl"
+    ident = {"policy": "p", "checkpoint_sha256": "aa", "config_hash": "c"}
+    f = RowFile(path, ident)
+    f.append(_row("b", "x", 1), {"wall_s": 1.0})
+    f.append(_row("a", "x", 0), {"wall_s": 2.0})
+    with open(path, "a") as fh:
+        fh.write('{"key": "c", "perturb')  # a run killed mid-write
+    again = RowFile(path, ident)
+    assert set(again.rows) == {"a", "b"} and path.read_text().endswith("}\n")
+    again.canonical()
+    first = path.read_bytes()
+    RowFile(path, ident).canonical()
+    assert path.read_bytes() == first  # the same bytes, whatever the completion order was
+    assert [json.loads(line)["key"] for line in first.decode().splitlines()] == ["a", "b"]
+    assert (
+        "wall_s" not in first.decode() and "wall_s" in (tmp_path / "seed0.timing.jsonl").read_text()
+    )
+    with pytest.raises(ConfigError, match="never pooled"):
+        RowFile(path, {**ident, "checkpoint_sha256": "bb"})
+
+
+def test_summary_has_both_totals() -> None:
+    rows = [{"dimension": "camera", "success": s} for s in (1, 1, 1, 0)]
+    rows += [{"dimension": "light", "success": s} for s in (1, 0)]
+    table = {r["dimension"]: r for r in summarise(rows)}
+    assert table["micro"]["rate"] == pytest.approx(4 / 6)
+    assert table["mean of dimensions"]["rate"] == pytest.approx((0.75 + 0.5) / 2)
+
+
+def test_load_policy_errors() -> None:
+    from progal.evaluation.protocol import load_policy
+
+    for spec, match in [
+        ("nocolon", "package.module:Class"),
+        ("no.such.module:X", "cannot import"),
+        ("progal.evaluation.protocol:Nope", "has no Nope"),
+    ]:
+        with pytest.raises(ConfigError, match=match):
+            load_policy(spec)
+
+
+def test_the_expert_through_the_protocol(tmp_path: Path, capsys) -> None:
+    """`progal eval --policy ...:ExpertPolicy` runs the real closed loop; a rerun adds nothing."""
+    from progal.cli import main
+
+    args = [
+        "eval",
+        "--benchmark",
+        "nominal",
+        "--profile",
+        "smoke",
+        "--seeds",
+        "0",
+        "--episodes-per-cell",
+        "1",
+        "--workers",
+        "1",
+        "--out",
+        str(tmp_path),
+        "--json",
+        "--policy",
+        "progal.evaluation.protocol:ExpertPolicy",
+    ]
+    assert main(args) == 0
+    table = json.loads(capsys.readouterr().out)
+    rows = [json.loads(line) for line in (tmp_path / "seed0.jsonl").read_text().splitlines()]
+    assert len(rows) == 1 and rows[0]["privileged"] and rows[0]["success"]
+    assert rows[0]["scene_seed"] == VALIDATION_SEED_BASE and table[0]["n"] == 1
+    before = (tmp_path / "seed0.jsonl").read_bytes()
+    assert main(args) == 0
+    assert (tmp_path / "seed0.jsonl").read_bytes() == before
+    assert main([*args[:-2], "--split", "evaluation", "--policy", args[-1]]) == 2  # needs --final
+    assert EVAL_SEED_BASE > VALIDATION_SEED_BASE
