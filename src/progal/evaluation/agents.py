@@ -97,6 +97,7 @@ class ProgalAgent:
         self.backbone = backbone
         self.planner = default_planner()
         self.gsm = None
+        self.last_scores: dict[str, Any] = {}
 
     def reset(self, env: Any) -> None:
         from progal.models.modeling import template_tokens
@@ -157,9 +158,33 @@ class ProgalAgent:
                        "entity_mask": torch.from_numpy(mask)}  # fmt: skip
         out = self.policy.select_action(inputs)
         entropy = out.get("entropy")  # cond_L / cond_s have no SACA, hence no H_t
+        if "entity_feats" in inputs:
+            self.last_scores = frame_scores(out, feats, mask, self._subgoal())
         return AgentStep(
             out["action_chunk"].numpy(), entropy=float(entropy) if entropy is not None else None
         )
+
+    def _subgoal(self):
+        if self.planner_free or not self.plan.ok:
+            return None
+        return self.plan.subgoals[min(self.scheduler.index, len(self.plan.subgoals) - 1)]
+
+
+def frame_scores(out: dict, feats: np.ndarray, mask: np.ndarray, goal: Any) -> dict[str, Any]:
+    """The grounding signals of one frame that the clarify gates and the CAB rows read:
+    H_t, the attention margin (top-1 minus top-2 SACA weight), n = |E_t| and |Gamma(s_t)|
+    (the entities matching s_t's attributes; None without a template)."""
+    from progal.perception.resolution import resolve
+
+    n = int(mask.sum())
+    scores: dict[str, Any] = {"n_entities": n, "entropy": None, "margin": None, "n_matches": None}
+    if "attention" in out:
+        att = np.sort(np.asarray(out["attention"], float)[: len(mask)][mask])[::-1]
+        scores["entropy"] = float(out["entropy"])
+        scores["margin"] = float(att[0] - (att[1] if len(att) > 1 else 0.0)) if len(att) else 0.0
+    if goal is not None:
+        scores["n_matches"] = len(resolve(goal, feats, mask).candidates)
+    return scores
 
 
 class MonolithicAgent:

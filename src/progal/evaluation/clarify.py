@@ -8,11 +8,13 @@ thresholds H_t alone. SPEC section 4 fixes the two gates implemented here; the v
 - :class:`EntropyGate` (``"entropy"``): abstain when H_t >= a threshold chosen on the CAB
   validation split (the one maximising Youden's J = TPR - FPR). Its probability of ambiguity
   for ECE is the normalised entropy H_t / log n (0 <= H_t <= log n), uncalibrated.
-- :class:`CalibratedGate` (``"calibrated"``): a logistic calibration fitted on the validation
-  split over three features of the frame: the normalised entropy H_t / log n, the template
-  resolution count log(1 + |Gamma(s_t)|) (the entities matching s_t's attributes, supplement
-  "Formal Specification"), and the attention margin (top-1 minus top-2 SACA weight). It
-  abstains when the calibrated probability is >= 1/2 (the Bayes decision for 0-1 loss).
+- :class:`CalibratedGate` (``"calibrated"``, the ProGAL row): a logistic calibration fitted on
+  the validation split over SACA's signals of the frame: the normalised entropy H_t / log n
+  and the attention margin (top-1 minus top-2 SACA weight). It abstains when the calibrated
+  probability is >= 1/2 (the Bayes decision for 0-1 loss). ``"calibrated_gamma"`` also reads
+  the template resolution count log(1 + |Gamma(s_t)|) (the entities matching s_t's
+  attributes, supplement "Formal Specification"); since |Gamma| >= 2 is CAB's own ambiguity
+  rule, that gate is reported as its own labelled row, never as ProGAL's.
   Departure: the paper names neither the features nor the calibrator; a small L2 penalty
   keeps the fit finite on separable validation data.
 
@@ -22,11 +24,16 @@ Both have ``fit(scores, labels)`` (labels 1 = ambiguous, the positive class of S
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from progal.config import ConfigError
+
+#: The signals a calibrated gate may read; the main ProGAL row reads SACA's only.
+FEATURES: tuple[str, ...] = ("entropy", "gamma", "margin")
+SACA_FEATURES: tuple[str, ...] = ("entropy", "margin")
 
 
 @dataclass(frozen=True)
@@ -52,16 +59,18 @@ class GateScores:
         n = np.maximum(np.asarray(self.n_entities, float), 2.0)
         return np.clip(np.asarray(self.entropy, float) / np.log(n), 0.0, 1.0)
 
-    def features(self) -> np.ndarray:
-        """(N, 3): normalised H_t, log(1 + |Gamma(s_t)|), attention margin."""
-        return np.stack(
-            [
-                self.normalised_entropy,
-                np.log1p(np.asarray(self.n_matches, float)),
-                np.asarray(self.margin, float),
-            ],
-            axis=1,
-        )
+    def features(self, names: tuple[str, ...] = FEATURES) -> np.ndarray:
+        """(N, len(names)) of: normalised H_t (``entropy``), log(1 + |Gamma(s_t)|)
+        (``gamma``), attention margin (``margin``)."""
+        cols = {
+            "entropy": self.normalised_entropy,
+            "gamma": np.log1p(np.asarray(self.n_matches, float)),
+            "margin": np.asarray(self.margin, float),
+        }
+        unknown = [n for n in names if n not in cols]
+        if unknown:
+            raise ConfigError(f"unknown gate features {unknown}: choose from {FEATURES}")
+        return np.stack([cols[n] for n in names], axis=1)
 
 
 def attention_margin(attention: np.ndarray) -> np.ndarray:
@@ -105,19 +114,22 @@ class EntropyGate:
 class CalibratedGate:
     """Logistic calibration of (H_t / log n, log(1 + |Gamma|), margin) on validation."""
 
-    def __init__(self, l2: float = 1e-2, iterations: int = 100) -> None:
+    def __init__(
+        self, l2: float = 1e-2, iterations: int = 100, features: tuple[str, ...] | None = None
+    ) -> None:
         self.l2, self.iterations = l2, iterations
+        self.names = tuple(features) if features is not None else SACA_FEATURES
         self.weights: np.ndarray | None = None
         self.mean = self.scale = None
 
     def _design(self, scores: GateScores) -> np.ndarray:
-        x = (scores.features() - self.mean) / self.scale
+        x = (scores.features(self.names) - self.mean) / self.scale
         return np.concatenate([np.ones((len(x), 1)), x], axis=1)
 
     def fit(self, scores: GateScores, labels: np.ndarray) -> CalibratedGate:
         """L2-penalised maximum likelihood by Newton's method (IRLS) on standardised features."""
         y = _labels(scores, labels)
-        feats = scores.features()
+        feats = scores.features(self.names)
         self.mean, self.scale = feats.mean(0), np.maximum(feats.std(0), 1e-6)
         x = self._design(scores)
         w = np.zeros(x.shape[1])
@@ -143,9 +155,10 @@ class CalibratedGate:
 
 
 #: ``ProgalConfig.clarify_gate`` -> gate class.
-GATES: dict[str, type[EntropyGate] | type[CalibratedGate]] = {
+GATES: dict[str, Callable[[], EntropyGate | CalibratedGate]] = {
     "calibrated": CalibratedGate,
     "entropy": EntropyGate,
+    "calibrated_gamma": lambda: CalibratedGate(features=FEATURES),
 }
 
 

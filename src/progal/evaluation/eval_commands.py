@@ -108,14 +108,14 @@ def eval_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
-def _variant_spec(profile, variant: str, seed: int, recalibrated: bool):
+def _variant_spec(profile, variant: str, seed: int, recalibrated: bool, checkpoint=None):
     from progal.evaluation.evaluator import AgentSpec, config_hash, file_sha256
     from progal.models.checkpoint import load_checkpoint
     from progal.models.configuration import trained_as
     from progal.training.commands import run_dir
     from progal.training.data import backbone_path
 
-    ckpt = run_dir(profile, trained_as(variant), seed) / "policy.pt"
+    ckpt = checkpoint or run_dir(profile, trained_as(variant), seed) / "policy.pt"
     _, meta = load_checkpoint(ckpt)  # a clear error when missing or corrupt
     spec = AgentSpec(
         variant,
@@ -129,3 +129,53 @@ def _variant_spec(profile, variant: str, seed: int, recalibrated: bool):
         "config_hash": config_hash(meta.get("config", {})),
     }
     return spec, identity
+
+
+def _configure_cab(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--variant", required=True, help="a trained variant of the profile")
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
+    p.add_argument("--limit", type=_positive, help="only the first N instructions per split")
+    p.add_argument("--final", action="store_true", help="also read the test split (once)")
+    p.add_argument("--no-rollout", action="store_true", help="first-frame signals only")
+    p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
+
+
+@command(
+    "cab-eval",
+    "the Custom Ambiguity Benchmark for a variant: rows per instruction, "
+    "gates fitted on val, metrics on test (--final) or on val",
+    _configure_cab,
+    table=True,
+)
+def cab_eval_cmd(args: argparse.Namespace) -> int:
+    from progal.evaluation.cab_eval import GATE_ROWS, cab_table, evaluate_cab
+    from progal.evaluation.evaluator import build_agent
+    from progal.utils.io import atomic_write_json
+
+    profile = load_profile(args.profile)
+    spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
+    agent = build_agent(spec)
+    out = profile.results_dir / "eval" / "cab" / args.variant
+    if args.checkpoint:
+        out = out / "other" / identity["checkpoint_sha256"][:12]
+    splits = ("val", "test") if args.final else ("val",)
+    rows = {}
+    for split in splits:
+        rows[split] = evaluate_cab(
+            agent,
+            split,
+            rollout=not args.no_rollout,
+            final=args.final,
+            resolution=profile.render.resolution,
+            limit=args.limit,
+        )
+        atomic_write_json(out / f"seed{args.seed}_{split}.json", {**identity, "rows": rows[split]})
+    target = rows.get("test", rows["val"])
+    gates = [g for g in GATE_ROWS if (g == "token_entropy") == (spec.name.startswith("base_"))]
+    table = [cab_table(g, rows["val"], target) for g in gates]
+    for t in table:
+        t["scored_on"] = "test" if args.final else "val (the gates' own fitting split)"
+    atomic_write_json(out / f"seed{args.seed}_metrics.json", {**identity, "table": table})
+    print_table(table, as_json=args.json, title=f"CAB, {args.variant} seed {args.seed}")
+    return 0

@@ -118,12 +118,18 @@ def episode_limit(suite: str) -> int:
 
 
 def run_episode(
-    env: Any, agent: Agent, seed: int, options: dict | None = None, execute: int | None = None
+    env: Any,
+    agent: Agent,
+    seed: int,
+    options: dict | None = None,
+    execute: int | None = None,
+    until: Any = None,
 ) -> EpisodeResult:
     """One closed-loop episode; the agent sees only rendered observations and q_t.
 
     ``execute``: how many actions of each predicted chunk run before the next frame
-    (None: the whole chunk, open-loop).
+    (None: the whole chunk, open-loop). ``until(env) -> bool``: stop early once it holds
+    (CAB scores the pick, so its episodes end at the first grasp).
     """
     u = env.unwrapped
     t0 = time.perf_counter()
@@ -150,6 +156,9 @@ def run_episode(
             if observe_step:
                 observe_step(obs)
             if bool(terminated) or bool(truncated) or steps >= limit:
+                done = True
+                break
+            if until is not None and until(env):
                 done = True
                 break
     info = u.get_info()

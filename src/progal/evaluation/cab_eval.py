@@ -1,0 +1,170 @@
+"""The Custom Ambiguity Benchmark, evaluated: one row per instruction, then every CAB metric.
+
+Per instruction of a CAB split (:mod:`progal.envs.cab`): the scene is built from the benchmark
+file, the agent is reset with the instruction and sees the first frame; its grounding signals
+on that frame are recorded (:func:`progal.evaluation.agents.frame_scores`: H_t, the attention
+margin, n, |Gamma(s_t)|; Base VLA: its action-token entropy). Unambiguous instructions are
+then rolled out until the first grasp (CAB scores the pick): ``correct`` when the intended
+object is held and nothing else was moved.
+
+Gates (:mod:`progal.evaluation.clarify`), each fitted on the ``val`` split and applied to
+``test`` (read once, ``final=True``), each its own labelled row:
+
+- ``calibrated`` (the ProGAL row): calibrated on SACA's signals only (H_t / log n, margin);
+- ``entropy`` (the entropy_only row): a threshold on H_t alone, no calibration of probability;
+- ``calibrated_gamma`` (labelled, never ProGAL's): also reads |Gamma(s_t)|, which is CAB's own
+  ambiguity rule applied to the GSM;
+- Base VLA: a threshold on its action-token entropy.
+
+pi_slow refusals (a template it cannot form, e.g. "the red one and ..." names no category)
+clarify whatever the gate says; they count as clarifications, score 1 (most ambiguous), and
+their number is reported beside the metrics so that the share owed to the parser is visible.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from progal.config import ConfigError
+
+CAB_SPLITS = ("val", "test")
+GATE_ROWS = ("calibrated", "entropy", "calibrated_gamma", "token_entropy")
+
+
+def cab_items(split: str, path: Any = None) -> list[tuple[dict, dict]]:
+    """(scene, instruction) pairs of a CAB split, in file order."""
+    from progal.envs.cab import CAB_PATH, load_cab
+
+    if split not in ("train", *CAB_SPLITS):
+        raise ConfigError(f"CAB split {split!r}: choose one of val, test")
+    data = load_cab(path or CAB_PATH)
+    return [(s, i) for s in data["scenes"] if s["split"] == split for i in s["instructions"]]
+
+
+def held_or_wrong(env: Any) -> bool:
+    """Stop rule of a CAB rollout: the intended object is held, or another one moved."""
+    u = env.unwrapped
+    return u.subgoal_index >= 1 or bool(getattr(u, "_wrong_moved", False))
+
+
+def cab_row(env: Any, agent: Any, scene: dict, item: dict, rollout: bool, seed: int) -> dict:
+    """One instruction: first-frame signals, and the pick for an unambiguous one."""
+    from progal.envs.cab import episode_spec
+    from progal.evaluation.rollout import run_episode
+
+    spec = episode_spec(scene, item)
+    options = {"episode": spec}
+    env.reset(seed=seed, options=options)
+    agent.reset(env)
+    step = agent.act(env.unwrapped.observe())
+    scores = dict(getattr(agent, "last_scores", {}) or {})
+    plan = getattr(agent, "plan", None)
+    row = {
+        "id": item["id"],
+        "scene": scene["id"],
+        "split": scene["split"],
+        "text": item["text"],
+        "ambiguous": bool(item["ambiguous"]),
+        "dropped": list(item["dropped"]),
+        "n_true_matches": len(item["matches"]),
+        "planner_refused": bool(plan is not None and not plan.ok),
+        "clarified_first_frame": bool(step.clarify),
+        "score": step.entropy,
+        "entropy": scores.get("entropy", step.entropy),
+        "margin": scores.get("margin"),
+        "n_entities": scores.get("n_entities"),
+        "n_matches": scores.get("n_matches"),
+        "pick": None,
+        "correct": 0,
+    }
+    if rollout and not item["ambiguous"] and not step.clarify:
+        run_episode(env, agent, seed, options=options, until=held_or_wrong)
+        u = env.unwrapped
+        wrong = bool(getattr(u, "_wrong_moved", False))
+        row["pick"] = "wrong" if wrong else ("correct" if u.subgoal_index >= 1 else "none")
+        row["correct"] = int(row["pick"] == "correct")
+    return row
+
+
+def evaluate_cab(
+    agent: Any,
+    split: str,
+    *,
+    rollout: bool = True,
+    final: bool = False,
+    resolution: int = 128,
+    limit: int | None = None,
+) -> list[dict]:
+    """Every instruction of ``split`` (``test`` only with ``final=True``); ``limit``: the
+    first N only (tests and quick looks)."""
+    from progal.evaluation.rollout import make_eval_env
+
+    if split == "test" and not final:
+        raise ConfigError(
+            "the CAB test split is read once, by the final evaluation: "
+            "fit and develop on val, or pass final=True"
+        )
+    env = make_eval_env("object", resolution)
+    try:
+        items = cab_items(split)
+        if limit is not None:  # evenly spaced, so both halves (unambiguous, ambiguous) appear
+            items = items[:: max(1, len(items) // limit)][:limit]
+        return [cab_row(env, agent, s, i, rollout, seed=int(s["index"])) for s, i in items]
+    finally:
+        env.close()
+
+
+def gate_scores(rows: list[dict]):
+    """:class:`~progal.evaluation.clarify.GateScores` of rows with SACA signals."""
+    from progal.evaluation.clarify import GateScores
+
+    def col(name: str, fill: float) -> np.ndarray:
+        return np.array([fill if r[name] is None else r[name] for r in rows], float)
+
+    return GateScores(
+        col("entropy", 0.0), col("n_entities", 2.0), col("n_matches", 0.0), col("margin", 1.0)
+    )
+
+
+def gated_scores(gate: str, val: list[dict], test: list[dict]) -> tuple[np.ndarray, float]:
+    """Per test row: the gate's ambiguity score (a probability where the gate calibrates) and
+    the threshold it clarifies at, both chosen on ``val``; pi_slow refusals score 1."""
+    from progal.evaluation.clarify import EntropyGate, make_gate
+
+    def usable(rows: list[dict]) -> list[dict]:
+        return [r for r in rows if not r["planner_refused"] and r["entropy"] is not None]
+
+    fit_rows = usable(val)
+    y = np.array([r["ambiguous"] for r in fit_rows], int)
+    if len(set(y)) < 2:
+        raise ConfigError("the CAB val split gives the gate only one class: cannot fit it")
+    calibrated = gate in ("calibrated", "calibrated_gamma")
+    if calibrated:
+        model = make_gate(gate).fit(gate_scores(fit_rows), y)
+        raw, threshold = model.probability(gate_scores(test)), 0.5
+    elif gate in ("entropy", "token_entropy"):
+        model = EntropyGate().fit(gate_scores(fit_rows), y)
+        raw, threshold = gate_scores(test).entropy, float(model.threshold)
+    else:
+        raise ConfigError(f"unknown CAB gate {gate!r}: choose one of {GATE_ROWS}")
+    refused = np.array([r["planner_refused"] or r["entropy"] is None for r in test])
+    top = 1.0 if calibrated else max(float(np.max(raw)), threshold) + 1.0
+    return np.where(refused, top, raw), threshold
+
+
+def cab_table(gate: str, val: list[dict], test: list[dict]) -> dict[str, Any]:
+    """Every CAB metric of one gate row (:func:`progal.evaluation.metrics.cab_metrics`)."""
+    from progal.evaluation.metrics import cab_metrics
+
+    score, threshold = gated_scores(gate, val, test)
+    y = np.array([r["ambiguous"] for r in test], int)
+    correct = np.array([r["correct"] for r in test], int)
+    out = cab_metrics(score, y, correct, threshold=threshold)
+    out["gate"] = gate
+    out["planner_refusals"] = int(sum(r["planner_refused"] for r in test))
+    out["planner_refusals_ambiguous"] = int(
+        sum(r["planner_refused"] and r["ambiguous"] for r in test)
+    )
+    return out
