@@ -1,3 +1,3 @@
 """ManiSkill3 tasks (the four suites), objects, instructions, the scripted expert,
-demonstrations, perturbations and the Custom Ambiguity Benchmark (SPEC sections 2, 3, 5).
+demonstrations, perturbations and the Custom Ambiguity Benchmark (paper section 5.2).
 """

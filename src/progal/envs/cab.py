@@ -1,6 +1,6 @@
 """The Custom Ambiguity Benchmark (CAB): scenes with attribute collisions (paper, tab:cab-stats).
 
-As the paper's table (SPEC section 5): 32 / 8 / 8 scenes (train / val / test); 3-6 objects a
+As the paper's table: 32 / 8 / 8 scenes (train / val / test); 3-6 objects a
 scene (mean about 4.8); categories block, mug, bottle, fruit; 4 colours (about 25% each) and
 2 sizes (about 50% each); 2,400 instructions, 1,200 unambiguous and 1,200 ambiguous (50 a
 scene, 25 of each). Ambiguity rule: start from a target's full description (size, colour,
@@ -370,7 +370,7 @@ def stats(data: dict[str, Any]) -> list[dict[str, Any]]:
         },
         {
             "quantity": "Clarify module",
-            "value": "entropy gated [CLARIFY] (models, SPEC 4)",
+            "value": "entropy gated [CLARIFY] (progal.evaluation.clarify)",
             "paper (reported)": "entropy gated [CLARIFY]",
         },
         {

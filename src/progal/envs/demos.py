@@ -1,4 +1,4 @@
-"""Scripted-expert demonstrations in ManiSkill's trajectory format (.h5 + .json), SPEC section 2.
+"""Scripted-expert demonstrations in ManiSkill's trajectory format (.h5 + .json).
 
 ``collect_demos(suite, episodes, out_dir)`` writes ``out_dir/<suite>/shard_XXXX.{h5,json}``
 (``episodes_per_shard`` seeds each) and, when every shard is there,
@@ -14,7 +14,7 @@ it (``traj_<i>`` groups; the json has ``env_info`` and ``episodes``), plus our f
 - ``terminated``, ``truncated``, ``success`` (T,), ``env_states`` (for ManiSkill's replay tool).
 - ``subgoal_index`` (T+1,): the state-derived sub-goal index; ``gripper_closed`` (T,): the
   gripper command; sub-goal boundaries = the steps where it changes (json:
-  ``subgoal_boundaries``, the paper's "segment each demo at gripper events", SPEC section 4).
+  ``subgoal_boundaries``, the paper's "segment each demo at gripper events", section 3).
 - ``privileged/object_poses`` (T+1, n, 7), ``privileged/receptacle_poses``: for evaluating the
   GSM only; no model trains on them.
 - ``shard_XXXX.timing.json``: its wall time (kept apart: the shard's bytes depend only on its
@@ -197,7 +197,7 @@ def single_thread_simulation() -> None:
 
     The per-step tensors of ManiSkill are tiny; with two intra-op threads on two shared cores
     every small op spin-waits, which measured 2.7x slower for a recorded demo step here.
-    Parallelism comes from worker processes instead (FACTS.md: 1.6-1.9x with two).
+    Parallelism comes from worker processes instead (two gave 1.6-1.9x the throughput of one).
     """
     import torch
 

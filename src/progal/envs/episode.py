@@ -29,7 +29,7 @@ say them: ``left_of`` = +y, ``right_of`` = -y, ``in_front_of`` = closer to the r
 along the relation's direction is >= :data:`RELATION_MIN_DIST` and exceeds the lateral
 displacement (a 90 degree cone).
 
-Suites (LIBERO's four, SPEC section 2), all pick-and-place:
+Suites (LIBERO's four), all pick-and-place:
 
 - ``spatial``: two identical objects; the target is the one in a relation to a unique
   reference object ("pick up the block left of the mug and put it on the plate"). Spatial type.
@@ -41,7 +41,7 @@ Suites (LIBERO's four, SPEC section 2), all pick-and-place:
 - ``long``: two chained pick-and-places onto two plates, four sub-goals
   (grasp, place_on, grasp, place_on). Relational type.
 
-Instruction types (SPEC section 2): ``simple`` = the target by attributes, the only plate as
+Instruction types (those of tab:core): ``simple`` = the target by attributes, the only plate as
 destination; ``spatial`` = the target by a relation to a reference; ``relational`` = object
 to object, both named by attributes ("put X on Y").
 """

@@ -1,9 +1,9 @@
-"""The scripted expert on privileged state (SPEC section 2), made for behaviour cloning.
+"""The scripted expert on privileged state, made for behaviour cloning.
 
 :class:`ScriptedExpert` maps the current privileged state (object, plate and TCP poses; the
 gripper opening; the state-derived sub-goal index of :mod:`progal.envs.tasks`) to one
 ``pd_ee_delta_pose`` action. It is memoryless by construction: no phase variable, no timers,
-no thresholds on time. FACTS.md ("Behaviour cloning") found that a clone of an expert with
+no thresholds on time. A behaviour-cloning trial found that a clone of an expert with
 hard phase switches and hold timers hovers above the object; so here every motion is one
 proportional, capped step towards a waypoint that is itself a continuous function of the state:
 
@@ -21,12 +21,12 @@ proportional, capped step towards a waypoint that is itself a continuous functio
 
 The grasp yaw (:func:`progal.envs.objects.grasp_yaw`, block faces and the mug's handle) is
 part of the privileged input and must be an input of any policy learned from these demos.
-``pd_ee_delta_pose`` rotation has an inverted sign (FACTS.md, ManiSkill issue #1469): the
+``pd_ee_delta_pose`` rotation has an inverted sign (ManiSkill issue #1469, unfixed in 3.0.1): the
 yaw command is ``-error``.
 
-DART-style noise (Laskey et al. 2017; FACTS.md: sigma 0.05-0.08 on position): with
-``noise_std > 0`` :meth:`ScriptedExpert.step_action` returns ``(executed, clean)``, the
-executed action perturbed by Gaussian noise on the position dims and the clean action as the
+DART-style noise (Laskey et al. 2017; sigma 0.05-0.08 on position, as 0.15 wasted half the noisy
+episodes): with ``noise_std > 0`` :meth:`ScriptedExpert.step_action` returns ``(executed, clean)``,
+the executed action perturbed by Gaussian noise on the position dims and the clean action as the
 demonstration label.
 """
 
@@ -137,5 +137,5 @@ class ScriptedExpert:
         if below > 0.03:  # lift first: slow the horizontal motion while far below the waypoint
             delta[:2] *= max(0.0, 1.0 - (below - 0.03) / 0.04)
         pos = np.clip(GAIN * delta / POS_SCALE, -POS_CAP, POS_CAP)
-        rz = float(np.clip(-yaw_err / ROT_SCALE, -ROT_CAP, ROT_CAP))  # inverted sign (FACTS.md)
+        rz = float(np.clip(-yaw_err / ROT_SCALE, -ROT_CAP, ROT_CAP))  # inverted sign (#1469)
         return np.array([*pos, 0.0, 0.0, rz, gripper], dtype=np.float32)

@@ -1,4 +1,4 @@
-"""The points at which a perturbation changes an episode (SPEC section 3).
+"""The points at which a perturbation changes an episode.
 
 The envs of :mod:`progal.envs.tasks` take ``perturbation=`` at ``gym.make`` time: None (the
 nominal episode, nothing changes), a string such as ``"camera/viewpoint:3"`` (resolved by

@@ -1,9 +1,9 @@
-"""The instruction generator: sub-goals -> English, with a swappable lexicon (SPEC section 2, 3).
+"""The instruction generator: sub-goals -> English, with a swappable lexicon.
 
 :func:`realise_instruction` turns the symbolic sub-goals of an episode into one instruction.
 Text is made from the sub-goals only (never from the scene or any metadata), so an
 instruction cannot carry perturbation names, suite names or templates: LIBERO-Plus's known
-bug of leaking perturbation metadata into the prompt (SPEC section 3) cannot happen here, and
+bug of leaking perturbation metadata into the prompt cannot happen here, and
 :func:`check_instruction` asserts it.
 
 The lexicon is a parameter: :data:`TRAIN_LEXICON` uses only the training words of
@@ -72,7 +72,7 @@ HELD_OUT_LEXICON = Lexicon(
 FUNCTION_WORDS: frozenset[str] = frozenset({"the", "and", "it", "on", "then"})
 
 # Words that must never appear in an instruction: the perturbation dimensions and their
-# sub-dimensions (SPEC section 3), suite and bookkeeping names.
+# sub-dimensions, suite and bookkeeping names.
 METADATA_WORDS: frozenset[str] = frozenset(
     {
         "camera",

@@ -1,4 +1,4 @@
-"""Grammar rewrites of instructions for the Language perturbation (SPEC section 3).
+"""Grammar rewrites of instructions for the Language perturbation.
 
 LIBERO-Plus rewrites its instructions with an LLM into three kinds: paraphrase, common-sense
 distraction and reasoning chain. We generate the same three kinds from a grammar built on the

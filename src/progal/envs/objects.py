@@ -1,4 +1,4 @@
-"""Object geometry from primitives: block, mug, bottle, fruit, and coloured plates (SPEC section 2).
+"""Object geometry from primitives: block, mug, bottle, fruit, and coloured plates.
 
 Everything physical about an :class:`~progal.envs.vocabulary.ObjectSpec` is here once: its
 shapes, footprint, resting height, grasp height and colour. The episode sampler
@@ -6,14 +6,13 @@ shapes, footprint, resting height, grasp height and colour. The episode sampler
 (:mod:`progal.envs.tasks`) builds the actors from :func:`build_object`, and the expert
 (:mod:`progal.envs.expert`) grasps at :attr:`Geometry.grasp_z`.
 
-Sizes were chosen for the Panda gripper (8 cm maximum opening) and for the camera: a small
-object covers >= 100 pixels of a 128 x 128 frame (``results/figures/suite_*.png``).
-The paper used LIBERO's meshed household objects; primitives are our departure (SPEC section 2).
-A mug is one actor: a cylinder body plus a box handle along the mug's local +x, so its
-instance mask is one segmentation id. SAPIEN cylinders lie along +x, so they are rotated
-by (0, pi/2, 0) to stand up (FACTS.md). Fruit get angular damping
-(:data:`FRUIT_ANGULAR_DAMPING`) because PhysX has no rolling resistance and a released sphere
-would otherwise roll off its plate.
+Sizes were chosen for the Panda gripper (8 cm maximum opening) and for the camera: a small object
+covers >= 100 pixels of a 128 x 128 frame (``results/figures/suite_*.png``). The paper used LIBERO's
+meshed household objects; primitives are our departure (paper/departures.md). A mug is one actor: a
+cylinder body plus a box handle along the mug's local +x, so its instance mask is one segmentation
+id. SAPIEN cylinders lie along +x, so they are rotated by (0, pi/2, 0) to stand up. Fruit get
+angular damping (:data:`FRUIT_ANGULAR_DAMPING`) because PhysX has no rolling resistance and a
+released sphere would otherwise roll off its plate.
 """
 
 from __future__ import annotations
@@ -104,7 +103,7 @@ def grasp_yaw(spec: ObjectSpec, yaw: float) -> float | None:
     perpendicular to the handle (the handle lies along the mug's +x; the Panda's fingers close
     along the hand's y axis, so the hand's yaw equals the mug's yaw modulo pi). Bottles and
     fruit are round: None. This is the "grasp yaw" a learned policy needs as an input
-    (FACTS.md, behaviour cloning: without yaw alignment even the expert drops mugs).
+    (without yaw alignment the expert itself drops to 8/10 mugs).
     """
     if spec.category == "block":
         return _wrap(yaw, math.pi / 2)

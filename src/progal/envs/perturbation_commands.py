@@ -1,4 +1,4 @@
-"""``progal perturbations list|gallery`` and ``progal cab stats|build`` (SPEC sections 3, 5)."""
+"""``progal perturbations list|gallery`` and ``progal cab stats|build``."""
 
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 """``panda_lite``: the Panda with its collision meshes as visual meshes (cheap frames).
 
 Departure from the paper (LIBERO renders the Panda's full visual meshes): on the CPU renderer
-the Panda's 135k-triangle visual meshes take most of a frame (FACTS.md: 66 ms a frame with
-them, 7 ms without). ``panda_lite`` has the same kinematics, dynamics, collision shapes and
+the Panda's 135k-triangle visual meshes take most of a frame (on the 2-core CPU: 66 ms a frame
+with them, 7 ms without). ``panda_lite`` has the same kinematics, dynamics, collision shapes and
 controllers as ManiSkill's ``panda`` (it subclasses it); only the URDF's ``<visual>`` meshes
 are replaced by the collision meshes (2.3k triangles, the same shapes coarser), coloured
 white/grey like the real arm. The arm stays visible (it occludes objects as before), and every

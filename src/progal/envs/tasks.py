@@ -1,4 +1,4 @@
-"""The four ManiSkill3 suites (SPEC section 2): one base task, one registered env per suite.
+"""The four ManiSkill3 suites: one base task, one registered env per suite.
 
 ``gym.make(SUITES["spatial"], obs_mode=..., render_backend=..., perturbation=None, ...)``
 makes a tabletop scene with the Panda (``panda_lite`` by default, :mod:`progal.envs.robot`)
@@ -19,25 +19,26 @@ Interface used by the other stages (names are a contract):
   colour and size a GSM must perceive itself). ``target_segmentation_ids()``: one per sub-goal.
 - ``env.unwrapped.policy_camera_params(recalibrated=False)``: the NOMINAL ``intrinsic_cv``,
   ``extrinsic_cv``, ``cam2world_gl`` of ``base_camera`` (numpy, unbatched), recorded before any
-  perturbation; ``recalibrated=True`` gives the true current ones (SPEC section 3). Never read
-  ``obs["sensor_param"]`` in a policy: it is the true (possibly perturbed) calibration.
+  perturbation; ``recalibrated=True`` gives the true current ones (the labelled "recalibrated"
+  evaluation mode). Never read ``obs["sensor_param"]`` in a policy: it is the true (possibly
+  perturbed) calibration.
 - ``env.unwrapped.observe(obs_mode)``: render an image observation now, from an env made with
   ``obs_mode="state_dict"``: the same dict an image-mode env returns (pixel-identical), so
-  that a policy executing action chunks renders only when it needs a new frame (FACTS.md:
+  that a policy executing action chunks renders only when it needs a new frame (measured:
   about 3x fewer rendering milliseconds a step for 8-action chunks).
 - ``info`` from ``evaluate()``: ``success``, ``outcome`` (an index into :data:`OUTCOMES`),
   ``subgoal_index``; ``env.unwrapped.outcome()`` gives the label as a string.
 - ``env.unwrapped.privileged_state()``: object and plate poses, grasp state; for the scripted
-  expert and for evaluating the GSM only. No model trains on it (SPEC section 4).
+  expert and for evaluating the GSM only. No model trains on it.
 
-Outcome labels (SPEC section 2), decided from flags that only ever turn on within an episode:
-``success`` (every object of the instruction rests on its plate, released);
-``grounding_fail`` (an object the instruction does not name was moved > 3 cm or lifted:
-"touched or grasped a wrong object"); ``grasp_fail`` (the gripper came within
-:data:`REACH_DIST` of the current target, and the target is not held now: "reached the right
-object, did not hold it", including drops); ``planning_fail`` (anything else: never reached the
-target, a wrong order, or holding the right object at time-out). Labels are meaningful at the
-episode's end; mid-episode they say what the label would be if it ended now.
+Outcome labels (those of tab:failure_modes), decided from flags that only ever turn on within an
+episode: ``success`` (every object of the instruction rests on its plate, released);
+``grounding_fail`` (an object the instruction does not name was moved > 3 cm or lifted: "touched or
+grasped a wrong object"); ``grasp_fail`` (the gripper came within :data:`REACH_DIST` of the current
+target, and the target is not held now: "reached the right object, did not hold it", including
+drops); ``planning_fail`` (anything else: never reached the target, a wrong order, or holding the
+right object at time-out). Labels are meaningful at the episode's end; mid-episode they say what the
+label would be if it ended now.
 
 The current sub-goal index is a function of the state, not of the history: with pairs
 (grasp o_j, place_on p_j), j* = the first pair whose object is not on its plate; the index is
@@ -54,7 +55,7 @@ model alike: primitive objects instead of LIBERO's meshes (:mod:`progal.envs.obj
 Panda drawn with its collision meshes (:mod:`progal.envs.robot`, 8 ms instead of 23 ms a
 rendered 128 x 128 step here); fruit with rolling damping; one third-person camera (no wrist
 camera) 0.6 m from the workspace with a 45 degree FOV, so that the smallest object covers
->= 100 pixels at 128 x 128 (PickCube's camera makes objects 5-8 px across, FACTS.md); all four
+>= 100 pixels at 128 x 128 (PickCube's camera makes objects 5-8 px across); all four
 suites are pick-and-place (LIBERO-Goal also opens drawers and turns on stoves).
 """
 
@@ -430,7 +431,7 @@ class ProGALTableEnv(BaseEnv):
         return self.episode.templates
 
     def policy_camera_params(self, recalibrated: bool = False) -> dict[str, np.ndarray]:
-        """The calibration a policy may use: nominal unless ``recalibrated`` (SPEC section 3)."""
+        """The calibration a policy may use: nominal unless ``recalibrated``."""
         if not self.can_render:
             raise RuntimeError("no camera: this env was made with render_backend='none'")
         if recalibrated:

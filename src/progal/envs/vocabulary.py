@@ -11,7 +11,7 @@ grammar with an optional size and an optional spatial relation to a reference ob
 the Spatial suite needs: ``grasp_small_red_block``, ``grasp_block_left_of_green_mug``.
 
 Held-out words (``HELD_OUT_*``) never appear in training instructions; the Language
-perturbation and the planner's held-out accuracy are built from them (SPEC section 3).
+perturbation and the planner's held-out accuracy are built from them.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ TRAIN_RELATION_WORDS: dict[str, tuple[str, ...]] = {
 TRAIN_GRASP_VERBS: tuple[str, ...] = ("pick up", "grasp")
 TRAIN_PLACE_VERBS: tuple[str, ...] = ("put", "place")
 
-# Held-out words: synonyms never used in training (SPEC section 3, Language dimension).
+# Held-out words: synonyms never used in training (for the Language dimension).
 HELD_OUT_CATEGORY_WORDS: dict[str, tuple[str, ...]] = {
     "block": ("brick", "box"),
     "mug": ("cup", "coffee cup"),

@@ -1,4 +1,4 @@
-"""The LIBERO-Plus-style perturbation suite in ManiSkill (SPEC section 3).
+"""The LIBERO-Plus-style perturbation suite in ManiSkill (paper section 5.2).
 
 Seven dimensions (:data:`DIMENSIONS`), each with named sub-dimensions and five levels with
 stated physical magnitudes, in one registry (:data:`PERTURBATIONS`); a perturbation is named

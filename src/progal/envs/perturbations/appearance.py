@@ -1,4 +1,4 @@
-"""Light and Background: what the scene looks like, changed per episode (SPEC section 3).
+"""Light and Background: what the scene looks like, changed per episode.
 
 Light (LIBERO-Plus: diffuse, direction, specular, shadows); the scene has ManiSkill's default
 rig, an ambient term and two directional lights, the first of them the key light:
@@ -19,11 +19,11 @@ no wall, so the floor stands for the wall):
   checks or noise), blend weight 0.2 l.
 - ``theme``: the same on the table and the floor together, one colour theme for both.
 
-Applied at ``on_episode`` without a reconfigure: light colour, pose, shadow flag and ambient
-term, and material textures set first and ``base_color`` last (FACTS.md). The nominal values
-are recorded on the first episode of each scene (:func:`nominal`) and restored before every
-change (:func:`restore_nominal`), so a perturbation sets absolute values and never
-accumulates across resets. With
+Applied at ``on_episode`` without a reconfigure: light colour, pose, shadow flag and ambient term,
+and material textures set first and ``base_color`` last (a set texture hides ``base_color``). The
+nominal values are recorded on the first episode of each scene (:func:`nominal`) and restored before
+every change (:func:`restore_nominal`), so a perturbation sets absolute values and never accumulates
+across resets. With
 ``render_backend="none"`` there is nothing to change and nothing is done.
 """
 

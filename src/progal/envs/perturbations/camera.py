@@ -1,4 +1,4 @@
-"""Camera: viewpoint shift, distance, rotation in place, FOV change (SPEC section 3).
+"""Camera: viewpoint shift, distance, rotation in place, FOV change.
 
 LIBERO-Plus moves its camera by azimuth up to +-75 deg, elevation up to +15 deg, distance
 x1.15-2.0 and yaw/pitch 2-10 deg. We split those into named sub-dimensions so that the
@@ -16,9 +16,10 @@ sub-dimension each:
   s = 1.1, 1.2, 1.35, 1.5, 1.7, through ``set_fovy(..., compute_x=True)``. LIBERO-Plus has no
   FOV change; the paper's breakdown reports one.
 
-All act at ``on_episode`` on the env's sensor cameras, from the config's nominal pose, without
-a reconfigure (FACTS.md). The policy is never told: ``policy_camera_params()`` stays the
-nominal calibration; with ``recalibrated=True`` the evaluation gives the GSM the true one.
+All act at ``on_episode`` on the env's sensor cameras, from the config's nominal pose, without a
+reconfigure (ManiSkill allows pose and FOV changes per reset). The policy is never told:
+``policy_camera_params()`` stays the nominal calibration; with ``recalibrated=True`` the evaluation
+gives the GSM the true one.
 """
 
 from __future__ import annotations

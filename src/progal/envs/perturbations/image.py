@@ -1,7 +1,7 @@
 """Image and depth corruptions on observation arrays (the Sensor-noise dimension).
 
 ImageNet-C style (Hendrycks & Dietterich, 2019; the corruptions LIBERO-Plus applies to its
-camera streams, SPEC section 3): Gaussian noise, motion blur, zoom blur, fog and glass blur,
+camera streams): Gaussian noise, motion blur, zoom blur, fog and glass blur,
 with ImageNet-C's own five severity parameters, plus a depth-noise model for the depth stream
 that LIBERO-Plus lacks. Everything is torch on the batched observation tensors ManiSkill
 returns (``rgb`` uint8 ``(B, H, W, 3)``, ``depth`` int16 millimetres ``(B, H, W, 1)``); all

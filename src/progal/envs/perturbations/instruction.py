@@ -1,4 +1,4 @@
-"""Language: grammar rewrites of the instruction (SPEC section 3; :mod:`progal.envs.language`).
+"""Language: grammar rewrites of the instruction (:mod:`progal.envs.language`).
 
 Three sub-dimensions, LIBERO-Plus's three kinds of rewrite, each from a grammar over the
 held-out vocabulary: ``paraphrase`` (level = number of edits: held-out synonyms, then framing

@@ -1,4 +1,4 @@
-"""Layout: confounding objects and target-pose shift (SPEC section 3, LIBERO-Plus's Layout).
+"""Layout: confounding objects and target-pose shift (LIBERO-Plus's Layout).
 
 Both act on the pure-data :class:`~progal.envs.episode.EpisodeSpec` before the scene is built
 (``on_episode_spec``), so the env realises the changed layout like any other spec.

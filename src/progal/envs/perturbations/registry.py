@@ -4,18 +4,18 @@ A perturbation is named ``"dimension/sub:level"`` (``"camera/viewpoint:3"``); th
 ``"dimension/sub"`` to a :class:`Perturbation` subclass whose class attributes state the
 physical magnitude of every level. :func:`make_perturbation` parses a name and returns an
 instance, which the ProGAL envs take as ``gym.make(..., perturbation=p)`` and call through four
-hooks (SPEC section 3; the base env decides when):
+hooks (the base env decides when):
 
 - ``on_episode_spec(spec, rng) -> spec``: before the scene is built (Layout).
 - ``on_episode(env, rng)``: at the end of ``_initialize_episode`` (Camera, Light, Background,
-  Robot init; per-reset changes without a reconfigure, FACTS.md "ManiSkill API facts").
+  Robot init; per-reset changes without a reconfigure, as ManiSkill 3 allows).
 - ``on_obs(env, obs, rng) -> obs``: on every observation (Sensor noise, joint drift/jitter).
 - ``on_instruction(text, rng) -> text``: once per episode (Language).
 
 ``rng`` is a ``numpy.random.Generator`` the env seeds from the episode seed, so a perturbed
 episode replays exactly. A perturbation keeps what it drew for the current episode in
 ``applied`` (for logs and tests) and never writes its own name or level into anything the
-policy reads (LIBERO-Plus leaked perturbation metadata into the prompt; SPEC section 3).
+policy reads (LIBERO-Plus leaked perturbation metadata into the prompt).
 
 Models are never told the perturbed calibration: ``policy_camera_params()`` stays nominal.
 ``recalibrated=True`` (Camera dimension only) marks the evaluation mode in which the GSM gets

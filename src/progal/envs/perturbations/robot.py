@@ -1,4 +1,4 @@
-"""Robot: initial joint state, joint drift, joint jitter (SPEC section 3).
+"""Robot: initial joint state, joint drift, joint jitter.
 
 - ``init`` (LIBERO-Plus's robot-initial-state perturbation): the episode's start joints plus
   a random unit 7-D direction times 0.1, 0.2, 0.3, 0.4, 0.5 rad, set with ``agent.reset``

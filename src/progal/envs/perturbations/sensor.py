@@ -1,4 +1,4 @@
-"""Sensor noise: ImageNet-C corruptions on every camera's RGB, and depth noise (SPEC section 3).
+"""Sensor noise: ImageNet-C corruptions on every camera's RGB, and depth noise.
 
 Severity parameters per level are ImageNet-C's (Hendrycks & Dietterich, 2019, its
 ``make_imagenet_c.py``), pixel lengths given at 224 px and scaled to the image width
