@@ -3,7 +3,7 @@
 The architecture of the paper (section 3) maps onto the subpackages:
 
 - ``envs``: the tabletop scenes, the four LIBERO-style suites, the scripted expert,
-  the perturbation suite and the Custom Ambiguity Benchmark (SPEC sections 2, 3, 5);
+  the perturbation suite and the Custom Ambiguity Benchmark (paper section 5.2);
 - ``perception``: the Detector interface and the Grounded State Module (GSM);
 - ``planning``: the prospective planner pi_slow (instruction -> symbolic template);
 - ``models``: SACA, pi_fast, the GAC loss and every baseline and ablation variant;

@@ -1,1 +1,1 @@
-"""Closed-loop rollouts, metrics (SPEC section 6) and the tables."""
+"""Closed-loop rollouts, the metrics of the paper's tables, and the tables."""

@@ -2,7 +2,7 @@
 
 The paper's clarify module is "entropy gated" (tab:cab-setup) and its full model's ambiguity
 signal is "well calibrated" (tab:cab-ambiguity, ECE 4.6); the "ProGAL (entropy-only)" row
-thresholds H_t alone. SPEC section 4 fixes the two gates implemented here; the variant's
+thresholds H_t alone. Two gates are implemented here; the variant's
 ``ProgalConfig.clarify_gate`` names which one its evaluation uses (:data:`GATES`):
 
 - :class:`EntropyGate` (``"entropy"``): abstain when H_t >= a threshold chosen on the CAB
@@ -16,8 +16,8 @@ thresholds H_t alone. SPEC section 4 fixes the two gates implemented here; the v
   Departure: the paper names neither the features nor the calibrator; a small L2 penalty
   keeps the fit finite on separable validation data.
 
-Both have ``fit(scores, labels)`` (labels 1 = ambiguous, the positive class of SPEC section 6),
-``probability(scores)`` and ``decide(scores)``; scores are a :class:`GateScores`.
+Both have ``fit(scores, labels)`` (labels 1 = ambiguous, the positive class of every ambiguity
+metric), ``probability(scores)`` and ``decide(scores)``; scores are a :class:`GateScores`.
 """
 
 from __future__ import annotations

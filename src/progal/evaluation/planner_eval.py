@@ -1,4 +1,4 @@
-"""pi_slow's accuracy on instructions it has not seen (SPEC section 3, Language dimension).
+"""pi_slow's accuracy on instructions it has not seen (held-out words, Language rewrites).
 
 The instructions are those of the real episodes: :func:`progal.envs.episode.sample_episode`
 draws an episode of each suite, and helper A's generator

@@ -1,13 +1,13 @@
-"""Closed-loop rollouts of any policy in the ManiSkill suites (SPEC sections 2, 3, 6).
+"""Closed-loop rollouts of any policy in the ManiSkill suites, nominal or perturbed.
 
-An :class:`Agent` wraps a trained policy for one episode at a time: ``reset(env)`` reads what
-a deployed robot would have (the instruction ``env.unwrapped.instruction`` and the *nominal*
-camera calibration ``env.unwrapped.policy_camera_params()``), ``act(obs)`` maps one image
-observation to a chunk of actions. The loop renders only when the agent needs a new frame
-(the env runs in state mode and ``env.unwrapped.observe()`` renders on demand, pixel-identical
-to an image-mode env; FACTS.md), executes the chunk open-loop, and stops at success or at the
-suite's step limit. The outcome label (success / grounding / grasp / planning fail) is the
-env's own (``env.unwrapped.outcome()``).
+An :class:`Agent` wraps a trained policy for one episode at a time: ``reset(env)`` reads what a
+deployed robot would have (the instruction ``env.unwrapped.instruction`` and the *nominal* camera
+calibration ``env.unwrapped.policy_camera_params()``), ``act(obs)`` maps one image observation to a
+chunk of actions. The loop renders only when the agent needs a new frame (the env runs in state mode
+and ``env.unwrapped.observe()`` renders on demand, pixel-identical to an image-mode env; about 3x
+fewer rendering milliseconds a step with 8-action chunks), executes the chunk open-loop, and stops
+at success or at the suite's step limit. The outcome label (success / grounding / grasp / planning
+fail) is the env's own (``env.unwrapped.outcome()``).
 
 Scene seeds come from the blocks of :mod:`progal.evaluation.seeds`: validation scenes for every
 choice made during development, the evaluation block only for the final evaluation

@@ -1,6 +1,6 @@
 """Checkpoint I/O: state_dict + resolved config + git commit, written atomically.
 
-A checkpoint is a ``torch.save`` of a plain dict (never a pickled module, FACTS.md):
+A checkpoint is a ``torch.save`` of a plain dict (a pickled module may not load elsewhere):
 ``{"format": 1, "config": ProgalConfig.to_dict(), "state_dict": ..., "git": git_commit()}``.
 :func:`load_checkpoint` rebuilds the policy from the stored config and checks the weights
 match it; a missing, truncated or foreign file raises :class:`CheckpointError` saying what to do.

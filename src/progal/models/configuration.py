@@ -1,4 +1,4 @@
-"""Typed configs of ProGAL and its ablation variants, and the variant registry (SPEC section 4).
+"""Typed configs of ProGAL and its ablation variants, and the variant registry (paper section 5.3).
 
 ``VARIANTS`` maps a variant name to a factory of its :class:`ProgalConfig`; tests parametrize
 over it, so a new entry (``no_gsm``, ``cond_L``, ``base_vla``, ...) is covered unasked. A
@@ -42,7 +42,7 @@ class ProgalConfig:
     the two finger joint positions (2) -> 9 by default; the trainer must give
     the same layout. ``chunk`` is K, the number of future actions pi_fast predicts.
 
-    Ablation switches (the defaults are the full model; SPEC section 4 "Variants"):
+    Ablation switches (defaults = the full model; an ablation changes only what it names):
     ``query_from`` (``no_slow``: Q = Embed_sym(L); ``no_slow_phase``: Q = Embed_sym(L, phase)
     with the phase index counted from gripper events, no parsing), ``gac_weight`` (``no_gac``: 0),
     ``fast_gets_language`` (``lang_to_fast``), ``key_source`` (``no_gsm``: SACA over

@@ -433,10 +433,10 @@ def gac_loss(
 ) -> torch.Tensor:
     """L_GAC = -log exp(sim(q,k+)/tau) / sum_i exp(sim(q,k_i)/tau) (paper eq. gac-tight).
 
-    ``q`` (B, d), ``keys`` (B, N, d), ``mask`` (B, N), ``positive`` (B,) the index of e+ among
-    the sample's entities (-1: no pair, skipped). Negatives are the other valid entities in the
-    scene and, with ``marginal_negatives``, every valid entity of the other scenes in the batch
-    (draws from the marginal, which Thm. 1's bound log N - L <= I(S;E) needs; FACTS.md).
+    ``q`` (B, d), ``keys`` (B, N, d), ``mask`` (B, N), ``positive`` (B,) the index of e+ among the
+    sample's entities (-1: no pair, skipped). Negatives are the other valid entities in the scene
+    and, with ``marginal_negatives``, every valid entity of the other scenes in the batch (draws
+    from the marginal, which Thm. 1's bound log N - L <= I(S;E) needs; hard negatives can break it).
     """
     keep = positive >= 0
     if not bool(keep.any()):

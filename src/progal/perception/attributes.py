@@ -1,6 +1,6 @@
 """Perceived attributes of an entity: colour from its pixels, size from its lifted extent.
 
-The GSM never reads colour or size from the simulator (SPEC section 4); they are the
+The GSM never reads colour or size from the simulator; they are the
 "semantic descriptors" of the paper's entity node (section 3), perceived here:
 
 - Colour: the saturation-weighted circular mean hue of the mask's pixels (HSV), turned into
@@ -118,7 +118,7 @@ def perceived_yaw(category: str, points: np.ndarray) -> np.ndarray:
     sees whole), so that the visible side walls do not skew the footprint. The expert grasps
     blocks across a face pair and mugs across the body, perpendicular to the handle
     (:func:`progal.envs.objects.grasp_yaw`): that angle is what pi_fast needs, and the GSM
-    perceives it rather than reading the simulator's pose (SPEC section 4).
+    perceives it rather than reading the simulator's pose.
     """
     code = np.zeros(YAW_DIM)
     if category not in ("block", "mug") or len(points) < 8:

@@ -3,7 +3,7 @@
 Per frame: the detector's instances G_t (:mod:`progal.perception.detector`) are lifted to
 world-frame 3-D with the calibration the caller passes (the NOMINAL one,
 ``env.unwrapped.policy_camera_params()`` or a demo's ``nominal_camera``; the true one only in
-the labelled "recalibrated" mode, SPEC section 3), turned into entity nodes
+the labelled "recalibrated" mode), turned into entity nodes
 (:mod:`progal.perception.features`), associated with the memory M_{t-1} (FIFO, N_max = 16,
 EMA smoothing: :mod:`progal.perception.memory`), and E_t = Concat(G_t, Retrieve(M_{t-1}, O_t))
 (eq. 4) is returned with stable track ids.
@@ -15,7 +15,8 @@ Node features of a detection with mask m:
 - centroid: the visible points' mean (after dropping the points that lie off the object,
   :func:`progal.perception.lifting.inlier_points`: a mask's border pixels of the gripper or the
   table) pushed along the view ray
-  (:func:`progal.perception.lifting.corrected_centroid`, the visible-surface bias of FACTS.md).
+  (:func:`progal.perception.lifting.corrected_centroid`: a visible-surface mean is 12-29 mm
+  too close to the camera).
 - extent: the points' axis-aligned extent, plus one pixel footprint (median range / f) on
   the two horizontal axes: pixel centres span one pixel less than the silhouette.
 - yaw: the grasp orientation perceived from the points (a block's minimum-area footprint, a

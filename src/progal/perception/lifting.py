@@ -1,7 +1,7 @@
 """Back-projection of depth pixels to world-frame 3-D with the NOMINAL calibration.
 
-SPEC section 3: the GSM lifts with the nominal intrinsics/extrinsics, never the perturbed
-ones, so a camera shift moves g_t (Prop. 2). Conventions (ManiSkill 3, FACTS.md): depth is
+The GSM lifts with the nominal intrinsics/extrinsics, never the perturbed
+ones, so a camera shift moves g_t (Prop. 2). Conventions (ManiSkill 3): depth is
 int16 millimetres along the camera's optical axis; ``intrinsic_cv`` is the OpenCV K;
 ``extrinsic_cv`` maps world to camera (OpenCV axes, 3x4 or 4x4). Pixel (u, v) has its centre at
 (u + 0.5, v + 0.5): without the offset a 25 mm sphere measured about 4 mm off.
@@ -72,7 +72,7 @@ def corrected_centroid(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Centroid and extent of an object from its visible surface points.
 
-    The visible surface's mean lies between the camera and the object's centre (FACTS.md:
+    The visible surface's mean lies between the camera and the object's centre (measured:
     12-29 mm, mostly in z). We push the mean away from the camera along the view ray by
     ``bias`` x half the smallest extent of the points (the object's depth along the ray,
     estimated from its thinnest side: primitives are about as deep as their narrowest

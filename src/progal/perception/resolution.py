@@ -13,7 +13,7 @@ When several entities match, the supplement takes the most confident one (argmax
 detector confidence). That is what :func:`resolve` returns as ``index``; ``candidates`` keeps
 the whole set, so that a caller can see the ambiguity.
 
-CAB audit point (SPEC section 8): the supplement's rule always picks one entity, while the
+CAB audit point: the supplement's rule always picks one entity, while the
 Custom Ambiguity Benchmark wants a clarify whenever two or more match. The two cannot both be
 the model's behaviour on an ambiguous instruction. Our full model's rule: the entropy clarify
 gate (on SACA's H_t, calibrated on validation) decides first; only when it does not fire is

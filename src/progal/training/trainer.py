@@ -3,8 +3,8 @@
 A policy is any ``nn.Module`` whose ``forward(batch) -> (loss, loss_dict)`` (lerobot style);
 for ProGAL the loss is L_total = L_action + lambda * L_GAC (paper eq. 10), for the baselines
 their own imitation losses. The loop knows nothing of the variant, so every model gets the
-same budget: the same demos, the same number of gradient steps and batch size (SPEC section 4,
-"a fair baseline").
+same budget: the same demos, the same number of gradient steps and batch size, as a fair
+baseline needs.
 
 Resume: a training state (model, optimiser, scheduler, step, the training seconds and last
 losses so far) is written atomically every ``checkpoint_every`` steps and at the end;

@@ -1,8 +1,8 @@
 """The render environment SAPIEN needs, and a check that it can render.
 
-SAPIEN 3 renders through Vulkan. On a machine without a GPU it needs Mesa's lavapipe
-with ``VK_KHR_external_semaphore_fd`` (Mesa >= 24.3; FACTS.md). ManiSkill builds render
-materials for every actor even with ``render_backend="none"``, so without a device even
+SAPIEN 3 renders through Vulkan. On a machine without a GPU it needs Mesa's lavapipe with
+``VK_KHR_external_semaphore_fd`` (Mesa >= 24.3; Debian 12's own 22.3 lacks it). ManiSkill builds
+render materials for every actor even with ``render_backend="none"``, so without a device even
 state-only environments fail; :func:`check_render_device` turns that into one clear line.
 """
 

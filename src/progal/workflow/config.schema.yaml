@@ -70,7 +70,7 @@ properties:
         minimum: 0
         maximum: 0.3
         default: 0.06
-        description: "Std of the DART noise on the position actions (FACTS.md: 0.05-0.08)."
+        description: "Std of the DART noise on the position actions (0.05-0.08 suits; 0.15 is too much)."
   train:
     type: object
     additionalProperties: false

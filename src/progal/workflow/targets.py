@@ -1,4 +1,4 @@
-"""The tables and figures of SPEC section 7, and which of them this checkout can build.
+"""The regenerated tables and figures, and which of them this checkout can build.
 
 Each target is one notebook (``notebooks/<nn>_<id>.ipynb``, paired with a jupytext
 ``.py``) and one Snakemake rule. A target counts as built once its notebook exists;
