@@ -1,4 +1,4 @@
-# The committed results: 3 seeds on the 2-core CPU. SPEC section 10 asks for <= 2 hours; the
+# The committed results: 3 seeds on the 2-core CPU. Its budget is <= 2 hours; the
 # measured cost of every stage is in README ("Profiles and what they cost"), from the
 # benchmark files the workflow writes.
 name: default

@@ -1,4 +1,4 @@
-"""Contracts of the simulated world (SPEC section 2): every registered suite, its episodes,
+"""Contracts of the simulated world: every registered suite, its episodes,
 instructions, observations, expert, outcome labels, perturbation hooks and demonstrations."""
 
 from __future__ import annotations

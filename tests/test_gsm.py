@@ -225,7 +225,7 @@ def test_corrected_centroid_removes_most_of_the_surface_bias(scenes) -> None:
             c, _ = corrected_centroid(pts, camera_position(calib["extrinsic_cv"]))
             raw.append(np.linalg.norm(pts.mean(0) - true))
             corrected.append(np.linalg.norm(c - true))
-    assert np.mean(raw) > 0.012  # FACTS.md: 12-29 mm
+    assert np.mean(raw) > 0.012  # a visible-surface mean is 12-29 mm off
     assert np.mean(corrected) < 0.5 * np.mean(raw)
 
 

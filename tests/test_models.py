@@ -16,7 +16,7 @@ from progal.perception.features import ENTITY_FEATURE_DIM
 
 
 def _batch(cfg, b: int = 3, n: int = 5, seed: int = 0) -> dict[str, torch.Tensor]:
-    """A small batch with the keys the variant's policy reads (SPEC section 4 inputs)."""
+    """A small batch with the keys the variant's policy reads."""
     g = torch.Generator().manual_seed(seed)
     size = cfg.image_size
     images = {

@@ -1,4 +1,4 @@
-"""The perturbation suite: registry, stated magnitudes, determinism, no leaks (SPEC section 3).
+"""The perturbation suite: registry, stated magnitudes, determinism, no leaks.
 
 Pure parts (registry, image/depth corruptions, language grammar, layout on EpisodeSpecs) run
 without a renderer; the env tests share one 64 px ProGAL-Object env and parametrize over

@@ -1,4 +1,4 @@
-# Scripted-expert demonstrations, one job per suite (SPEC section 2; progal.envs.demos).
+# Scripted-expert demonstrations, one job per suite (progal.envs.demos).
 # The shards under the suite's folder are resumable: an interrupted job keeps its finished
 # shards, and index.json (written last, atomically) is the output the later stages read.
 # They go to results/<profile>/demos/ (git-ignored: regenerated, never committed).
