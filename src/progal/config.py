@@ -176,7 +176,7 @@ class SweepConfig:
 
 @dataclass(frozen=True)
 class Profile:
-    """The sizes of one run of the whole pipeline (SPEC section 10)."""
+    """The sizes of one run of the whole pipeline (a profile: smoke, default or paper)."""
 
     name: str
     seeds: tuple[int, ...]

@@ -1,7 +1,7 @@
 """The monolithic baselines: Base VLA (the OpenVLA stand-in) and Base OFT (OpenVLA-OFT+).
 
 Both read the same inputs, RGB patch tokens + instruction tokens + proprio q_t, through one
-network with no grounding step (SPEC section 4):
+network with no grounding step:
 
 - :class:`BaseVLA` follows OpenVLA's action discretisation: each of the 7 action dimensions
   is a 256-way classification over uniform bins on [-1, 1] (the ``pd_ee_delta_pose`` range),
@@ -129,7 +129,7 @@ class _Backbone(nn.Module):
 
 
 class BaseVLA(nn.Module):
-    """OpenVLA stand-in: 7 action dimensions x 256 bins, cross-entropy (SPEC section 4)."""
+    """OpenVLA stand-in: 7 action dimensions x 256 bins, cross-entropy."""
 
     def __init__(self, cfg: MonolithicConfig) -> None:
         super().__init__()

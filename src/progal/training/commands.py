@@ -258,7 +258,7 @@ def pooled_nominal(profile, variant: str) -> dict[str, dict]:
 def nominal_cmd(args: argparse.Namespace) -> int:
     """Pool the per-seed rollout files: for one variant, a row per suite with the per-seed
     counts; for ``--variant all``, a row per variant of the profile with every suite's rate
-    and Wilson 95% interval (SPEC section 6). Variants without rollouts are listed as such."""
+    and Wilson 95% interval. Variants without rollouts are listed as such."""
     from progal.envs.episode import SUITE_NAMES
 
     profile = load_profile(args.profile)
@@ -297,8 +297,8 @@ def training_summary(profile) -> list[dict]:
     """One row per variant of the profile: the demos and frames it trained on, its gradient
     steps x batch, the training seconds of each seed (``train.json``), and for a swept
     baseline the sweep's points and their summed training seconds (``best.json``, or the
-    points' own ``train.json`` before selection). This is the fairness record of SPEC
-    section 4: every variant sees the same demos and the same step budget (a variant that
+    points' own ``train.json`` before selection). This is the fairness record:
+    every variant sees the same demos and the same step budget (a variant that
     evaluates another's network, such as ``entropy_only``, says whose). Reads files only;
     ``demos`` falls back to the profile's demo index for checkpoints written before
     ``train.json`` recorded it."""
