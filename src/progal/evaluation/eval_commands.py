@@ -179,3 +179,78 @@ def cab_eval_cmd(args: argparse.Namespace) -> int:
     atomic_write_json(out / f"seed{args.seed}_metrics.json", {**identity, "table": table})
     print_table(table, as_json=args.json, title=f"CAB, {args.variant} seed {args.seed}")
     return 0
+
+
+def _configure_li(p: argparse.ArgumentParser) -> None:
+    from progal.evaluation.language_ignorance import TYPES
+
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--variant", help="a trained variant of the profile")
+    who.add_argument("--policy", help="any policy class, package.module:Class (the protocol)")
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
+    p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
+    p.add_argument("--type", choices=(*TYPES, "all"), default="all", help="instruction type")
+    p.add_argument("--scenes", type=_positive, default=50, help="scenes per type")
+    p.add_argument("--k", type=_positive, default=4, help="probe instructions per scene (>= 2)")
+    p.add_argument("--split", choices=("validation", "evaluation"), default="validation")
+    p.add_argument("--final", action="store_true", help="the final evaluation's one read")
+
+
+@command(
+    "language-ignorance",
+    "the paper's Lambda per instruction type (lower = language "
+    "matters more), with a bootstrap interval over scenes",
+    _configure_li,
+    table=True,
+)
+def language_ignorance_cmd(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
+    from progal.config import git_commit
+    from progal.evaluation.evaluator import AgentSpec, build_agent
+    from progal.evaluation.language_ignorance import TYPES, language_ignorance
+    from progal.evaluation.seeds import split_base
+    from progal.utils.io import atomic_write_json
+
+    if args.k < 2:
+        raise ConfigError("--k 1: Lambda needs at least 2 instructions per scene")
+    if args.split == "evaluation" and not args.final:
+        raise ConfigError("the evaluation block is read once: develop on validation, or --final")
+    profile = load_profile(args.profile)
+    if args.variant:
+        spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
+        name = args.variant
+    else:
+        name = args.policy.replace(":", ".")
+        spec, identity = AgentSpec(name, policy=args.policy), {"policy": name}
+    agent = build_agent(spec)
+    kinds = tuple(TYPES) if args.type == "all" else (args.type,)
+    table, probes = [], {}
+    for kind in kinds:
+        row, scene_probes = language_ignorance(
+            agent,
+            kind,
+            args.scenes,
+            args.k,
+            seed_base=split_base(args.split),
+            resolution=profile.render.resolution,
+            final=args.final,
+        )
+        table.append(row)
+        probes[kind] = [asdict(p) for p in scene_probes]
+    out = profile.results_dir / "eval" / "language_ignorance" / args.split / name
+    if args.checkpoint:
+        out = out / "other" / identity["checkpoint_sha256"][:12]
+    atomic_write_json(
+        out / f"seed{args.seed}.json",
+        {
+            **identity,
+            "split": args.split,
+            "commit": git_commit()["commit"],
+            "table": table,
+            "probes": probes,
+        },
+    )
+    print_table(table, as_json=args.json, title=f"Lambda, {name} ({args.split} scenes)")
+    return 0
