@@ -105,3 +105,30 @@ def test_the_expert_through_the_protocol(tmp_path: Path, capsys) -> None:
     assert (tmp_path / "seed0.jsonl").read_bytes() == before
     assert main([*args[:-2], "--split", "evaluation", "--policy", args[-1]]) == 2  # needs --final
     assert EVAL_SEED_BASE > VALIDATION_SEED_BASE
+
+
+def test_latency_table_weights_frames() -> None:
+    from progal.evaluation.eval_commands import latency_table
+    from progal.evaluation.rollout import EpisodeResult
+
+    def result(frames: int, agent: float) -> EpisodeResult:
+        return EpisodeResult(
+            "object",
+            0,
+            None,
+            True,
+            "success",
+            10 * frames,
+            False,
+            None,
+            "",
+            "simple",
+            frames,
+            1.0,
+            {"latency_ms": {"agent_ms": agent, "render_ms": 10.0}},
+        )
+
+    table = {r["component"]: r["value"] for r in latency_table([result(1, 10.0), result(3, 30.0)])}
+    assert table["agent"] == pytest.approx(25.0) and table["render"] == pytest.approx(10.0)
+    assert table["fps (render + agent)"] == pytest.approx(1000 / 35)
+    assert table["control loop (whole episodes)"] == pytest.approx(40 / 2)

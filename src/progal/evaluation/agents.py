@@ -158,10 +158,14 @@ class ProgalAgent:
                        "entity_mask": torch.from_numpy(mask)}  # fmt: skip
         out = self.policy.select_action(inputs)
         entropy = out.get("entropy")  # cond_L / cond_s have no SACA, hence no H_t
+        timing = dict(out.get("timing", {}))
         if "entity_feats" in inputs:
             self.last_scores = frame_scores(out, feats, mask, self._subgoal())
+            timing |= getattr(self.gsm, "last_timing", {})
         return AgentStep(
-            out["action_chunk"].numpy(), entropy=float(entropy) if entropy is not None else None
+            out["action_chunk"].numpy(),
+            entropy=float(entropy) if entropy is not None else None,
+            timing=timing,
         )
 
     def _subgoal(self):
@@ -207,7 +211,10 @@ class MonolithicAgent:
         self.labels = labels_from_env(env) if self.policy.config.oracle_maps else None
 
     def act(self, obs: dict[str, Any]) -> AgentStep:
+        import time
+
         cfg = self.policy.config
+        t0 = time.perf_counter()
         inputs = frame_inputs(obs, cfg, self.backbone) | {
             "proprio": torch.from_numpy(proprio(obs)),
             "instr_id": torch.tensor(0),
@@ -220,10 +227,14 @@ class MonolithicAgent:
             inputs["oracle_maps"] = oracle_maps(
                 seg, self.labels, np.asarray(cam["depth"])[:1, ..., 0]
             )[0]
+        t1 = time.perf_counter()
         out = self.policy.select_action(inputs)
         entropy = out.get("entropy")
+        timing = {"backbone_ms": 1e3 * (t1 - t0), "policy_ms": 1e3 * (time.perf_counter() - t1)}
         return AgentStep(
-            out["action_chunk"].numpy(), entropy=float(entropy) if entropy is not None else None
+            out["action_chunk"].numpy(),
+            entropy=float(entropy) if entropy is not None else None,
+            timing=timing,
         )
 
 

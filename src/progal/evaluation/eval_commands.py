@@ -254,3 +254,89 @@ def language_ignorance_cmd(args: argparse.Namespace) -> int:
     )
     print_table(table, as_json=args.json, title=f"Lambda, {name} ({args.split} scenes)")
     return 0
+
+
+def _configure_latency(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--variant", required=True, help="a trained variant of the profile")
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
+    p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
+    p.add_argument("--episodes", type=_positive, default=100, help="nominal validation episodes")
+
+
+@command(
+    "latency",
+    "per-component latency (detector, GSM, SACA, pi_fast; render) and FPS over "
+    "nominal validation episodes, on this machine",
+    _configure_latency,
+    table=True,
+)
+def latency_cmd(args: argparse.Namespace) -> int:
+    from progal.evaluation.evaluator import build_agent
+    from progal.evaluation.rollout import evaluate
+    from progal.evaluation.seeds import VALIDATION_SEED_BASE
+    from progal.utils.io import atomic_write_json
+
+    profile = load_profile(args.profile)
+    spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
+    agent = build_agent(spec)
+    results = []
+    suites = ("object", "spatial", "goal", "long")
+    per_suite = -(-args.episodes // len(suites))
+    for suite in suites:
+        results += evaluate(
+            agent,
+            suite,
+            per_suite,
+            seed=args.seed,
+            seed_base=VALIDATION_SEED_BASE,
+            resolution=profile.render.resolution,
+        )
+    results = results[: args.episodes]
+    table = latency_table(results)
+    out = profile.results_dir / "eval" / "latency" / f"{args.variant}.json"
+    if args.checkpoint:
+        out = out.with_name(f"{args.variant}_{identity['checkpoint_sha256'][:12]}.json")
+    atomic_write_json(
+        out, {**identity, "machine": machine(), "episodes": len(results), "table": table}
+    )
+    print_table(table, as_json=args.json, title=f"latency, {args.variant}, {machine()}")
+    return 0
+
+
+def latency_table(results: list) -> list[dict]:
+    """Frame-weighted mean ms per component; FPS of the control loop (frames/s while acting,
+    render included) and control steps/s over whole episodes."""
+    frames = sum(r.frames for r in results)
+    comps: dict[str, float] = {}
+    for r in results:
+        for k, v in r.extra.get("latency_ms", {}).items():
+            comps[k] = comps.get(k, 0.0) + v * r.frames
+    rows = [
+        {"component": k.removesuffix("_ms"), "value": v / max(frames, 1), "unit": "ms/frame"}
+        for k, v in sorted(comps.items())
+    ]
+    per_frame = sum(r["value"] for r in rows if r["component"] in ("render", "agent"))
+    wall = sum(r.wall_s for r in results)
+    steps = sum(r.steps for r in results)
+    fps = 1000.0 / per_frame if per_frame else None
+    rows.append({"component": "fps (render + agent)", "value": fps, "unit": "frames/s"})
+    rate = steps / wall if wall else None
+    rows.append({"component": "control loop (whole episodes)", "value": rate, "unit": "steps/s"})
+    return rows
+
+
+def machine() -> str:
+    """The machine the timings come from, in words."""
+    import os
+    import platform
+
+    model = platform.processor() or "cpu"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}"

@@ -175,7 +175,7 @@ def episode_row(cell: Cell, result: Any, privileged: bool) -> tuple[dict, dict]:
         "instruction_type": result.instruction_type,
         "privileged": privileged,
     }
-    return row, {"wall_s": result.wall_s}
+    return row, {"wall_s": result.wall_s, "latency_ms": result.extra.get("latency_ms", {})}
 
 
 # --- workers -------------------------------------------------------------------------------

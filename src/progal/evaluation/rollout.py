@@ -41,6 +41,7 @@ class AgentStep:
     actions: np.ndarray  # (K, 7) in the controller's [-1, 1]
     entropy: float | None = None  # the ambiguity score on this frame (SACA H_t, or token entropy)
     clarify: bool = False  # abstain with [CLARIFY] instead of acting
+    timing: dict[str, float] = field(default_factory=dict)  # ms per component on this frame
 
 
 class Agent(Protocol):
@@ -140,10 +141,18 @@ def run_episode(
         observe_step(obs)
     limit = episode_limit(u.SUITE)
     steps, frames, clarified, first_entropy = 0, 0, False, None
+    latency: dict[str, list[float]] = {}
     done, closed = False, False  # the gripper starts open
     while steps < limit and not done:
-        decision = agent.act(u.observe())
+        t_render = time.perf_counter()
+        frame = u.observe()
+        t_agent = time.perf_counter()
+        decision = agent.act(frame)
+        t_done = time.perf_counter()
         frames += 1
+        stamp = {"render_ms": 1e3 * (t_agent - t_render), "agent_ms": 1e3 * (t_done - t_agent)}
+        for k, v in {**decision.timing, **stamp}.items():
+            latency.setdefault(k, []).append(float(v))
         if first_entropy is None and decision.entropy is not None:
             first_entropy = float(decision.entropy)
         if decision.clarify:
@@ -175,6 +184,7 @@ def run_episode(
         instruction_type=u.episode.instruction_type,
         frames=frames,
         wall_s=time.perf_counter() - t0,
+        extra={"latency_ms": {k: float(np.mean(v)) for k, v in latency.items()}},
     )
 
 

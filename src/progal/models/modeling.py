@@ -589,11 +589,22 @@ class ProgalPolicy(nn.Module):
         calibrated on validation, is :mod:`progal.evaluation.clarify`); variants without SACA
         return the action chunk only.
         """
+        import time
+
         batch = {k: v.unsqueeze(0) for k, v in obs.items()}
-        pred, out, _ = self.model(batch)
+        t0 = time.perf_counter()
+        inputs, out, _ = self.model.fast_inputs(batch)  # Embed_sym, Embed_gnd, SACA
+        t1 = time.perf_counter()
+        pred = self.model.pi_fast(**inputs)
+        timing = {"saca_ms": 1e3 * (t1 - t0), "pi_fast_ms": 1e3 * (time.perf_counter() - t1)}
         if out is None:
-            return {"action_chunk": pred[0]}
-        return {"action_chunk": pred[0], "entropy": out.entropy[0], "attention": out.attention[0]}
+            return {"action_chunk": pred[0], "timing": timing}
+        return {
+            "action_chunk": pred[0],
+            "entropy": out.entropy[0],
+            "attention": out.attention[0],
+            "timing": timing,
+        }
 
 
 def _policies() -> dict[str, type[nn.Module]]:

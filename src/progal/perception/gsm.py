@@ -167,9 +167,14 @@ class GroundedStateModule:
 
     def update(self, frame: Frame, calib: dict[str, Any]) -> EntityState:
         """Process one frame with calibration ``calib`` (intrinsic_cv, extrinsic_cv) -> E_t."""
+        import time
+
         c = self.config
         dets, feats = [], []
-        for det in self.detector.detect(frame):
+        t0 = time.perf_counter()
+        detections = self.detector.detect(frame)
+        t1 = time.perf_counter()
+        for det in detections:
             f = entity_features(det, frame, calib, c.surface_bias, c.min_points)
             if f is not None:
                 dets.append(det)
@@ -195,6 +200,10 @@ class GroundedStateModule:
             visible.append(False)
             masks.append(None)
         self.step += 1
+        self.last_timing = {
+            "detector_ms": 1e3 * (t1 - t0),
+            "gsm_ms": 1e3 * (time.perf_counter() - t1),
+        }
         arr = np.zeros((len(out_feats), ENTITY_FEATURE_DIM), np.float32)
         if out_feats:
             arr[:] = np.stack(out_feats)
