@@ -333,3 +333,23 @@ def test_the_success_li_variants_differ_in_the_conditioning_vector_alone() -> No
     fields = {k for k in cfgs["cond_g"] if len({str(c[k]) for c in cfgs.values()}) > 1}
     assert fields == {"name", "fast_condition", "gac_weight"}  # no SACA, hence no L_GAC
     assert all(not c["fast_geometry"] for c in cfgs.values())
+
+
+def test_retrieval_rows_from_saca_logits(demo) -> None:
+    """Recall@K from SACA's logits on real arrays (two copies as two episodes, so that the
+    marginal pool exists); deterministic, and refused for a variant without entity SACA."""
+    from progal.config import ConfigError
+    from progal.evaluation.retrieval import retrieval_rows
+
+    _, arrays = demo
+    tensors = {k: v for k, v in arrays.items() if torch.is_tensor(v) and len(v) == len(arrays["q"])}
+    two = {k: torch.cat([v, v]) for k, v in tensors.items()}
+    two["episode"] = torch.cat([arrays["episode"], arrays["episode"] + 1])
+    torch.manual_seed(0)
+    policy = make_policy(variant_config("progal")).eval()
+    rows = retrieval_rows(policy, two, frames=50)
+    again = retrieval_rows(policy, two, frames=50)
+    assert rows == again and {r["negatives"] for r in rows} >= {"marginal"}
+    assert all(0.0 <= r["recall"] <= 1.0 for r in rows)
+    with pytest.raises(ConfigError, match="no SACA"):
+        retrieval_rows(make_policy(variant_config("cond_L")), two, frames=10)

@@ -340,3 +340,36 @@ def machine() -> str:
     except OSError:
         pass
     return f"{model}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}"
+
+
+def _configure_retrieval(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--variant", required=True, help="a trained variant with SACA over entities")
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
+    p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
+    p.add_argument("--frames", type=_positive, default=1000, help="validation frames (queries)")
+
+
+@command(
+    "retrieval",
+    "entity retrieval Recall@K from SACA logits on validation frames "
+    "(marginal negatives; in-scene hard negatives apart)",
+    _configure_retrieval,
+    table=True,
+)
+def retrieval_cmd(args: argparse.Namespace) -> int:
+    from progal.evaluation.retrieval import retrieval_rows
+    from progal.models.checkpoint import load_checkpoint
+    from progal.training.sweep import load_validation_arrays
+    from progal.utils.io import atomic_write_json
+
+    profile = load_profile(args.profile)
+    spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
+    policy, _ = load_checkpoint(spec.checkpoint)
+    rows = retrieval_rows(policy, load_validation_arrays(profile), args.frames)
+    out = profile.results_dir / "eval" / "retrieval" / f"{args.variant}.json"
+    if args.checkpoint:
+        out = out.with_name(f"{args.variant}_{identity['checkpoint_sha256'][:12]}.json")
+    atomic_write_json(out, {**identity, "split": "validation", "rows": rows})
+    print_table(rows, as_json=args.json, title=f"retrieval, {args.variant}")
+    return 0
