@@ -11,7 +11,7 @@ device: cpu
 render: {resolution: 128}
 demos: {episodes_per_suite: 200, workers: 2}
 train: {steps: 6000, batch_size: 128}
-eval: {episodes_per_cell: 10}
+eval: {episodes_per_cell: 10, perturbation_episodes: 2, breakdown_episodes: 10, retrieval_frames: 1000, li_scenes: 50, li_instructions: 4}
 # The shared visual backbone, pretrained once on the demo frames (progal.config.BackboneConfig).
 backbone: {steps: 8000, centre_weight: 0.25}
 # The recorded tuning on validation scenes (progal.training.sweep): around (lr 1e-3, width

@@ -10,7 +10,7 @@ device: auto
 render: {resolution: 128}
 demos: {episodes_per_suite: 500, workers: 8}
 train: {steps: 30000, batch_size: 256}
-eval: {episodes_per_cell: 50}
+eval: {episodes_per_cell: 50, perturbation_episodes: 10, breakdown_episodes: 50, retrieval_frames: 5000, li_scenes: 200, li_instructions: 8}
 backbone: {steps: 20000, batch_size: 32, max_frames: 30000}
 sweep: {variants: [progal, base_vla, base_oft], lr: [0.001, 0.0003, 0.0001], width: [128, 64, 256],
   chunk: [1, 8], curve: [7500, 15000, 30000], episodes_per_suite: 20}

@@ -72,7 +72,24 @@ class TrainConfig:
 
 @dataclass(frozen=True)
 class EvalConfig:
+    """The evaluation's sizes (every table cell reports its n).
+
+    Args:
+        episodes_per_cell: nominal rollouts per (variant, seed, suite).
+        perturbation_episodes: rollouts per (variant, seed, sub-dimension, level), spread
+            over the four suites.
+        breakdown_episodes: the same for the breakdown table's four sub-dimensions.
+        retrieval_frames: validation frames (queries) of the retrieval table.
+        li_scenes: scenes per instruction type for Lambda.
+        li_instructions: probe instructions per scene for Lambda.
+    """
+
     episodes_per_cell: int = 2
+    perturbation_episodes: int = 2
+    breakdown_episodes: int = 10
+    retrieval_frames: int = 1000
+    li_scenes: int = 50
+    li_instructions: int = 4
 
 
 @dataclass(frozen=True)

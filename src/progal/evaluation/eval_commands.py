@@ -74,7 +74,11 @@ def eval_cmd(args: argparse.Namespace) -> int:
             "develop on --split validation, or pass --final"
         )
     seeds = args.seeds if args.seeds is not None else list(profile.seeds)
-    per_cell = args.episodes_per_cell or profile.eval.episodes_per_cell
+    sizes = {
+        "nominal": profile.eval.episodes_per_cell,
+        "perturbations": profile.eval.perturbation_episodes,
+    }
+    per_cell = args.episodes_per_cell or sizes[args.benchmark]
     cells = plan_cells(args.benchmark, seeds, per_cell, split_base(args.split), only=args.only)
     name = args.variant or args.policy.replace(":", ".")
     mode = f"{args.benchmark}_recalibrated" if args.recalibrated else args.benchmark
@@ -191,8 +195,8 @@ def _configure_li(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
     p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
     p.add_argument("--type", choices=(*TYPES, "all"), default="all", help="instruction type")
-    p.add_argument("--scenes", type=_positive, default=50, help="scenes per type")
-    p.add_argument("--k", type=_positive, default=4, help="probe instructions per scene (>= 2)")
+    p.add_argument("--scenes", type=_positive, help="scenes per type (default: the profile's)")
+    p.add_argument("--k", type=_positive, help="probe instructions per scene, >= 2 (profile's)")
     p.add_argument("--split", choices=("validation", "evaluation"), default="validation")
     p.add_argument("--final", action="store_true", help="the final evaluation's one read")
 
@@ -213,11 +217,13 @@ def language_ignorance_cmd(args: argparse.Namespace) -> int:
     from progal.evaluation.seeds import split_base
     from progal.utils.io import atomic_write_json
 
-    if args.k < 2:
-        raise ConfigError("--k 1: Lambda needs at least 2 instructions per scene")
     if args.split == "evaluation" and not args.final:
         raise ConfigError("the evaluation block is read once: develop on validation, or --final")
     profile = load_profile(args.profile)
+    args.scenes = args.scenes or profile.eval.li_scenes
+    args.k = args.k or profile.eval.li_instructions
+    if args.k < 2:
+        raise ConfigError(f"--k {args.k}: Lambda needs at least 2 instructions per scene")
     if args.variant:
         spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
         name = args.variant
@@ -347,7 +353,7 @@ def _configure_retrieval(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
     p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
-    p.add_argument("--frames", type=_positive, default=1000, help="validation frames (queries)")
+    p.add_argument("--frames", type=_positive, help="validation frames (default: the profile's)")
 
 
 @command(
@@ -366,7 +372,8 @@ def retrieval_cmd(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
     policy, _ = load_checkpoint(spec.checkpoint)
-    rows = retrieval_rows(policy, load_validation_arrays(profile), args.frames)
+    frames = args.frames or profile.eval.retrieval_frames
+    rows = retrieval_rows(policy, load_validation_arrays(profile), frames)
     out = profile.results_dir / "eval" / "retrieval" / f"{args.variant}.json"
     if args.checkpoint:
         out = out.with_name(f"{args.variant}_{identity['checkpoint_sha256'][:12]}.json")

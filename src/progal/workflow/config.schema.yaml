@@ -138,7 +138,32 @@ properties:
         type: integer
         minimum: 1
         default: 2
-        description: Rollouts per (variant, seed, suite, perturbation level) cell.
+        description: Nominal rollouts per (variant, seed, suite) cell.
+      perturbation_episodes:
+        type: integer
+        minimum: 1
+        default: 2
+        description: Rollouts per (variant, seed, sub-dimension, level), spread over the suites.
+      breakdown_episodes:
+        type: integer
+        minimum: 1
+        default: 10
+        description: Rollouts per cell of the breakdown table's four sub-dimensions.
+      retrieval_frames:
+        type: integer
+        minimum: 2
+        default: 1000
+        description: Validation frames (queries) of the entity-retrieval table.
+      li_scenes:
+        type: integer
+        minimum: 1
+        default: 50
+        description: Scenes per instruction type for the language-ignorance index Lambda.
+      li_instructions:
+        type: integer
+        minimum: 2
+        default: 4
+        description: Probe instructions per scene for Lambda.
   sweep:
     type: object
     additionalProperties: false
