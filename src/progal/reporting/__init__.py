@@ -1,0 +1,9 @@
+"""The paper's reported numbers as data, their internal audit, and the claims table.
+
+- :mod:`progal.reporting.reported`: every number the artifact reproduces, transcribed from
+  the paper's LaTeX source with the line it came from (all labelled "reported").
+- :mod:`progal.reporting.audit`: the paper's numbers and definitions checked against each
+  other (CAB Total, latency, robustness breakdown, totals, the 3x-4x claim, ...).
+- :mod:`progal.reporting.claims`: each quantitative claim of the abstract and the results,
+  with a verdict rule fixed before any result of ours is read.
+"""
