@@ -1,0 +1,459 @@
+"""Each quantitative claim of the abstract and the results, and the rule that judges ours.
+
+A :class:`Claim` is one comparison the paper makes (ProGAL-VLA against a baseline or an
+ablation, on one metric), with the paper's effect computed from its reported cells
+(:mod:`progal.reporting.reported`), never retyped. Our numbers come in from outside
+(:func:`claims_table` takes a mapping ``claim id -> (value, interval)``); a claim without one
+is "not testable here".
+
+The verdict rule is fixed here, before any of our numbers are read:
+
+- **difference** and **ratio** claims (the effect is ``ours - reference``, or for ratios
+  ``log(ratio)``, so that "half the effect" means half on the log scale):
+
+  - *replicates*: our interval contains the paper's value, or our effect has the paper's
+    sign, is at least :data:`REPLICATE_FRACTION` (half) of the paper's effect, and our
+    interval excludes zero;
+  - *direction only*: the paper's sign, interval excluding zero, effect below half;
+  - *does not replicate*: anything else (interval containing zero, or the opposite sign).
+
+- **non-inferiority** claims ("without harming unambiguous success"): *replicates* when our
+  interval's lower end is above ``-margin`` (:data:`NON_INFERIORITY_MARGIN`, in the metric's
+  unit); *direction only* when our point estimate is above ``-margin`` but the interval is
+  not; *does not replicate* otherwise.
+- **direction** claims (the paper states a direction and prints no number, for example
+  ``fig:success_LI``): *replicates* when our interval excludes zero on the paper's side,
+  *does not replicate* otherwise.
+- *not testable here*: no number of ours, no interval, or a claim marked untestable (for
+  example a latency measured on other hardware).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Literal
+
+from progal.reporting import reported as R
+from progal.utils.io import atomic_write_json, atomic_write_text
+
+Kind = Literal["difference", "ratio", "non_inferiority", "direction"]
+Verdict = Literal["replicates", "direction only", "does not replicate", "not testable here"]
+VERDICTS: tuple[Verdict, ...] = (
+    "replicates",
+    "direction only",
+    "does not replicate",
+    "not testable here",
+)
+
+#: Our effect must reach this fraction of the paper's (same sign, interval excluding zero).
+REPLICATE_FRACTION = 0.5
+#: Largest harm still "not harming", for non-inferiority claims on a [0, 1] success rate.
+NON_INFERIORITY_MARGIN = 0.05
+
+
+@dataclass(frozen=True)
+class Claim:
+    id: str
+    source: str  # where the paper makes the claim (abstract / section, LaTeX line)
+    text: str  # short quote
+    table: str
+    metric: str
+    subject: str  # the row whose advantage is claimed (ProGAL-VLA)
+    reference: str  # the row it is compared with
+    paper_value: float | None  # the paper's effect: difference, ratio, or None (direction)
+    kind: Kind = "difference"
+    direction: int = 1  # +1: the claim says subject > reference; -1: subject < reference
+    unit: str = ""
+    testable: bool = True
+    margin: float = NON_INFERIORITY_MARGIN
+    note: str = ""
+    stated: str = ""  # the comparison in words, where the generic wording does not fit
+
+    @property
+    def comparison(self) -> str:
+        if self.stated:
+            return self.stated
+        sign = ">" if self.direction > 0 else "<"
+        if self.kind == "direction":
+            return f"{self.subject} {sign} {self.reference} on {self.metric}"
+        if self.kind == "non_inferiority":
+            return (
+                f"{self.subject} >= {self.reference} - {self.margin:g} on {self.metric} "
+                f"(paper: {self.paper_value:+g})"
+            )
+        if self.kind == "ratio":
+            return f"{self.reference} / {self.subject} on {self.metric} = {self.paper_value:.2f}x"
+        return (
+            f"{self.subject} {sign} {self.reference} on {self.metric} by "
+            f"{abs(self.paper_value or 0):.4g}{(' ' + self.unit) if self.unit else ''}"
+        )
+
+
+@dataclass(frozen=True)
+class Ours:
+    """Our number for one claim: the same quantity as the paper's value, with an interval."""
+
+    value: float | None
+    interval: tuple[float, float] | None = None
+    source: str = ""
+
+
+def _effect(claim: Claim, x: float) -> float:
+    return math.log(x) if claim.kind == "ratio" else x
+
+
+def decide(
+    claim: Claim, ours_value: float | None, ours_interval: tuple[float, float] | None
+) -> tuple[Verdict, str]:
+    """(verdict, the reason in words) by the rule in the module docstring."""
+    if not claim.testable:
+        return "not testable here", claim.note or "marked untestable"
+    if ours_value is None or (isinstance(ours_value, float) and math.isnan(ours_value)):
+        return "not testable here", "no result of ours"
+    if ours_interval is None:
+        return "not testable here", "no interval for our value"
+    lo, hi = sorted(float(v) for v in ours_interval)
+    if not lo - 1e-12 <= ours_value <= hi + 1e-12:
+        raise ValueError(f"{claim.id}: our value {ours_value} is outside its interval {lo, hi}")
+    if claim.kind == "ratio" and lo <= 0:
+        raise ValueError(f"{claim.id}: a ratio interval must be positive, got {lo, hi}")
+
+    if claim.kind == "non_inferiority":
+        d = claim.direction
+        worst = min(d * lo, d * hi)
+        if worst >= -claim.margin:
+            return "replicates", f"interval excludes a harm larger than {claim.margin:g}"
+        if d * ours_value >= -claim.margin:
+            return "direction only", f"point estimate within {claim.margin:g}, interval is not"
+        return "does not replicate", f"harm larger than the margin {claim.margin:g}"
+
+    e, elo, ehi = _effect(claim, ours_value), _effect(claim, lo), _effect(claim, hi)
+    excludes_zero = elo > 0 or ehi < 0
+    if claim.kind == "direction" or claim.paper_value is None:
+        if excludes_zero and e * claim.direction > 0:
+            return "replicates", "interval excludes zero on the paper's side"
+        return "does not replicate", "interval includes zero or has the other sign"
+
+    paper = _effect(claim, claim.paper_value)
+    if lo <= claim.paper_value <= hi:
+        return "replicates", "our interval contains the paper's value"
+    same_sign = e * paper > 0
+    if same_sign and excludes_zero and abs(e) >= REPLICATE_FRACTION * abs(paper):
+        return "replicates", f"same sign, >= {REPLICATE_FRACTION:g} of the paper's effect"
+    if same_sign and excludes_zero:
+        return "direction only", f"same sign, below {REPLICATE_FRACTION:g} of the paper's effect"
+    if not excludes_zero:
+        return "does not replicate", "our interval includes zero"
+    return "does not replicate", "opposite sign"
+
+
+def verdict(
+    claim: Claim, ours_value: float | None, ours_interval: tuple[float, float] | None
+) -> Verdict:
+    """'replicates' | 'direction only' | 'does not replicate' | 'not testable here'."""
+    return decide(claim, ours_value, ours_interval)[0]
+
+
+# ---------------------------------------------------------------------------------------------
+# The claims, with the paper's effects computed from its reported cells
+# ---------------------------------------------------------------------------------------------
+
+
+def _diff(table: str, subject: str, reference: str, column: str) -> float:
+    return round(R.value(table, subject, column) - R.value(table, reference, column), 6)
+
+
+def _ratio(table: str, subject: str, reference: str, column: str) -> float:
+    return round(R.value(table, reference, column) / R.value(table, subject, column), 6)
+
+
+def _difference_claim(
+    cid: str,
+    source: str,
+    text: str,
+    table: str,
+    subject: str,
+    reference: str,
+    column: str,
+    unit: str,
+    direction: int = 1,
+    note: str = "",
+) -> Claim:
+    value = _diff(table, subject, reference, column)
+    if value * direction <= 0:
+        raise ValueError(f"{cid}: the paper's own numbers ({value:+g}) contradict the claim")
+    return Claim(
+        cid, source, text, table, column, subject, reference, value, "difference", direction,
+        unit, note=note,
+    )  # fmt: skip
+
+
+def _claims() -> list[Claim]:
+    L, C, K = R.LIBERO, R.CAB, R.CORE
+    ours_l, ours_c, ours_k = R.OURS_LIBERO, R.OURS_CAB, R.OURS_CORE
+    oft, noGAC, l2f = "OpenVLA-OFT+", "ProGAL (w/o L_GAC)", "ProGAL (L -> pi_fast)"
+    out = [
+        _difference_claim(
+            "robot-vs-oft+",
+            "abstract (line 39); results (line 481)",
+            "robustness under robot perturbations from 30.3 to 71.5 percent",
+            L,
+            ours_l,
+            oft,
+            "Robot",
+            "points",
+        ),
+        _difference_claim(
+            "layout-vs-oft+",
+            "results, robustness (line 481)",
+            "layout changes (77.6% to 86.7%)",
+            L,
+            ours_l,
+            oft,
+            "Layout",
+            "points",
+        ),
+        _difference_claim(
+            "total-vs-oft+",
+            "results, robustness (line 481)",
+            "Its total score of 85.5%",
+            L,
+            ours_l,
+            oft,
+            "Total",
+            "points",
+            note="the text gives the level; the comparison is with the best baseline's Total",
+        ),
+        _difference_claim(
+            "total-vs-openvla",
+            "results, robustness (line 481) and table caption (line 375)",
+            "absolute gains over the base OpenVLA model",
+            L,
+            ours_l,
+            "OpenVLA",
+            "Total",
+            "points",
+        ),
+    ]
+    # language ignorance: "3x-4x" per instruction type, and the ablations above ProGAL
+    for col in R.LI_COLUMNS:
+        kind = col.removeprefix("LI ").lower()
+        out.append(
+            Claim(
+                f"li-factor-{kind}", "abstract (line 39); introduction (line 59)",
+                "reduces language ignorance by 3x-4x", K, col, ours_k, "OpenVLA",
+                _ratio(K, ours_k, "OpenVLA", col), "ratio", -1, "x",
+                note="ratio of language-ignorance scores, OpenVLA / ProGAL",
+            )
+        )  # fmt: skip
+        for ref in (noGAC, l2f):
+            out.append(
+                _difference_claim(
+                    f"li-{kind}-vs-{'no-gac' if ref == noGAC else 'l-to-fast'}",
+                    "results, language ignorance (line 493)",
+                    "ProGAL-VLA obtains the lowest values (0.08, 0.14, 0.19)",
+                    K, ours_k, ref, col, "", direction=-1,
+                )
+            )  # fmt: skip
+    # retrieval
+    for col in ("N=8 R@1", "N=16 R@1", "N=32 R@1"):
+        n = col.split()[0].lower().replace("=", "")
+        out.append(
+            _difference_claim(
+                f"recall1-{n}-vs-openvla", "abstract (line 39); results (line 491)",
+                "improves entity retrieval from 0.41 to 0.71 Recall@1", K, ours_k, "OpenVLA",
+                col, "",
+            )
+        )  # fmt: skip
+        for ref in (noGAC, l2f):
+            out.append(
+                _difference_claim(
+                    f"recall1-{n}-vs-{'no-gac' if ref == noGAC else 'l-to-fast'}",
+                    "results, retrieval (line 491)",
+                    "Removing L_GAC or the verified bottleneck degrades performance",
+                    K, ours_k, ref, col, "",
+                )
+            )  # fmt: skip
+    # CAB: every metric against OpenVLA and w/o L_GAC ("across all metrics", line 488)
+    for col in (*R.CAB_COLUMNS, R.CAB_TOTAL):
+        d = R.CAB_DIRECTION[col]
+        unit = "ECE points (%)" if col == "ECE" else ""
+        for ref, tag in (("OpenVLA", "openvla"), (noGAC, "no-gac")):
+            source = "results, CAB (line 488)"
+            if tag == "openvla" and col in ("AUROC", "Clar@Ambig"):
+                source = "abstract (line 39); " + source
+            out.append(
+                _difference_claim(
+                    f"cab-{col.lower().replace(' ', '-').replace('@', '')}-vs-{tag}", source,
+                    "surpasses both OpenVLA and the no-L_GAC variant across all metrics",
+                    C, ours_c, ref, col, unit, direction=d,
+                )
+            )  # fmt: skip
+    out += [
+        Claim(
+            "cab-aupr-vs-chance", "abstract (line 39)", "AUPR 0.79", C, "AUPR", ours_c,
+            "chance (prevalence 0.5: 1,200 / 2,400 ambiguous)",
+            round(R.value(C, ours_c, "AUPR") - 0.5, 6), "difference", 1, "",
+            note="AUPR's chance level is the prevalence of ambiguous instructions",
+        ),
+        Claim(
+            "cab-unambig-not-harmed", "abstract (line 39); introduction (line 59)",
+            "without harming unambiguous success", C, "Unambig SR", ours_c, "OpenVLA",
+            _diff(C, ours_c, "OpenVLA", "Unambig SR"), "non_inferiority", 1, "",
+        ),
+        Claim(
+            "success-li-success", "results, language ignorance (line 484)",
+            "Conditioning on g_t yields both the highest success rate",
+            "fig:success_LI", "success rate", "pi_fast on g_t", "pi_fast on L", None,
+            "direction", 1, "", note="the figure's source prints no numbers",
+        ),
+        Claim(
+            "success-li-li", "results, language ignorance (line 484)",
+            "... and the lowest language ignorance", "fig:success_LI", "language ignorance",
+            "pi_fast on g_t", "pi_fast on L", None, "direction", -1, "",
+            note="the figure's source prints no numbers",
+        ),
+        Claim(
+            "success-li-s-vs-l", "results, language ignorance (line 484)",
+            "Using s_t reduces this effect slightly", "fig:success_LI", "language ignorance",
+            "pi_fast on s_t", "pi_fast on L", None, "direction", -1, "",
+            note="the figure's source prints no numbers",
+        ),
+        # supplement, extended results
+        _difference_claim(
+            "drift-vs-oft+", "supplement, granular robustness (line 1149)",
+            "ProGAL-VLA retains 68.2% success", R.BREAKDOWN, R.OURS_LIBERO, oft, "Joint Drift",
+            "points",
+        ),
+        _difference_claim(
+            "jitter-vs-oft+", "supplement, granular robustness (line 1152)",
+            "substantially outperforming both baselines", R.BREAKDOWN, R.OURS_LIBERO, oft,
+            "Joint Jitter", "points",
+        ),
+        _difference_claim(
+            "viewpoint-vs-oft+", "supplement, granular robustness (line 1159)",
+            "ProGAL-VLA maintains 85.1% success", R.BREAKDOWN, R.OURS_LIBERO, oft,
+            "Viewpoint Shift", "points",
+        ),
+        _difference_claim(
+            "fov-vs-oft+", "supplement, granular robustness (line 1162)",
+            "91.7% robustness under FOV changes", R.BREAKDOWN, R.OURS_LIBERO, oft,
+            "FOV Change", "points",
+        ),
+        _difference_claim(
+            "grounding-fail-vs-openvla", "supplement, failure modes (lines 1190-1191)",
+            "reduces this failure type to 6.3%", R.FAILURE, "ProGAL-VLA", "OpenVLA",
+            "Grounding Fail", "points", direction=-1,
+        ),
+        _difference_claim(
+            "grounding-fail-vs-no-gac", "supplement, failure modes (line 1200)",
+            "Removing L_GAC increases grounding failures from 6.3% to 22.4%", R.FAILURE,
+            "ProGAL-VLA", noGAC, "Grounding Fail", "points", direction=-1,
+        ),
+        Claim(
+            "latency-total", "results, runtime (line 496)",
+            "total end-to-end latency of approx. 107.5 +- 66.0 ms (9.31 FPS)", R.LATENCY,
+            "Total", "ProGAL-VLA", "-", R.value(R.LATENCY, "mean", "Total"), "difference", 1,
+            "ms", testable=False,
+            stated="per-step latency 96.4 ms (table; the text says 107.5 ms)",
+            note="hardware-specific (7B backbones on GPUs); the table and text also disagree",
+        ),
+    ]  # fmt: skip
+    ids = [c.id for c in out]
+    if len(set(ids)) != len(ids):
+        raise ValueError("duplicate claim ids")
+    return out
+
+
+CLAIMS: list[Claim] = _claims()
+BY_ID: dict[str, Claim] = {c.id: c for c in CLAIMS}
+
+
+def _coerce(x: Ours | Mapping | Sequence | float | None) -> Ours:
+    if x is None or isinstance(x, Ours):
+        return x or Ours(None)
+    if isinstance(x, Mapping):
+        interval = x.get("interval")
+        return Ours(x.get("value"), tuple(interval) if interval is not None else None,
+                    str(x.get("source", "")))  # fmt: skip
+    if isinstance(x, int | float):
+        return Ours(float(x))
+    value, interval = x
+    return Ours(value, tuple(interval) if interval is not None else None)
+
+
+@dataclass(frozen=True)
+class ClaimRow:
+    claim: str
+    source: str
+    text: str
+    comparison: str
+    paper: float | None
+    ours: float | None
+    ours_low: float | None
+    ours_high: float | None
+    verdict: Verdict
+    reason: str
+    ours_source: str = ""
+
+
+def claims_table(
+    ours: Mapping[str, Ours | Mapping | Sequence | float | None] | None = None,
+    claims: Sequence[Claim] = CLAIMS,
+) -> list[ClaimRow]:
+    """One row per claim: the paper's value, ours (from ``ours``, keyed by claim id) and the
+    verdict. Unknown ids in ``ours`` are an error (a typo would silently test nothing)."""
+    ours = dict(ours or {})
+    unknown = set(ours) - {c.id for c in claims}
+    if unknown:
+        raise KeyError(f"results for unknown claims: {sorted(unknown)}")
+    out = []
+    for c in claims:
+        o = _coerce(ours.get(c.id))
+        v, why = decide(c, o.value, o.interval)
+        lo, hi = o.interval if o.interval is not None else (None, None)
+        out.append(
+            ClaimRow(c.id, c.source, c.text, c.comparison, c.paper_value, o.value, lo, hi, v,
+                     why, o.source)
+        )  # fmt: skip
+    return out
+
+
+def load_ours(path: str | Path) -> dict[str, Ours]:
+    """Read ``{claim_id: {"value": x, "interval": [lo, hi], "source": "..."}}``; {} if absent."""
+    path = Path(path)
+    if not path.exists():
+        return {}
+    return {k: _coerce(v) for k, v in json.loads(path.read_text()).items()}
+
+
+def write_claims(out_dir: str | Path, rows: Sequence[ClaimRow]) -> tuple[Path, Path]:
+    """Write ``claims.csv`` and ``claims.json`` under ``out_dir``; return their paths."""
+    import csv
+    import io
+
+    out_dir = Path(out_dir)
+    buf = io.StringIO()
+    fields = list(ClaimRow.__dataclass_fields__)
+    writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({k: "" if v is None else v for k, v in asdict(r).items()})
+    csv_path = atomic_write_text(out_dir / "claims.csv", buf.getvalue())
+    counts = {v: sum(r.verdict == v for r in rows) for v in VERDICTS}
+    json_path = atomic_write_json(
+        out_dir / "claims.json",
+        {
+            "rule": {
+                "replicate_fraction": REPLICATE_FRACTION,
+                "non_inferiority_margin": NON_INFERIORITY_MARGIN,
+            },
+            "counts": counts,
+            "rows": [asdict(r) for r in rows],
+        },
+    )
+    return csv_path, json_path
