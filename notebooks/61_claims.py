@@ -1,0 +1,76 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Claims: each quantitative claim of the paper, the paper's value, ours, and the verdict
+#
+# The claims (abstract, results section, supplement's extended results) and the verdict
+# rule are fixed in `progal.reporting.claims`, before any result of ours is read. Our numbers
+# come from a JSON file produced by the evaluation notebooks and commands
+# (`{claim_id: {"value": x, "interval": [lo, hi], "source": "..."}}`); a claim absent from
+# it is "not testable here".
+
+# %%
+from dataclasses import asdict
+from pathlib import Path
+
+import pandas as pd
+from IPython.display import display
+
+from progal.reporting.claims import (
+    NON_INFERIORITY_MARGIN,
+    REPLICATE_FRACTION,
+    claims_table,
+    load_ours,
+    write_claims,
+)
+
+# %% tags=["parameters"]
+# The profile's results directory.
+results_dir: str = "results/default"
+# Where claims.csv and claims.json are written; None: <results_dir>/claims.
+out_dir: str | None = None
+# Our numbers per claim id; None: <results_dir>/claims/ours.json (absent -> nothing tested).
+ours_path: str | None = None
+
+# %%
+source = Path(ours_path) if ours_path else Path(results_dir) / "claims" / "ours.json"
+ours = load_ours(source)
+rows = claims_table(ours)
+out = Path(out_dir) if out_dir else Path(results_dir) / "claims"
+csv_path, json_path = write_claims(out, rows)
+table = pd.DataFrame([asdict(r) for r in rows])
+print(f"{len(ours)} of {len(rows)} claims have a result of ours (from {source})")
+print(
+    f"rule: replicate fraction {REPLICATE_FRACTION}, non-inferiority margin "
+    f"{NON_INFERIORITY_MARGIN}; wrote {csv_path}, {json_path}"
+)
+print(table.verdict.value_counts().to_string())
+
+# %%
+with pd.option_context("display.max_rows", None, "display.max_colwidth", 70):
+    display(table[["claim", "comparison", "paper", "ours", "ours_low", "ours_high", "verdict"]])
+
+# %% [markdown]
+# **What the table shows.** One row per comparison the paper makes: the paper's effect
+# (computed from its printed cells: a difference, a ratio for "3x-4x", or only a direction
+# where a figure prints no numbers), our value of the same quantity with its interval, and
+# the verdict of the pre-stated rule: *replicates* (our interval holds the paper's value, or
+# our effect has its sign, is at least half of it and our interval excludes zero), *direction
+# only* (right sign, interval excluding zero, under half), *does not replicate*, or *not
+# testable here* (no result, no interval, or hardware-bound like latency).
+#
+# **What it does not show.** Whether our stand-ins are comparable to the paper's systems
+# (7B OpenVLA and OpenVLA-OFT+ against small models trained here: see the README and
+# paper/baselines.md), nor any check of the paper against itself (that is the audit, 60_audit).
+# A verdict judges our effect against the paper's effect, not our levels against its levels.
