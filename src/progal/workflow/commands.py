@@ -57,3 +57,63 @@ def profile(args: argparse.Namespace) -> int:
     rows = [{"key": k, "value": v} for k, v in data.items()]
     print_table(rows, as_json=args.json)
     return 0
+
+
+def _configure_notebook(p: argparse.ArgumentParser) -> None:
+    p.add_argument("id", help="a table or figure id (progal targets lists them)")
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+
+
+@command(
+    "notebook",
+    "execute one target's notebook with papermill on the profile's results",
+    _configure_notebook,
+)
+def notebook(args: argparse.Namespace) -> int:
+    """jupytext source -> executed notebook under ``results/<profile>/notebooks/``; its
+    parameters are the profile's results directory and the target's output directory."""
+    out = run_notebook(get_target("any", args.id), load_profile(args.profile))
+    print(out)
+    return 0
+
+
+def run_notebook(target, profile):  # -> Path
+    import os
+    import tempfile
+    from pathlib import Path
+
+    import jupytext
+    import papermill
+    from papermill.exceptions import PapermillExecutionError
+
+    from progal.config import REPO_ROOT, repo_relative
+
+    out = profile.results_dir / "notebooks" / f"{target.stem}.ipynb"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    params = {
+        "results_dir": repo_relative(profile.results_dir),
+        "out_dir": repo_relative(profile.results_dir / target.id),
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp) / f"{target.stem}.ipynb"
+        jupytext.write(jupytext.read(target.source), src)
+        partial = Path(tmp) / "executed.ipynb"
+        try:
+            papermill.execute_notebook(
+                str(src),
+                str(partial),
+                parameters=params,
+                kernel_name="python3",
+                cwd=str(REPO_ROOT),
+                progress_bar=False,
+                log_output=False,
+            )
+        except PapermillExecutionError as err:
+            failed = out.with_suffix(".failed.ipynb")
+            os.replace(partial, failed)
+            raise ConfigError(
+                f"{target.source.name} failed in cell {err.exec_count}: "
+                f"{err.ename}: {err.evalue} (the executed copy: {failed})"
+            ) from None
+        os.replace(partial, out)
+    return out

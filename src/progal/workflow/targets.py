@@ -1,8 +1,11 @@
 """The regenerated tables and figures, and which of them this checkout can build.
 
-Each target is one notebook (``notebooks/<nn>_<id>.ipynb``, paired with a jupytext
-``.py``) and one Snakemake rule. A target counts as built once its notebook exists;
-until then ``./reproduce.sh table ID`` says "not built yet" instead of pretending.
+Each target is one notebook, kept as a jupytext percent file ``notebooks/<nn>_<id>.py``, and
+one Snakemake rule (``table_<id>`` / ``figure_<id>``, :file:`workflow/rules/report.smk`) that
+executes it with papermill into ``results/<profile>/notebooks/<nn>_<id>.ipynb`` (its tables
+and figures beside it, under ``results/<profile>/<id>/``). A target counts as built once its
+notebook source exists; until then ``./reproduce.sh table ID`` says "not built yet" instead
+of pretending.
 """
 
 from __future__ import annotations
@@ -21,8 +24,20 @@ class Target:
     notebook: str
 
     @property
+    def stem(self) -> str:
+        return self.notebook.removesuffix(".ipynb")
+
+    @property
+    def source(self):  # -> Path
+        return REPO_ROOT / "notebooks" / f"{self.stem}.py"
+
+    @property
+    def rule(self) -> str:
+        return f"{self.kind}_{self.id.replace('-', '_')}"
+
+    @property
     def built(self) -> bool:
-        return (REPO_ROOT / "notebooks" / self.notebook).exists()
+        return self.source.exists()
 
 
 TARGETS: dict[str, Target] = {
@@ -127,7 +142,7 @@ def get_target(kind: str, target_id: str) -> Target:
     if not target.built:
         built = [t.id for t in TARGETS.values() if t.built] or ["none yet"]
         raise UnknownTargetError(
-            f"{kind} {target_id!r} is not built yet (notebooks/{target.notebook} does not exist). "
+            f"{kind} {target_id!r} is not built yet (notebooks/{target.stem}.py does not exist). "
             f"Built so far: {', '.join(built)}"
         )
     return target
