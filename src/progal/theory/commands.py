@@ -4,16 +4,27 @@
   (:mod:`progal.theory.validation`).
 * ``infonce``: Thm. 1's bound ``log N - L_GAC <= I(S; E)`` with the optimal critic, for
   marginal and hard negatives (:mod:`progal.theory.infonce`).
+
+On trained checkpoints (validation frames; each writes ``results/default/theory/<check>.json``
+with its provenance, or ``--out``):
+
+* ``bound``: Thm. 1 with the model's own critic (:mod:`progal.theory.bound`).
+* ``bottleneck``: Prop. 1's assumption ``I(L; a | g, C) = 0`` (:mod:`progal.theory.bottleneck`).
+* ``lipschitz``: Prop. 2's Lipschitz grounding under camera motions, rendered
+  (:mod:`progal.theory.lipschitz`).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
 
 from progal.cli import command
 from progal.utils.tables import print_table
 
-CHECKS = ("validate", "infonce")
+CHECKS = ("validate", "infonce", "bound", "bottleneck", "lipschitz")
+TRAINED = ("bound", "bottleneck", "lipschitz")
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
@@ -38,7 +49,25 @@ def _configure(p: argparse.ArgumentParser) -> None:
         "mixed-ennemi, mixed-cmi-ennemi, g-test, permutation, and the interval-coverage "
         "rows 'plugin-mm bootstrap-ci', 'ksg half-sample-ci', 'mixed-ennemi half-sample-ci')",
     )
-    p.add_argument("--trials", type=int, default=20000, help="infonce: queries per row")
+    p.add_argument("--trials", type=int, default=None,
+                   help="infonce: queries per row (20000); bound: negative draws per frame (20)")
+    p.add_argument("--checkpoint", nargs="+", default=None, metavar="VARIANT=PATH",
+                   help="bound/bottleneck/lipschitz: checkpoints (default: the workflow's "
+                   "progal, no_gac, lang_to_fast; missing ones are listed, not run)")
+    p.add_argument("--arrays", type=Path, default=None,
+                   help="bound/bottleneck: validation arrays (default: the sweep's)")
+    p.add_argument("--backbone", type=Path, default=None,
+                   help="lipschitz: the pretrained backbone (default: the profile's)")
+    p.add_argument("--results", type=Path, default=None,
+                   help="results root whose sweep/, ablations/, checkpoints/ hold the inputs "
+                   "(default: results/default of this checkout)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="where the JSON goes (default: results/default/theory/<check>.json)")
+    p.add_argument("--replicates-power", type=int, default=200,
+                   help="bottleneck: synthetic-control replicates per effect size")
+    p.add_argument("--scenes", type=int, default=10, help="lipschitz: validation scenes")
+    p.add_argument("--sub", default="viewpoint", choices=("viewpoint", "distance", "rotation", "fov"),
+                   help="lipschitz: the camera sub-dimension")
 
 
 @command(
@@ -59,8 +88,87 @@ def theory(args: argparse.Namespace) -> int:
         )
         print_table([r.to_json() for r in rows], as_json=args.json)
         return 0 if all(r.passes for r in rows) else 1
+    if args.check in TRAINED:
+        return _trained(args)
     from progal.theory.infonce import NS, check_bound
 
-    rows = check_bound(ns=args.n or NS, trials=args.trials, seed=args.seed)
+    rows = check_bound(ns=args.n or NS, trials=args.trials or 20000, seed=args.seed)
     print_table([r.to_json() for r in rows], as_json=args.json)
     return 0
+
+
+def _checkpoints(args: argparse.Namespace, root: Path) -> dict[str, Path]:
+    from progal.theory import trained
+
+    if args.checkpoint:
+        out = {}
+        for item in args.checkpoint:
+            name, sep, path = item.partition("=")
+            if not sep:
+                raise SystemExit(f"--checkpoint {item!r}: write VARIANT=PATH")
+            out[name] = Path(path)
+        return out
+    return {k: root / v.relative_to(trained.RESULTS) for k, v in trained.VARIANT_CHECKPOINTS.items()}
+
+
+def _trained(args: argparse.Namespace) -> int:
+    from progal.config import repo_relative
+    from progal.theory import trained
+    from progal.utils.io import atomic_write_json
+
+    root = args.results or trained.RESULTS
+    checkpoints = _checkpoints(args, root)
+    arrays = args.arrays or root / trained.VALIDATION_ARRAYS.relative_to(trained.RESULTS)
+    if args.check == "bound":
+        from progal.theory.bound import NS, run
+
+        doc = run(checkpoints, arrays, ns=tuple(args.n or NS), trials=args.trials or 20,
+                  seed=args.seed)  # fmt: skip
+        rows = doc["rows"]
+    elif args.check == "bottleneck":
+        from progal.theory.bottleneck import run
+
+        doc = run(checkpoints, arrays, replicates=args.replicates_power, seed=args.seed)
+        rows = [r for r in doc["rows"] if r["row"] != "power"] + [
+            r for r in doc["rows"] if r["row"] == "power"
+        ]
+    else:
+        doc = _lipschitz(args, root, checkpoints)
+        rows = doc["rows"]
+    out = args.out or trained.RESULTS / "theory" / f"{args.check}.json"
+    atomic_write_json(out, doc)
+    if args.json:
+        print(json.dumps(doc, indent=2))
+    else:
+        if args.check == "bottleneck":
+            for kind in ("G-test", "exact", "power"):
+                print_table([r for r in rows if r["row"] == kind], title=kind)
+        else:
+            print_table(rows)
+        if args.check == "lipschitz":
+            print_table([doc["summary"]], title="fit")
+        for m in doc.get("missing_checkpoints", []):
+            print(f"[theory {args.check}] no checkpoint for {m['variant']} at {m['path']}: skipped")
+        print(f"[theory {args.check}] wrote {repo_relative(out)}")
+    return 0 if all(r.get("verdict") != "fails" or r.get("expected") == "fails"
+                    for r in rows) else 1  # fmt: skip
+
+
+def _lipschitz(args: argparse.Namespace, root: Path, checkpoints: dict[str, Path]) -> dict:
+    import torch
+
+    from progal.models.checkpoint import load_checkpoint
+    from progal.theory import trained
+    from progal.theory.lipschitz import check_lipschitz
+
+    torch.set_num_threads(1)
+    name = "progal" if "progal" in checkpoints else next(iter(checkpoints))
+    path = checkpoints[name]
+    backbone = args.backbone or root / trained.BACKBONE.relative_to(trained.RESULTS)
+    policy, _ = load_checkpoint(path)
+    res = check_lipschitz(policy, backbone, sub=args.sub, scenes=args.scenes, seed=args.seed)
+    return trained.record(
+        "lipschitz", res.pop("rows"), variant=name,
+        checkpoints={name: trained.provenance(path)}, backbone=trained.provenance(backbone),
+        n=len(res["scenes"]), seed=args.seed, **res,
+    )  # fmt: skip
