@@ -134,7 +134,11 @@ def g_statistic(lang: np.ndarray, y: np.ndarray, strata: np.ndarray, k: int, m: 
 
 
 def randomisation_p(
-    lang: np.ndarray, y: np.ndarray, strata: np.ndarray, k: int, n_rand: int,
+    lang: np.ndarray,
+    y: np.ndarray,
+    strata: np.ndarray,
+    k: int,
+    n_rand: int,
     rng: np.random.Generator,
 ) -> tuple[float, float]:
     """(G, its randomisation p-value): ``L`` redrawn uniformly on ``0..k-1`` per frame."""
@@ -163,7 +167,7 @@ def power(
     ep = codes(episode)
     out = []
     for delta in deltas:
-        rng = np.random.default_rng([seed, int(round(delta * 1000))])
+        rng = np.random.default_rng([seed, round(delta * 1000)])
         hits = 0
         for _ in range(replicates):
             lang = rng.integers(0, k, len(proj))
@@ -256,7 +260,8 @@ def check_bottleneck(
             "episodes_with_K": int((found >= k).sum()), "strata": int(test.strata)}  # fmt: skip
     rows = [
         {**base, "row": "G-test", "statistic": r6(test.statistic), "dof": test.dof,
-         "p_chi2": r6(test.p_value), "p_value": r6(p_rand), "n_rand": n_rand, "mde": mde, "expected": expected, "verdict": v},
+         "p_chi2": r6(test.p_value), "p_value": r6(p_rand), "n_rand": n_rand,
+         "mde": mde, "expected": expected, "verdict": v},
         {**base, "row": "exact", "max_action_change": r6(change),
          "pi_fast_reads_L": bool(policy.config.fast_gets_language),
          "verdict": "holds" if change <= 1e-6 else "fails"},

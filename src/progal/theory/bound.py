@@ -33,8 +33,9 @@ Verdict per row (``verdict``): ``holds`` if the bound's upper end is at most the
 end, ``fails`` if the bound's lower end exceeds the MI's upper end, ``inconclusive``
 otherwise. ``exceeds_entropy``: the bound's lower end is above the plug-in ``H(S)`` (a
 violation for every choice of ``E``; an episode bootstrap of a plug-in entropy is biased
-down, as resampled episodes repeat templates, so the point estimate is the cap used). ``saturated``: bound >= 0.9 log N (the ``log N`` cap of
-InfoNCE binds, so the row says little about ``I``).
+down, as resampled episodes repeat templates, so the point estimate is the cap used).
+``saturated``: bound >= 0.9 log N (the ``log N`` cap of InfoNCE binds, so the row says
+little about ``I``).
 """
 
 from __future__ import annotations

@@ -49,25 +49,58 @@ def _configure(p: argparse.ArgumentParser) -> None:
         "mixed-ennemi, mixed-cmi-ennemi, g-test, permutation, and the interval-coverage "
         "rows 'plugin-mm bootstrap-ci', 'ksg half-sample-ci', 'mixed-ennemi half-sample-ci')",
     )
-    p.add_argument("--trials", type=int, default=None,
-                   help="infonce: queries per row (20000); bound: negative draws per frame (20)")
-    p.add_argument("--checkpoint", nargs="+", default=None, metavar="VARIANT=PATH",
-                   help="bound/bottleneck/lipschitz: checkpoints (default: the workflow's "
-                   "progal, no_gac, lang_to_fast; missing ones are listed, not run)")
-    p.add_argument("--arrays", type=Path, default=None,
-                   help="bound/bottleneck: validation arrays (default: the sweep's)")
-    p.add_argument("--backbone", type=Path, default=None,
-                   help="lipschitz: the pretrained backbone (default: the profile's)")
-    p.add_argument("--results", type=Path, default=None,
-                   help="results root whose sweep/, ablations/, checkpoints/ hold the inputs "
-                   "(default: results/default of this checkout)")
-    p.add_argument("--out", type=Path, default=None,
-                   help="where the JSON goes (default: results/default/theory/<check>.json)")
-    p.add_argument("--replicates-power", type=int, default=200,
-                   help="bottleneck: synthetic-control replicates per effect size")
+    p.add_argument(
+        "--trials",
+        type=int,
+        default=None,
+        help="infonce: queries per row (20000); bound: negative draws per frame (20)",
+    )
+    p.add_argument(
+        "--checkpoint",
+        nargs="+",
+        default=None,
+        metavar="VARIANT=PATH",
+        help="bound/bottleneck/lipschitz: checkpoints (default: the workflow's "
+        "progal, no_gac, lang_to_fast; missing ones are listed, not run)",
+    )
+    p.add_argument(
+        "--arrays",
+        type=Path,
+        default=None,
+        help="bound/bottleneck: validation arrays (default: the sweep's)",
+    )
+    p.add_argument(
+        "--backbone",
+        type=Path,
+        default=None,
+        help="lipschitz: the pretrained backbone (default: the profile's)",
+    )
+    p.add_argument(
+        "--results",
+        type=Path,
+        default=None,
+        help="results root whose sweep/, ablations/, checkpoints/ hold the inputs "
+        "(default: results/default of this checkout)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="where the JSON goes (default: results/default/theory/<check>.json)",
+    )
+    p.add_argument(
+        "--replicates-power",
+        type=int,
+        default=200,
+        help="bottleneck: synthetic-control replicates per effect size",
+    )
     p.add_argument("--scenes", type=int, default=10, help="lipschitz: validation scenes")
-    p.add_argument("--sub", default="viewpoint", choices=("viewpoint", "distance", "rotation", "fov"),
-                   help="lipschitz: the camera sub-dimension")
+    p.add_argument(
+        "--sub",
+        default="viewpoint",
+        choices=("viewpoint", "distance", "rotation", "fov"),
+        help="lipschitz: the camera sub-dimension",
+    )
 
 
 @command(
@@ -108,7 +141,8 @@ def _checkpoints(args: argparse.Namespace, root: Path) -> dict[str, Path]:
                 raise SystemExit(f"--checkpoint {item!r}: write VARIANT=PATH")
             out[name] = Path(path)
         return out
-    return {k: root / v.relative_to(trained.RESULTS) for k, v in trained.VARIANT_CHECKPOINTS.items()}
+    defaults = trained.VARIANT_CHECKPOINTS
+    return {k: root / v.relative_to(trained.RESULTS) for k, v in defaults.items()}
 
 
 def _trained(args: argparse.Namespace) -> int:

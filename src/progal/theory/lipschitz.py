@@ -24,8 +24,10 @@ Per level: mean ``||dg||`` with its scene-bootstrap interval against the linear 
 ``inconclusive`` otherwise. ``vacuous``: the bound ``max_ratio * d`` is at least the scenes'
 median *value gap* (the distance from the attended entity's SACA value to the nearest other
 entity's): beyond it the bound no longer rules out that g_t has moved to another entity,
-so it says nothing about grounding. ``switched``: the fraction of scenes whose attended
-entity (nearest perceived centroid to the nominal one) moved by more than 5 cm.
+so it says nothing about grounding; ``vacuous_slope`` the same with ``slope_hi * d``.
+``moved_5cm``: the fraction of scenes whose attended entity's perceived centroid moved by more
+than 5 cm (an attention switch, or the GSM lifting the shifted view with the nominal
+calibration, which displaces every centroid).
 """
 
 from __future__ import annotations
@@ -146,7 +148,8 @@ def fit(d: np.ndarray, dg: np.ndarray, gap: np.ndarray, *, n_boot: int = 1000, s
                      "dg_hi": r6(hi), "dg_max": r6(float(dg[:, lv].max())),
                      "ratio_mean": r6(float((dg[:, lv] / d[:, lv]).mean())),
                      "bound_slope_hi": r6(bound), "bound_max_ratio": r6(m * dl),
-                     "vacuous": bool(m * dl >= gap_med), "verdict": v})  # fmt: skip
+                     "vacuous": bool(m * dl >= gap_med),
+                     "vacuous_slope": bool(bound >= gap_med), "verdict": v})  # fmt: skip
     return summary, rows
 
 
@@ -212,7 +215,7 @@ def check_lipschitz(
     summary, rows = fit(d, dg, np.array(gaps), n_boot=n_boot, seed=seed)
     switched = np.array(dg_parts).mean(0)
     for r, sw in zip(rows, switched, strict=True):
-        r["switched"] = r6(float(sw))
+        r["moved_5cm"] = r6(float(sw))
     metric = {"fov": "|log focal ratio|", "distance": "camera centre displacement (m)"}
     return {"perturbation": f"camera/{sub}", "metric": metric.get(sub, "rotation angle (rad)"),
             "summary": summary, "rows": rows, "scenes": records}  # fmt: skip
