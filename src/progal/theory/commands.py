@@ -120,6 +120,7 @@ def theory(args: argparse.Namespace) -> int:
             only=args.estimator,
         )
         print_table([r.to_json() for r in rows], as_json=args.json)
+        _save(args, "validate", [r.to_json() for r in rows])
         return 0 if all(r.passes for r in rows) else 1
     if args.check in TRAINED:
         return _trained(args)
@@ -127,7 +128,18 @@ def theory(args: argparse.Namespace) -> int:
 
     rows = check_bound(ns=args.n or NS, trials=args.trials or 20000, seed=args.seed)
     print_table([r.to_json() for r in rows], as_json=args.json)
+    _save(args, "infonce", [r.to_json() for r in rows])
     return 0
+
+
+def _save(args: argparse.Namespace, check: str, rows: list[dict]) -> None:
+    """With ``--out``, the synthetic check's rows and their provenance (seed, commit)."""
+    if not getattr(args, "out", None):
+        return
+    from progal.config import git_commit
+    from progal.utils.io import atomic_write_json
+
+    atomic_write_json(args.out, {"check": check, "seed": args.seed, **git_commit(), "rows": rows})
 
 
 def _checkpoints(args: argparse.Namespace, root: Path) -> dict[str, Path]:
