@@ -1,0 +1,138 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # The theory checks (paper section 4 and supplement)
+#
+# Reads the result files of `progal theory validate | infonce | bound | bottleneck | lipschitz`
+# (all computed in `progal.theory`, each with its provenance and a verdict decided by a rule
+# in code) and draws them. Nothing is computed here but tables and plots of those files.
+
+# %%
+import json
+import math
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import pandas as pd
+from IPython.display import display
+
+# %% tags=["parameters"]
+# The profile's results directory (the theory files are under <results_dir>/theory).
+results_dir = "results/default"
+# Where the tables (CSV, LaTeX) and figures (PNG, PDF) are written.
+out_dir = "results/default/theory"
+
+# %%
+theory = Path(results_dir) / "theory"
+out = Path(out_dir)
+out.mkdir(parents=True, exist_ok=True)
+
+
+def load(name: str) -> dict | None:
+    path = theory / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def show(name: str, frame: pd.DataFrame) -> None:
+    frame.to_csv(out / f"{name}.csv", index=False)
+    frame.to_latex(out / f"{name}.tex", index=False, float_format="%.3f")
+    display(frame)
+
+
+files = {n: load(n) for n in ("validate", "infonce", "bound", "bottleneck", "lipschitz")}
+print({n: ("present" if f else "missing: run progal theory " + n) for n, f in files.items()})
+
+# %% [markdown]
+# ## Estimators validated on data with known MI
+# Each row: an estimator on a synthetic data set with a closed-form truth, at the sample
+# sizes the real checks use; `passes` is the stated tolerance rule.
+
+# %%
+if files["validate"]:
+    show("validate", pd.DataFrame(files["validate"]["rows"]))
+
+# %% [markdown]
+# ## Thm. 1, the InfoNCE bound: synthetic (known I(S; E)) and on the trained model
+# The bound log N - L_GAC must stay below I(S; E) with negatives from the marginal; the
+# hard- and in-scene-negative controls show where the assumption matters.
+
+# %%
+if files["infonce"]:
+    show("infonce", pd.DataFrame(files["infonce"]["rows"]))
+if files["bound"]:
+    bound = pd.DataFrame(files["bound"]["rows"])
+    show("bound", bound)
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for kind, rows in bound.groupby("marginal_negatives"):
+        label = "marginal negatives" if kind else "in-scene negatives (as trained)"
+        ax.errorbar(
+            rows["N"],
+            rows["bound"],
+            yerr=[rows["bound"] - rows["lo"], rows["hi"] - rows["bound"]],
+            marker="o",
+            capsize=3,
+            label=label,
+        )
+    mi = bound.iloc[0]
+    ax.axhspan(mi["mi_lo"], mi["mi_hi"], color="grey", alpha=0.3, label="I(S; E) 95%")
+    ax.plot(sorted(bound["N"]), [math.log(n) for n in sorted(bound["N"])], "k:", label="log N")
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("N (candidates)")
+    ax.set_ylabel("nats")
+    ax.set_title("Thm. 1 on the trained full model")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "bound.png", dpi=150)
+    fig.savefig(out / "bound.pdf")
+
+# %% [markdown]
+# **Caption.** The bound and the estimate of I(S; E) (S the template, E e+'s perceived
+# attributes, plug-in with Miller-Madow, episode bootstrap) on validation frames of the full
+# model. It shows whether the bound holds at each N; it does not show the bound for no_gac
+# unless that checkpoint exists (the file lists the missing ones).
+
+# %% [markdown]
+# ## Prop. 1, the bottleneck: a conditional-independence test of I(L; a | g, q) = 0
+
+# %%
+if files["bottleneck"]:
+    show("bottleneck", pd.DataFrame(files["bottleneck"]["rows"]))
+    print("missing:", files["bottleneck"].get("missing_checkpoints"))
+
+# %% [markdown]
+# ## Prop. 2, Lipschitz grounding under camera shifts
+
+# %%
+if files["lipschitz"]:
+    lip = files["lipschitz"]
+    show("lipschitz", pd.DataFrame(lip["rows"]))
+    scenes = pd.DataFrame(lip["scenes"])
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    ax.scatter(scenes["d"], scenes["dg"], s=12, label="scenes")
+    s = lip["summary"]
+    xs = sorted(scenes["d"])
+    ax.plot(xs, [s["slope"] * x for x in xs], "r-", label=f"L_Psi = {s['slope']:.2f}")
+    ax.axhline(s["gap_median"], color="grey", ls="--", label="median gap to next entity")
+    ax.set_xlabel("perturbation size d (rad)")
+    ax.set_ylabel("||g' - g||")
+    ax.set_title(f"Prop. 2: {lip['perturbation']}")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "lipschitz.png", dpi=150)
+    fig.savefig(out / "lipschitz.pdf")
+
+# %% [markdown]
+# **Caption.** ||g' - g|| of the full model's first frame against the camera shift, with the
+# fitted constant; above the dashed line the bound no longer separates entities (vacuous).
+# It does not show the action-level bound of Prop. 2 (total variation of the actions).
