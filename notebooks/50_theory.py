@@ -45,9 +45,11 @@ def load(name: str) -> dict | None:
 
 
 def show(name: str, frame: pd.DataFrame) -> None:
-    frame.to_csv(out / f"{name}.csv", index=False)
-    frame.to_latex(out / f"{name}.tex", index=False, float_format="%.3f")
-    display(frame)
+    """Display a table and write it as CSV and LaTeX (nested values as text)."""
+    flat = frame.map(lambda v: json.dumps(v) if isinstance(v, (list, dict)) else v)
+    flat.to_csv(out / f"{name}.csv", index=False)
+    flat.round(4).to_latex(out / f"{name}.tex", index=False)
+    display(flat)
 
 
 files = {n: load(n) for n in ("validate", "infonce", "bound", "bottleneck", "lipschitz")}
@@ -73,8 +75,9 @@ if files["infonce"]:
 if files["bound"]:
     bound = pd.DataFrame(files["bound"]["rows"])
     show("bound", bound)
+    per_n = bound[pd.to_numeric(bound["N"], errors="coerce").notna()].astype({"N": int})
     fig, ax = plt.subplots(figsize=(5, 3.5))
-    for kind, rows in bound.groupby("marginal_negatives"):
+    for kind, rows in per_n.groupby("marginal_negatives"):
         label = "marginal negatives" if kind else "in-scene negatives (as trained)"
         ax.errorbar(
             rows["N"],
@@ -86,7 +89,8 @@ if files["bound"]:
         )
     mi = bound.iloc[0]
     ax.axhspan(mi["mi_lo"], mi["mi_hi"], color="grey", alpha=0.3, label="I(S; E) 95%")
-    ax.plot(sorted(bound["N"]), [math.log(n) for n in sorted(bound["N"])], "k:", label="log N")
+    ns = sorted(set(per_n["N"]))
+    ax.plot(ns, [math.log(n) for n in ns], "k:", label="log N")
     ax.set_xscale("log", base=2)
     ax.set_xlabel("N (candidates)")
     ax.set_ylabel("nats")
