@@ -156,3 +156,22 @@ def test_run_record_of_a_dirty_tree_carries_its_patch(tmp_path, monkeypatch) -> 
     record = json.loads((tmp_path / "run.json").read_text())
     patch = (tmp_path / "run.diff").read_text()
     assert record["git"]["diff_sha256"] == hashlib.sha256(patch.encode()).hexdigest()
+
+
+def test_stage_times_from_benchmark_files(tmp_path) -> None:
+    from progal.workflow.commands import stage_times
+
+    head = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
+    (tmp_path / "record_demos_object.tsv").write_text(
+        head + "10.5\t0:00:10\t100\t0\t0\t0\t0\t0\t0\t20\n"
+    )
+    (tmp_path / "record_demos_goal.tsv").write_text(
+        head + "4.5\t0:00:04\t300\t0\t0\t0\t0\t0\t0\t5\n"
+    )
+    (tmp_path / "train_policy_progal_seed0.tsv").write_text(
+        head + "30\t0:00:30\t50\t0\t0\t0\t0\t0\t0\t55\n"
+    )
+    rows = {r["job"]: r for r in stage_times(tmp_path)}
+    assert rows["[record_demos]"]["wall_s"] == 15.0 and rows["[record_demos]"]["cpu_s"] == 25.0
+    assert rows["[record_demos]"]["max_rss_mb"] == 300.0
+    assert rows["[total]"]["wall_s"] == 45.0 and rows["[total]"]["cpu_s"] == 80.0

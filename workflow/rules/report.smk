@@ -17,6 +17,8 @@ for _target in REPORT_TARGETS:
             id=_target.id,
         log:
             f"{LOGS}/notebooks/{_target.stem}.log",
+        benchmark:
+            f"{RESULTS}/benchmarks/notebook_{_target.stem}.tsv"
         shell:
             "progal notebook {params.id} --profile {CONFIGFILE} > {log} 2>&1"
 

@@ -117,3 +117,95 @@ def run_notebook(target, profile):  # -> Path
             ) from None
         os.replace(partial, out)
     return out
+
+
+def _configure_manifest(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--write", action="store_true", help="also write <results>/manifest.json")
+
+
+@command(
+    "manifest",
+    "wall and CPU seconds per workflow job and stage, from Snakemake's "
+    "benchmark files (the budget, read from a file)",
+    _configure_manifest,
+    table=True,
+)
+def manifest(args: argparse.Namespace) -> int:
+    from progal.utils.io import atomic_write_json
+
+    profile = load_profile(args.profile)
+    rows = stage_times(profile.results_dir / "benchmarks")
+    if args.write:
+        atomic_write_json(
+            profile.results_dir / "manifest.json", {"profile": profile.name, "stages": rows}
+        )
+    print_table(rows, as_json=args.json, title=f"stage times, profile {profile.name}")
+    return 0
+
+
+def stage_times(bench_dir) -> list[dict]:
+    """Per benchmark file (one workflow job) its wall s, CPU s and peak RSS (MB); then per
+    stage (the rule name: the file name up to its first wildcard value) and the total.
+    Jobs that ran side by side on the cores overlap, so the wall total is an upper bound of
+    the run's wall time, and the CPU total is exact."""
+    import csv
+    from pathlib import Path
+
+    jobs = []
+    for path in sorted(Path(bench_dir).glob("*.tsv")):
+        with open(path) as f:
+            rec = list(csv.DictReader(f, delimiter="\t"))
+        if not rec:
+            continue
+        last = rec[-1]
+        jobs.append(
+            {
+                "job": path.stem,
+                "wall_s": float(last["s"]),
+                "cpu_s": _number(last.get("cpu_time")),
+                "max_rss_mb": _number(last.get("max_rss")),
+            }
+        )
+    stages: dict[str, dict] = {}
+    for j in jobs:
+        stage = _stage(j["job"])
+        s = stages.setdefault(
+            stage, {"job": f"[{stage}]", "wall_s": 0.0, "cpu_s": 0.0, "max_rss_mb": 0.0}
+        )
+        s["wall_s"] += j["wall_s"]
+        s["cpu_s"] += j["cpu_s"] or 0.0
+        s["max_rss_mb"] = max(s["max_rss_mb"], j["max_rss_mb"] or 0.0)
+    total = {
+        "job": "[total]",
+        "wall_s": sum(j["wall_s"] for j in jobs),
+        "cpu_s": sum(j["cpu_s"] or 0.0 for j in jobs),
+        "max_rss_mb": max([j["max_rss_mb"] or 0.0 for j in jobs], default=0.0),
+    }
+    return jobs + sorted(stages.values(), key=lambda s: s["job"]) + [total]
+
+
+STAGE_PREFIXES = (
+    "record_demos",
+    "build_arrays",
+    "evaluate_detector",
+    "sweep",
+    "train_policy",
+    "rollout_nominal",
+    "pretrain_backbone",
+    "notebook",
+)
+
+
+def _stage(job: str) -> str:
+    for prefix in STAGE_PREFIXES:
+        if job.startswith(prefix):
+            return prefix
+    return job
+
+
+def _number(text) -> float | None:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return None
