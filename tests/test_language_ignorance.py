@@ -49,3 +49,21 @@ def test_probe_instructions_name_different_objects_unambiguously(kind: str) -> N
     assert len(specs) == 3 and len({s.targets[0] for s in specs}) == 3
     for s in specs:
         assert s.instruction_type == kind and matching_objects(s, s.subgoals[0]) == [s.targets[0]]
+
+
+def test_probe_episodes_blank_and_replaced_goal() -> None:
+    from progal.envs.episode import matching_objects, sample_episode
+    from progal.evaluation.probes import probe_episodes, probe_table
+
+    spec = sample_episode("goal", 2_600_000)
+    versions = probe_episodes(spec, np.random.default_rng(0))
+    assert versions["blank"].instruction == "" and versions["blank"].subgoals == spec.subgoals
+    new = versions["replaced"]
+    assert new.targets[0] != spec.targets[0] and new.objects == spec.objects
+    assert matching_objects(new, new.subgoals[0]) == [new.targets[0]]
+    rows = [
+        {"probe": "original", "success": True, "clarified": False},
+        {"probe": "blank", "success": False, "clarified": True},
+    ]
+    table = {r["probe"]: r for r in probe_table(rows)}
+    assert table["original"]["rate"] == 1.0 and table["blank"]["clarified"] == 1

@@ -380,3 +380,63 @@ def retrieval_cmd(args: argparse.Namespace) -> int:
     atomic_write_json(out, {**identity, "split": "validation", "rows": rows})
     print_table(rows, as_json=args.json, title=f"retrieval, {args.variant}")
     return 0
+
+
+def _configure_probes(p: argparse.ArgumentParser) -> None:
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--variant", help="a trained variant of the profile")
+    who.add_argument("--policy", help="any policy class, package.module:Class (the protocol)")
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
+    p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
+    p.add_argument("--episodes", type=_positive, default=20, help="Goal-suite scenes")
+    p.add_argument("--split", choices=("validation", "evaluation"), default="validation")
+    p.add_argument("--final", action="store_true", help="the final evaluation's one read")
+
+
+@command(
+    "language-probes",
+    "LIBERO-Plus's blank-instruction and replaced-goal probes on Goal "
+    "scenes, beside the original task",
+    _configure_probes,
+    table=True,
+)
+def language_probes_cmd(args: argparse.Namespace) -> int:
+    from progal.config import git_commit
+    from progal.evaluation.evaluator import AgentSpec, build_agent
+    from progal.evaluation.probes import probe_table, run_probes
+    from progal.evaluation.seeds import split_base
+    from progal.utils.io import atomic_write_json
+
+    if args.split == "evaluation" and not args.final:
+        raise ConfigError("the evaluation block is read once: develop on validation, or --final")
+    profile = load_profile(args.profile)
+    if args.variant:
+        spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
+        name = args.variant
+    else:
+        name = args.policy.replace(":", ".")
+        spec, identity = AgentSpec(name, policy=args.policy), {"policy": name}
+    rows = run_probes(
+        build_agent(spec),
+        args.episodes,
+        seed_base=split_base(args.split),
+        resolution=profile.render.resolution,
+        final=args.final,
+    )
+    table = probe_table(rows)
+    out = profile.results_dir / "eval" / "language_probes" / args.split / name
+    if args.checkpoint:
+        out = out / "other" / identity["checkpoint_sha256"][:12]
+    atomic_write_json(
+        out / f"seed{args.seed}.json",
+        {
+            **identity,
+            "split": args.split,
+            "commit": git_commit()["commit"],
+            "table": table,
+            "rows": rows,
+        },
+    )
+    print_table(table, as_json=args.json, title=f"language probes, {name}")
+    return 0
