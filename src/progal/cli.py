@@ -4,12 +4,16 @@ Subcommands are contributed by the stage modules listed in ``COMMAND_MODULES``; 
 module calls :func:`command` to register a function and its argument setup, so a new
 stage adds its command without touching this file's logic. Every command that prints a
 table takes ``--json`` and prints the same rows as JSON.
+
+Errors have one exit path (:func:`main`): a bad argument or a bad input file is one line on
+stderr naming the input and the fix, exit status 2, no traceback, and nothing written.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -42,6 +46,39 @@ class Command:
 COMMANDS: dict[str, Command] = {}
 
 
+def positive_int(text: str) -> int:
+    """``argparse`` type of every count (episodes, steps, rows): an integer >= 1.
+
+    A zero or negative count used to run and write an empty or untrained result (0/0 and
+    NaN rates, an untrained ``policy.pt``), or silently fall back to the profile's count."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer: give a count >= 1") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not a positive count: give a count >= 1")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    """``argparse`` type of a seed or an index: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer: give one >= 0") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} is negative: give an integer >= 0")
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line (the usage block is in ``--help``), in
+    the same form as every other user error of :func:`main`."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def command(
     name: str,
     help: str,
@@ -63,7 +100,7 @@ def command(
 def build_parser() -> argparse.ArgumentParser:
     for module in COMMAND_MODULES:
         importlib.import_module(module)
-    parser = argparse.ArgumentParser(prog="progal", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="progal", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for cmd in COMMANDS.values():
         p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
@@ -75,14 +112,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    from progal.config import ConfigError
-    from progal.utils.io import CorruptResultError
+def _user_errors() -> tuple[type[BaseException], ...]:
+    """The exception types that mean "the input is wrong", not "the code is wrong"."""
+    from progal.errors import UserError
 
-    args = build_parser().parse_args(argv)
+    # FileNotFoundError: a named input is missing; KeyError: an unknown id (targets, tables).
+    return (UserError, FileNotFoundError, KeyError)
+
+
+def _silence_stdout() -> None:
+    """After the reader of our stdout went away (``progal targets --json | head``): point
+    stdout at /dev/null, so that the interpreter's final flush raises nothing either."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is not a real file (captured): nothing to flush
+        pass
+    finally:
+        os.close(devnull)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one command and return its exit status: 0 done, 2 a user error (one line on
+    stderr), 141 (128 + SIGPIPE, as a shell reports it) when the reader of stdout closed it."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as done:  # --help (0) or a bad argument (2, its one line printed)
+        return done.code if isinstance(done.code, int) else (0 if done.code is None else 2)
     try:
         code = args._command.run(args)
-    except (ConfigError, CorruptResultError, FileNotFoundError, KeyError) as err:
+        sys.stdout.flush()  # a closed pipe shows up here, not at interpreter exit
+    except BrokenPipeError:
+        _silence_stdout()
+        return 141
+    except _user_errors() as err:
         print(f"progal {args.command}: error: {err}", file=sys.stderr)
         return 2
     return int(code or 0)

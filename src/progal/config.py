@@ -21,13 +21,14 @@ import dacite
 import jsonschema
 import yaml
 
+from progal.errors import UserError
 from progal.utils.io import atomic_write_json
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIR = REPO_ROOT / "configs"
 
 
-class ConfigError(ValueError):
+class ConfigError(UserError, ValueError):
     """A profile or model config is invalid; the message says which key and why."""
 
 
@@ -66,6 +67,8 @@ class TrainConfig:
     checkpoint_every: int = 500
 
     def __post_init__(self) -> None:
+        if self.steps < 1:  # zero steps would save the untrained initialisation as a policy
+            raise ConfigError(f"train.steps={self.steps!r}: train for at least 1 step")
         if self.warmup_steps > self.steps:
             object.__setattr__(self, "warmup_steps", self.steps)
 

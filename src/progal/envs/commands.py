@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from progal.cli import command
+from progal.cli import command, positive_int
+from progal.envs.episode import suite_list
 from progal.utils.tables import print_table
 
 
@@ -22,8 +23,10 @@ def _suites(name: str) -> list[str]:
 
 
 def _configure_expert(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--suite", default="all", help="a suite, a comma list, or 'all'")
-    p.add_argument("--episodes", type=int, default=100, help="episodes per suite")
+    p.add_argument(
+        "--suite", type=suite_list, default="all", help="a suite, a comma list, or 'all'"
+    )
+    p.add_argument("--episodes", type=positive_int, default=100, help="episodes per suite")
     p.add_argument("--seed-offset", type=int, default=0)
     p.add_argument("--noise-std", type=float, default=0.0, help="DART noise on position")
 
@@ -144,8 +147,10 @@ def render_bench(args: argparse.Namespace) -> int:
 
 
 def _configure_demos(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--suite", required=True, help="a suite, a comma list, or 'all'")
-    p.add_argument("--episodes", type=int, required=True, help="seeds tried per suite")
+    p.add_argument(
+        "--suite", type=suite_list, required=True, help="a suite, a comma list, or 'all'"
+    )
+    p.add_argument("--episodes", type=positive_int, required=True, help="seeds tried per suite")
     p.add_argument("--out", required=True, help="output directory (one sub-folder per suite)")
     p.add_argument("--seed-offset", type=int, default=0)
     p.add_argument("--resolution", type=int, default=128)

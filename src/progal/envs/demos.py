@@ -41,9 +41,14 @@ from typing import Any
 
 import numpy as np
 
+from progal.errors import UserError
 from progal.utils.io import atomic_path, atomic_write_json, read_json
 
 IMAGE_MODE = "rgb+depth+segmentation"
+
+
+class DemoError(UserError, OSError):
+    """A demonstration file is truncated or unreadable; the message names it and the fix."""
 
 
 @dataclass(frozen=True)
@@ -400,9 +405,29 @@ def iter_demos(suite_dir: str | Path):
     index = read_json(suite_dir / "index.json")
     for shard in index["shards"]:
         meta = read_json(suite_dir / shard["json"])
-        with h5py.File(suite_dir / shard["h5"], "r") as f:
-            for ep in meta["episodes"]:
-                yield ep, _read_group(f[f"traj_{ep['episode_id']}"])
+        h5 = suite_dir / shard["h5"]
+        redo = (f"delete {h5} and {h5.with_suffix('.json')} and rerun the demos "
+                f"(rule record_demos or 'progal demos'; finished shards are kept)")  # fmt: skip
+        size = h5.stat().st_size if h5.exists() else None
+        if size is None:
+            raise DemoError(f"demo shard {h5} is missing: {redo}")
+        if "bytes" in shard and size != shard["bytes"]:  # cut off (or replaced) after indexing
+            raise DemoError(
+                f"demo shard {h5} has {size} bytes, its index says {shard['bytes']}: it is "
+                f"truncated or was replaced; {redo}"
+            )
+        try:  # h5py's messages do not name the file: ours do
+            f = h5py.File(h5, "r")
+        except OSError as err:
+            raise DemoError(f"demo shard {h5} is unreadable ({err}): {redo}") from err
+        with f:
+            for ep in meta["episodes"]:  # one episode in memory at a time
+                try:
+                    arrays = _read_group(f[f"traj_{ep['episode_id']}"])
+                except (OSError, KeyError, ValueError) as err:
+                    msg = f"demo shard {h5}: episode {ep['episode_id']} is unreadable ({err})"
+                    raise DemoError(f"{msg}: {redo}") from err
+                yield ep, arrays
 
 
 def _read_group(group) -> dict[str, Any]:

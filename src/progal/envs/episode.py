@@ -59,6 +59,24 @@ from progal.envs.objects import ALL_OBJECT_SPECS, PLATE_SPECS, geometry
 from progal.envs.vocabulary import CATEGORIES, COLOURS, RELATIONS, SIZES, ObjectSpec, SubGoal
 
 SUITE_NAMES: tuple[str, ...] = ("spatial", "object", "goal", "long")
+
+
+def suite_list(text: str) -> str:
+    """``argparse`` type of every ``--suite``: ``all`` or a comma list of suite names.
+
+    Checked when the arguments are parsed, so that a typo is refused in one line before any
+    model or environment is built (and before any results file is written)."""
+    import argparse
+
+    bad = [s for s in text.split(",") if s not in SUITE_NAMES] if text != "all" else []
+    if bad or not text:
+        raise argparse.ArgumentTypeError(
+            f"unknown suite {','.join(bad) or text!r}: give all or a comma list of "
+            f"{', '.join(SUITE_NAMES)}"
+        )
+    return text
+
+
 INSTRUCTION_TYPES: tuple[str, ...] = ("simple", "spatial", "relational")
 SUITE_INSTRUCTION_TYPE: dict[str, str] = {
     "spatial": "spatial",

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import torch
 
-from progal.cli import command
+from progal.cli import command, non_negative_int, positive_int
 from progal.config import ConfigError, load_profile, repo_relative, write_run_record
 from progal.evaluation.metrics import wilson
 from progal.utils.io import atomic_write_json
@@ -30,9 +30,9 @@ def run_dir(profile, variant: str, seed: int) -> Path:
 
 def _configure_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a variant name (progal variants lists them)")
-    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--seed", type=non_negative_int, required=True)
     p.add_argument("--profile", default="default", help="profile name or YAML path")
-    p.add_argument("--steps", type=int, help="override the profile's train.steps")
+    p.add_argument("--steps", type=positive_int, help="override the profile's train.steps")
 
 
 def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
@@ -71,9 +71,9 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
         if snap.exists():
             continue
         train(policy, data, tcfg, seed, out / "train_state.pt", meta, stop_at=n)
-        save_checkpoint(snap, policy, **provenance, steps=n)
+        save_checkpoint(snap, policy, variant=variant, **provenance, steps=n)
     result = train(policy, data, tcfg, seed, out / "train_state.pt", meta)
-    save_checkpoint(out / "policy.pt", policy, **provenance)
+    save_checkpoint(out / "policy.pt", policy, variant=variant, **provenance)
     n = len(data["actions"])
     summary = {"variant": variant, "seed": seed, "steps": result.steps,
                "resumed_from": result.resumed_from, "samples": n,
@@ -146,14 +146,20 @@ def arrays_cmd(args: argparse.Namespace) -> int:
 
 
 def _configure_rollout(p: argparse.ArgumentParser) -> None:
+    from progal.envs.episode import suite_list
+
     p.add_argument("--variant", required=True)
-    p.add_argument("--seed", type=int, default=0, help="training seed (picks the checkpoint)")
+    p.add_argument("--seed", type=non_negative_int, default=0,
+                   help="training seed (picks the checkpoint)")  # fmt: skip
     p.add_argument("--profile", default="default")
     p.add_argument("--checkpoint", help="a policy.pt (default: the profile's for variant/seed)")
-    p.add_argument("--suite", default="all", help="spatial, object, goal, long or all")
-    p.add_argument("--episodes", type=int, help="per suite (default: the profile's eval size)")
+    p.add_argument("--suite", type=suite_list, default="all",
+                   help="spatial, object, goal, long, a comma list of them, or all")  # fmt: skip
+    p.add_argument("--episodes", type=positive_int,
+                   help="per suite (default: the profile's eval size)")  # fmt: skip
     p.add_argument("--out", help="write the episodes and rates here (a directory)")
-    p.add_argument("--execute", type=int, help="actions run per predicted chunk (default: all)")
+    p.add_argument("--execute", type=positive_int,
+                   help="actions run per predicted chunk (default: all)")  # fmt: skip
     p.add_argument(
         "--split",
         default="validation",
@@ -173,8 +179,8 @@ def rollout_cmd(args: argparse.Namespace) -> int:
 
     ckpt = Path(args.checkpoint) if args.checkpoint else (
         run_dir(profile, trained_as(args.variant), args.seed) / "policy.pt")  # fmt: skip
-    suites = SUITE_NAMES if args.suite == "all" else (args.suite,)
-    episodes = args.episodes or profile.eval.episodes_per_cell
+    suites = SUITE_NAMES if args.suite == "all" else tuple(args.suite.split(","))
+    episodes = profile.eval.episodes_per_cell if args.episodes is None else args.episodes
     out = Path(args.out) if args.out else None
     rows = rollout_suites(profile, args.variant, args.seed, ckpt, suites, episodes, out=out,
                           execute=args.execute, split=args.split)  # fmt: skip
@@ -193,9 +199,12 @@ def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episode
     from progal.evaluation.rollout import evaluate
     from progal.evaluation.seeds import split_base
     from progal.models.checkpoint import load_checkpoint
+    from progal.models.configuration import trained_as
     from progal.training.data import backbone_path
 
-    policy, _ = load_checkpoint(ckpt)
+    if episodes < 1:  # 0 episodes "succeed" at 0/0 with a NaN rate: refuse, write nothing
+        raise ConfigError(f"episodes={episodes}: a rollout needs at least 1 episode per suite")
+    policy, _ = load_checkpoint(ckpt, variant=trained_as(variant))
     torch.set_num_threads(1)
     agent = make_agent(policy, variant, backbone=backbone_path(profile))
     rows, total_s, total_n = [], 0, 0
@@ -356,8 +365,10 @@ def train_summary_cmd(args: argparse.Namespace) -> int:
 def _configure_bench(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", default="default", help="profile name or YAML path (its arrays)")
     p.add_argument("--variants", default="all", help="comma-separated variants (default: all)")
-    p.add_argument("--steps", type=int, default=20, help="timed steps per variant (after 3 warm)")
-    p.add_argument("--width", type=int, help="override MonolithicConfig.dim of the baselines")
+    p.add_argument("--steps", type=positive_int, default=20,
+                   help="timed steps per variant (after 3 warm)")  # fmt: skip
+    p.add_argument("--width", type=positive_int,
+                   help="override MonolithicConfig.dim of the baselines")  # fmt: skip
 
 
 @command("train-bench", "time training steps per variant on the profile's arrays (budgeting)",
@@ -424,7 +435,7 @@ def predicted_first_actions(policy: torch.nn.Module, batch: dict[str, torch.Tens
 def _configure_fit(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True, help="a policy.pt")
     p.add_argument("--profile", default="default", help="profile whose training arrays to read")
-    p.add_argument("--rows", type=int, default=3000, help="random rows (seeded)")
+    p.add_argument("--rows", type=positive_int, default=3000, help="random rows (seeded)")
     p.add_argument("--split", choices=("train", "validation"), default="train",
                    help="the training arrays, or the sweep's held-out validation demos "
                         "(progal sweep-validation)")  # fmt: skip

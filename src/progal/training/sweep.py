@@ -326,7 +326,8 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     for name in names:
         point = read_json(root / name / "point.json")
         for c in point["curve"]:  # scored here, from each snapshot, for every point alike
-            policy = load_checkpoint(snapshot_path(root / name, c["steps"], cap))[0]
+            policy = load_checkpoint(snapshot_path(root / name, c["steps"], cap),
+                                     variant=args.variant)[0]  # fmt: skip
             rows.append({**{k: point[k] for k in ("point", "lr", "width", "chunk", "samples",
                                                   "batch_size", "train_seconds")},
                          **c, "validation_loss": validation_loss(policy, varrays)})  # fmt: skip

@@ -1,0 +1,150 @@
+"""Nothing a reviewer does by mistake loses a result or mislabels one.
+
+Bad arguments and bad input files end in one line on stderr and exit status 2 (no traceback,
+no file written); checkpoints carry the variant they were trained as and a content hash;
+profile names cannot leave results/ or borrow a committed profile's tree; reproduce.sh
+honours its options wherever they stand; equal content gives equal bytes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+import torch
+
+from progal.cli import main
+from progal.config import REPO_ROOT, ConfigError, TrainConfig
+from progal.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from progal.models.configuration import trained_as, variant_config
+from progal.models.modeling import make_policy
+
+
+def _one_line_error(capsys, *needles: str) -> str:
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err and "\n" not in err, err
+    for needle in needles:
+        assert needle in err, err
+    return err
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["rollout", "--variant", "progal", "--suite", "spatail"], "spatail"),
+        (["rollout", "--variant", "progal", "--episodes", "0"], "--episodes"),
+        (["rollout", "--variant", "progal", "--episodes", "-2"], "--episodes"),
+        (["train", "--variant", "progal", "--seed", "0", "--steps", "0"], "--steps"),
+        (["train", "--variant", "progal", "--seed", "0", "--steps", "-5"], "--steps"),
+        (["train", "--variant", "progal", "--seed", "0", "--steps", "many"], "--steps"),
+    ],
+)
+def test_bad_arguments_are_one_line_and_exit_2(argv, needle, capsys, tmp_path) -> None:
+    out = tmp_path / "out"
+    assert main([*argv, *(["--out", str(out)] if argv[0] == "rollout" else [])]) == 2
+    _one_line_error(capsys, needle)
+    assert not out.exists()
+
+
+def test_zero_train_steps_are_refused_in_the_config_too() -> None:
+    with pytest.raises(ConfigError, match="at least 1 step"):
+        TrainConfig(steps=0)
+
+
+def _policy_checkpoint(path: Path, variant: str = "progal") -> Path:
+    torch.manual_seed(0)
+    return save_checkpoint(path, make_policy(variant_config(variant)), seed=0)
+
+
+def _flip_a_weight_byte(path: Path) -> Path:
+    """Flip one byte in the middle of the largest tensor record of a torch zip."""
+    raw = bytearray(path.read_bytes())
+    info = max(zipfile.ZipFile(path).infolist(), key=lambda i: i.file_size)
+    name_len, extra_len = struct.unpack(
+        "<HH", raw[info.header_offset + 26 : info.header_offset + 30]
+    )
+    raw[info.header_offset + 30 + name_len + extra_len + info.file_size // 2] ^= 0xFF
+    bad = path.with_name("flipped.pt")
+    bad.write_bytes(bytes(raw))
+    return bad
+
+
+def test_a_checkpoint_with_flipped_bytes_is_refused(tmp_path, capsys) -> None:
+    bad = _flip_a_weight_byte(_policy_checkpoint(tmp_path / "policy.pt"))
+    with pytest.raises(CheckpointError, match="content hash"):
+        load_checkpoint(bad)
+    out = tmp_path / "out"
+    argv = ["rollout", "--variant", "progal", "--checkpoint", str(bad), "--out", str(out)]
+    assert main(argv) == 2
+    _one_line_error(capsys, str(bad), "content hash")
+    assert not out.exists()
+
+
+def test_a_checkpoint_of_another_variant_is_refused(tmp_path, capsys) -> None:
+    ckpt = _policy_checkpoint(tmp_path / "policy.pt", "progal")
+    out = tmp_path / "out"
+    argv = ["rollout", "--variant", "base_oft", "--checkpoint", str(ckpt), "--out", str(out)]
+    assert main(argv) == 2
+    _one_line_error(capsys, "'progal'", "'base_oft'")
+    assert not out.exists()
+    load_checkpoint(ckpt, variant=trained_as("entropy_only"))  # shares progal's network: fine
+
+
+def test_a_checkpoint_without_a_hash_still_loads_with_a_warning(tmp_path, capsys) -> None:
+    """Files written before hashes existed: loadable, with a warning; the variant check then
+    reads the stored config's name."""
+    policy = make_policy(variant_config("progal"))
+    old = tmp_path / "old.pt"
+    torch.save({"format": 1, "config": policy.config.to_dict(),
+                "state_dict": policy.state_dict(), "git": {}}, old)  # fmt: skip
+    loaded, _ = load_checkpoint(old, variant="progal")
+    assert "predates content hashes" in capsys.readouterr().err
+    for key, value in policy.state_dict().items():
+        assert torch.equal(loaded.state_dict()[key], value)
+    with pytest.raises(CheckpointError, match="not 'base_oft'"):
+        load_checkpoint(old, variant="base_oft")
+
+
+def _demo_suite(root: Path, record_bytes: bool = True) -> Path:
+    import h5py
+
+    suite = root / "object"
+    suite.mkdir(parents=True)
+    with h5py.File(suite / "shard_0000.h5", "w") as f:
+        f.create_group("traj_0").create_dataset("actions", data=torch.zeros(400, 7).numpy())
+    (suite / "shard_0000.json").write_text(json.dumps({"episodes": [{"episode_id": 0}]}))
+    shard = {"h5": "shard_0000.h5", "json": "shard_0000.json"}
+    if record_bytes:
+        shard["bytes"] = (suite / "shard_0000.h5").stat().st_size
+    (suite / "index.json").write_text(json.dumps({"shards": [shard]}))
+    return suite
+
+
+@pytest.mark.parametrize("record_bytes", [True, False])
+def test_a_truncated_demo_file_is_named(tmp_path, record_bytes: bool) -> None:
+    from progal.envs.demos import iter_demos
+    from progal.errors import UserError
+
+    suite = _demo_suite(tmp_path, record_bytes)
+    assert len(list(iter_demos(suite))) == 1
+    h5 = suite / "shard_0000.h5"
+    h5.write_bytes(h5.read_bytes()[:1000])
+    with pytest.raises(UserError, match=r"shard_0000\.h5") as err:
+        list(iter_demos(suite))
+    assert "rerun the demos" in str(err.value)
+
+
+def test_a_closed_stdout_pipe_exits_quietly() -> None:
+    env = {**os.environ, "PYTHONPATH": str(REPO_ROOT / "src")}
+    proc = subprocess.Popen([sys.executable, "-m", "progal", "targets", "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)  # fmt: skip
+    proc.stdout.close()  # the reader went away before the first write (| head)
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
