@@ -18,9 +18,10 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 
 from progal.cli import main
-from progal.config import REPO_ROOT, ConfigError, TrainConfig
+from progal.config import REPO_ROOT, ConfigError, TrainConfig, load_profile, profile_from_dict
 from progal.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from progal.models.configuration import trained_as, variant_config
 from progal.models.modeling import make_policy
@@ -148,3 +149,21 @@ def test_a_closed_stdout_pipe_exits_quietly() -> None:
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 141
     assert "Traceback" not in err and "BrokenPipe" not in err, err
+
+
+@pytest.mark.parametrize("name", ["../../x", "a/b", "..", ".hidden", ""])
+def test_profile_names_are_plain_names(name: str) -> None:
+    with pytest.raises(ConfigError, match="name"):
+        profile_from_dict({"name": name, "seeds": [0], "cores": 1, "device": "cpu"})
+
+
+def test_a_copied_profile_may_not_keep_a_committed_name(tmp_path) -> None:
+    data = yaml.safe_load((REPO_ROOT / "configs" / "smoke.yaml").read_text())
+    copy = tmp_path / "smoke.yaml"
+    copy.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"committed profile configs/smoke\.yaml"):
+        load_profile(copy)
+    copy.write_text(yaml.safe_dump({**data, "name": "my-smoke"}))
+    assert load_profile(copy).name == "my-smoke"
+    assert load_profile(REPO_ROOT / "configs" / "smoke.yaml").name == "smoke"
+    assert load_profile("smoke").name == "smoke"

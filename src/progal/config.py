@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import platform
+import re
 import subprocess
 from dataclasses import dataclass, field
 from functools import cache
@@ -26,6 +27,8 @@ from progal.utils.io import atomic_write_json
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIR = REPO_ROOT / "configs"
+#: A profile's name is a directory under results/: one path component, never ``..``.
+PROFILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 
 
 class ConfigError(UserError, ValueError):
@@ -197,6 +200,12 @@ class Profile:
     def __post_init__(self) -> None:
         from progal.models.configuration import VARIANTS
 
+        if not isinstance(self.name, str) or not PROFILE_NAME.fullmatch(self.name):
+            raise ConfigError(
+                f"profile name {self.name!r} is not a plain name: results go to "
+                f"results/<name>/, so use letters, digits, '_', '-' and '.' only, starting "
+                f"with a letter or digit (no '/', no '..')"
+            )
         unknown = [v for v in self.variants if v not in VARIANTS]
         if unknown:
             raise ConfigError(f"unknown variant(s) {unknown}: registered are {', '.join(VARIANTS)}")
@@ -240,6 +249,8 @@ def validate_profile_dict(data: Any, source: str = "<profile>") -> None:
     hint = ""
     if err.validator == "additionalProperties":
         hint = f" Valid keys here: {', '.join(sorted(schema.get('properties', {})))}."
+    elif where == "name" and err.validator == "pattern":
+        hint = " Results go to results/<name>/: give a plain name (letters, digits, _ - .)."
     raise ConfigError(f"{source}: {where}: {err.message}.{hint}")
 
 
@@ -269,7 +280,17 @@ def load_profile(name_or_path: str | Path) -> Profile:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML: {err}") from err
-    return profile_from_dict(data, source=str(path))
+    profile = profile_from_dict(data, source=str(path))
+    committed = CONFIG_DIR / f"{profile.name}.yaml"
+    if committed.exists() and path.resolve() != committed.resolve():
+        # a copied profile that kept its name would write into (and mix with) the
+        # committed profile's results tree, results/<name>/
+        raise ConfigError(
+            f"{path}: name {profile.name!r} is the name of the committed profile "
+            f"{repo_relative(committed)}, whose results are results/{profile.name}/: give this "
+            f"file its own name (name: my-{profile.name}) or pass --profile {profile.name}"
+        )
+    return profile
 
 
 def repo_relative(path: str | Path) -> str:

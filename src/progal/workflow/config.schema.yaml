@@ -9,7 +9,9 @@ required: [name, seeds, cores, device]
 properties:
   name:
     type: string
-    description: Profile name; results go to results/<name>/.
+    pattern: "^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"
+    description: >
+      Profile name; results go to results/<name>/, so a plain name (no '/', no '..').
   description:
     type: string
     description: What the profile is for, and what it costs.
