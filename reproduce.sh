@@ -11,6 +11,8 @@
 #   ./reproduce.sh targets             list tables and figures, and which are built
 #   ./reproduce.sh --cluster slurm ... run the workflow through Snakemake's SLURM executor
 #
+# Options (--profile, --cluster) may stand before or after the verb; an unknown one is refused.
+#
 # On first use it builds .venv from environment.lock (hash-checked pins) and, when SAPIEN
 # finds no Vulkan device, installs Mesa's lavapipe (root only; otherwise it prints the commands).
 set -euo pipefail
@@ -24,18 +26,55 @@ ARGS=()
 
 say() { printf '[reproduce] %s\n' "$*" >&2; }
 die() { printf '[reproduce] error: %s\n' "$*" >&2; exit 1; }
+usage_error() { printf '[reproduce] error: %s (try ./reproduce.sh help)\n' "$*" >&2; exit 2; }
 
+# Options are honoured wherever they stand (./reproduce.sh run --profile smoke is
+# ./reproduce.sh --profile smoke run); the first verb picks the job. Everything after `test` is
+# pytest's. doctor and targets pass other options on to progal (which checks them); run,
+# table, figure and paper refuse an option or word they do not take, rather than ignore it.
+VERB_GIVEN=""
+POSITIONAL=()
+UNKNOWN=()
 while [ $# -gt 0 ]; do
   case "$1" in
-    --profile) [ $# -ge 2 ] || die "--profile needs a name"; PROFILE=$2; shift 2 ;;
+    --profile) [ $# -ge 2 ] || usage_error "--profile needs a name or a YAML path"; PROFILE=$2; shift 2 ;;
     --profile=*) PROFILE=${1#*=}; shift ;;
-    --cluster) [ $# -ge 2 ] || die "--cluster needs a name (slurm)"; CLUSTER=$2; shift 2 ;;
-    -h|--help|help) sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --cluster) [ $# -ge 2 ] || usage_error "--cluster needs a name (slurm)"; CLUSTER=$2; shift 2 ;;
+    --cluster=*) CLUSTER=${1#*=}; shift ;;
+    -h|--help|help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --) shift; POSITIONAL+=("$@"); break ;;
     run|test|doctor|table|figure|paper|targets)
-      VERB=$1; shift; ARGS=("$@"); break ;;
-    *) die "unknown argument '$1' (try ./reproduce.sh help)" ;;
+      if [ -z "$VERB_GIVEN" ]; then
+        VERB=$1; VERB_GIVEN=1; shift
+        if [ "$VERB" = test ]; then ARGS=("$@"); break; fi
+      else
+        POSITIONAL+=("$1"); shift
+      fi ;;
+    -*) UNKNOWN+=("$1"); shift ;;
+    *) POSITIONAL+=("$1"); shift ;;
   esac
 done
+[ -n "$PROFILE" ] || usage_error "--profile needs a name or a YAML path"
+if [ -n "$CLUSTER" ] && [ ! -d "workflow/profiles/$CLUSTER" ]; then
+  usage_error "unknown --cluster '$CLUSTER': the executors are $(ls workflow/profiles | grep -vx local | paste -sd, -)"
+fi
+case "$VERB" in
+  test) ;;
+  doctor|targets) ARGS=(${UNKNOWN[@]+"${UNKNOWN[@]}"} ${POSITIONAL[@]+"${POSITIONAL[@]}"}) ;;
+  *)
+    [ ${#UNKNOWN[@]} -eq 0 ] || usage_error "unknown option '${UNKNOWN[0]}' for '$VERB': it takes --profile NAME and --cluster NAME"
+    case "$VERB" in
+      table|figure)
+        [ ${#POSITIONAL[@]} -ge 1 ] || usage_error "$VERB needs an id: ./reproduce.sh targets lists them"
+        [ ${#POSITIONAL[@]} -eq 1 ] || usage_error "$VERB takes one id, got: ${POSITIONAL[*]}"
+        ARGS=("${POSITIONAL[0]}") ;;
+      *) [ ${#POSITIONAL[@]} -eq 0 ] || usage_error "unknown argument '${POSITIONAL[0]}' for '$VERB'" ;;
+    esac ;;
+esac
+if [ -n "${PROGAL_REPRODUCE_PARSE_ONLY:-}" ]; then  # for the tests: print the parse, run nothing
+  printf 'verb=%s profile=%s cluster=%s args=%s\n' "$VERB" "$PROFILE" "$CLUSTER" "${ARGS[*]:-}"
+  exit 0
+fi
 
 find_python() {
   for py in python3.11 python3; do
@@ -165,7 +204,6 @@ case "$VERB" in
     exec progal targets "${ARGS[@]}"
     ;;
   table|figure)
-    [ ${#ARGS[@]} -ge 1 ] || die "$VERB needs an id: ./reproduce.sh targets lists them"
     bootstrap
     progal targets --check "$VERB" "${ARGS[0]}" >/dev/null || exit 2
     snakemake_run "${VERB}_${ARGS[0]//-/_}"

@@ -167,3 +167,48 @@ def test_a_copied_profile_may_not_keep_a_committed_name(tmp_path) -> None:
     assert load_profile(copy).name == "my-smoke"
     assert load_profile(REPO_ROOT / "configs" / "smoke.yaml").name == "smoke"
     assert load_profile("smoke").name == "smoke"
+
+
+def _parse(*args: str) -> subprocess.CompletedProcess:
+    # without the parse-only hook the script would start a real run: fail instead
+    assert "PROGAL_REPRODUCE_PARSE_ONLY" in (REPO_ROOT / "reproduce.sh").read_text()
+    env = {**os.environ, "PROGAL_REPRODUCE_PARSE_ONLY": "1"}
+    return subprocess.run([str(REPO_ROOT / "reproduce.sh"), *args], capture_output=True,
+                          text=True, env=env, check=False)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("args", "parsed"),
+    [
+        (("run", "--profile", "smoke"), "verb=run profile=smoke cluster= args="),
+        (("--profile", "smoke"), "verb=run profile=smoke cluster= args="),
+        (("table", "T1", "--profile", "paper"), "verb=table profile=paper cluster= args=T1"),
+        (("--profile=smoke", "figure", "F2"), "verb=figure profile=smoke cluster= args=F2"),
+        (("targets", "--json"), "verb=targets profile=default cluster= args=--json"),
+        (
+            ("test", "-k", "x", "--profile", "y"),
+            "verb=test profile=default cluster= args=-k x --profile y",
+        ),
+    ],
+)
+def test_reproduce_honours_options_wherever_they_stand(args, parsed: str) -> None:
+    proc = _parse(*args)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == parsed
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (("run", "--profle", "smoke"), "unknown option '--profle'"),
+        (("run", "smoke"), "unknown argument 'smoke'"),
+        (("table",), "needs an id"),
+        (("table", "T1", "T2"), "one id"),
+        (("--cluster", "nope"), "unknown --cluster 'nope'"),
+        (("run", "--profile"), "--profile needs"),
+    ],
+)
+def test_reproduce_refuses_what_it_does_not_take(args, needle: str) -> None:
+    proc = _parse(*args)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert needle in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
