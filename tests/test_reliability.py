@@ -112,6 +112,51 @@ def test_a_checkpoint_without_a_hash_still_loads_with_a_warning(tmp_path, capsys
         load_checkpoint(old, variant="base_oft")
 
 
+def test_saving_the_same_state_twice_gives_the_same_bytes(tmp_path) -> None:
+    a = _policy_checkpoint(tmp_path / "a" / "policy.pt").read_bytes()
+    b = _policy_checkpoint(tmp_path / "b" / "policy.pt").read_bytes()
+    c = _policy_checkpoint(tmp_path / "other-name.pt").read_bytes()
+    assert a == b == c
+    assert not list(tmp_path.rglob("*.part"))  # no temporary left behind
+
+
+def test_a_torch_file_written_through_atomic_save_does_not_embed_its_temp_name(tmp_path) -> None:
+    """The backbone, the training arrays and the resume state are torch.save'd to the temporary
+    path that atomic_save hands out: its name must not reach the bytes."""
+    from progal.utils.io import atomic_save
+
+    state = {"w": torch.arange(10.0), "meta": "x"}
+    for run in ("a", "b"):
+        atomic_save(tmp_path / run / "state.pt", lambda p: torch.save(state, p))
+    assert (tmp_path / "a" / "state.pt").read_bytes() == (tmp_path / "b" / "state.pt").read_bytes()
+
+
+def test_rollout_files_are_byte_identical_and_keep_timings_apart(tmp_path, monkeypatch) -> None:
+    import progal.evaluation.agents as agents
+    import progal.evaluation.rollout as rollout
+    from progal.training.commands import rollout_suites
+
+    ckpt = _policy_checkpoint(tmp_path / "policy.pt")
+    clock = iter(range(1, 100))
+
+    def evaluate(agent, suite, episodes, **kwargs):
+        return [rollout.EpisodeResult(suite, i, None, i % 2 == 0, "success", 10, False, None,
+                                      "pick up the mug", "plain", 3, float(next(clock)))
+                for i in range(episodes)]  # fmt: skip
+
+    monkeypatch.setattr(rollout, "evaluate", evaluate)
+    monkeypatch.setattr(agents, "make_agent", lambda *a, **k: object())
+    profile = load_profile("smoke")
+    files = []
+    for run in ("a", "b"):
+        rollout_suites(profile, "progal", 0, ckpt, ("object",), 2, out=tmp_path / run)
+        files.append((tmp_path / run / "object.json").read_bytes())
+    assert files[0] == files[1]
+    assert "wall_s" not in files[0].decode()
+    timing = json.loads((tmp_path / "b" / "object.timing.json").read_text())
+    assert timing == {"wall_s": [3.0, 4.0]}
+
+
 def _demo_suite(root: Path, record_bytes: bool = True) -> Path:
     import h5py
 

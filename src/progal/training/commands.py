@@ -4,7 +4,8 @@ Layout: ``results/<profile>/checkpoints/<variant>/seed<S>/`` holds ``policy.pt``
 policy with its resolved config and commit), ``train_state.pt`` (for resume), ``train.json``
 (losses, steps, wall time, number of samples) and ``run.json`` (profile, config, machine).
 ``results/<profile>/rollouts/<variant>/seed<S>/<suite>.json`` holds the episodes of a nominal
-rollout and its success rate with the Wilson interval.
+rollout and its success rate with the Wilson interval; ``<suite>.timing.json`` beside it the
+seconds of each episode (kept apart so that the same seed gives a byte-identical result file).
 """
 
 from __future__ import annotations
@@ -220,12 +221,14 @@ def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episode
         }
         rows.append({"suite": suite, "success": f"{rate.successes}/{rate.n}",
                      "rate % [Wilson 95%]": str(rate), **outcomes})  # fmt: skip
-        if out is not None:
+        if out is not None:  # the result (same seed -> same bytes) and, apart, its timing
+            episodes_ = [{k: v for k, v in r.to_dict().items() if k != "wall_s"} for r in results]
             atomic_write_json(out / f"{suite}.json", {
                 "variant": variant, "seed": seed, "checkpoint": repo_relative(ckpt), "split": split,
                 "successes": rate.successes, "n": rate.n, "rate": rate.rate,
-                "wilson95": [rate.low, rate.high],
-                "episodes": [r.to_dict() for r in results]})  # fmt: skip
+                "wilson95": [rate.low, rate.high], "episodes": episodes_})  # fmt: skip
+            atomic_write_json(out / f"{suite}.timing.json",
+                              {"wall_s": [round(r.wall_s, 3) for r in results]})  # fmt: skip
     mean = wilson(total_s, total_n)
     rows.append({"suite": "all", "success": f"{total_s}/{total_n}",
                  "rate % [Wilson 95%]": str(mean)})  # fmt: skip

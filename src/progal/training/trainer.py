@@ -28,8 +28,8 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from progal.config import TrainConfig
-from progal.models.checkpoint import CheckpointError
-from progal.utils.io import atomic_save
+from progal.models.checkpoint import CheckpointError, torch_bytes
+from progal.utils.io import atomic_write_bytes
 
 Batch = Mapping[str, torch.Tensor]
 
@@ -154,7 +154,7 @@ def train(
             "losses": losses,
             **meta,
         }
-        atomic_save(ckpt_path, lambda p: torch.save(state, p))
+        atomic_write_bytes(ckpt_path, torch_bytes(state))  # same state -> same bytes
         return spent
 
     t0 = time.perf_counter()

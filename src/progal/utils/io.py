@@ -24,21 +24,24 @@ class CorruptResultError(UserError, RuntimeError):
 
 @contextmanager
 def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; move it into place only on success."""
+    """Yield a temporary path beside ``path``; move it into place only on success.
+
+    The temporary file has ``path``'s own name, inside a fresh hidden sibling directory
+    (``.<name>.XXXX.part/<name>``): writers that record their file's name in its bytes
+    (torch's zip archive names its records after it) then write the same bytes for the same
+    content, and the rename stays on one file system, so it stays atomic."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    umask = os.umask(0)
-    os.umask(umask)
-    tmp_path.chmod(0o666 & ~umask)  # mkstemp makes 0600; results are for every reader
+    tmp_dir = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent))
+    tmp_path = tmp_dir / path.name
+    tmp_path.touch()  # mode 0666 less the umask: results are for every reader
     try:
         yield tmp_path
         os.replace(tmp_path, path)
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+        tmp_dir.rmdir()
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
