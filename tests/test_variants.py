@@ -279,6 +279,7 @@ def test_existing_checkpoint_layout_is_unchanged(tmp_path: Path) -> None:
     payload = torch.load(path, weights_only=True)
     for key in ("key_source", "image_size", "fast_condition", "clarify_gate"):
         del payload["config"][key]
+    del payload["sha256"], payload["variant"]  # older checkpoints had neither
     torch.save(payload, path)
     loaded, _ = load_checkpoint(path)
     assert loaded.config == variant_config("progal")
