@@ -75,6 +75,13 @@ class EpisodeResult:
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
+    def result_dict(self) -> dict[str, Any]:
+        """The episode without its timings (wall clock, latency): the same seed and config
+        give the same dict; timings are written apart."""
+        d = {k: v for k, v in asdict(self).items() if k != "wall_s"}
+        d["extra"] = {k: v for k, v in d["extra"].items() if k != "latency_ms"}
+        return d
+
 
 def make_eval_env(suite: str, resolution: int, perturbation: Any = None, render: str = "cpu"):
     """A state-mode env that renders on demand (``observe``), with an optional perturbation."""

@@ -222,13 +222,14 @@ def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episode
         rows.append({"suite": suite, "success": f"{rate.successes}/{rate.n}",
                      "rate % [Wilson 95%]": str(rate), **outcomes})  # fmt: skip
         if out is not None:  # the result (same seed -> same bytes) and, apart, its timing
-            episodes_ = [{k: v for k, v in r.to_dict().items() if k != "wall_s"} for r in results]
+            episodes_ = [r.result_dict() for r in results]
             atomic_write_json(out / f"{suite}.json", {
                 "variant": variant, "seed": seed, "checkpoint": repo_relative(ckpt), "split": split,
                 "successes": rate.successes, "n": rate.n, "rate": rate.rate,
                 "wilson95": [rate.low, rate.high], "episodes": episodes_})  # fmt: skip
-            atomic_write_json(out / f"{suite}.timing.json",
-                              {"wall_s": [round(r.wall_s, 3) for r in results]})  # fmt: skip
+            atomic_write_json(out / f"{suite}.timing.json", {
+                "wall_s": [round(r.wall_s, 3) for r in results],
+                "latency_ms": [r.extra.get("latency_ms", {}) for r in results]})  # fmt: skip
     mean = wilson(total_s, total_n)
     rows.append({"suite": "all", "success": f"{total_s}/{total_n}",
                  "rate % [Wilson 95%]": str(mean)})  # fmt: skip
