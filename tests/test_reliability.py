@@ -154,7 +154,7 @@ def test_rollout_files_are_byte_identical_and_keep_timings_apart(tmp_path, monke
     assert files[0] == files[1]
     assert "wall_s" not in files[0].decode()
     timing = json.loads((tmp_path / "b" / "object.timing.json").read_text())
-    assert timing == {"wall_s": [3.0, 4.0]}
+    assert timing["wall_s"] == [3.0, 4.0] and timing["latency_ms"] == [{}, {}]
 
 
 def _demo_suite(root: Path, record_bytes: bool = True) -> Path:
