@@ -175,3 +175,18 @@ def test_stage_times_from_benchmark_files(tmp_path) -> None:
     assert rows["[record_demos]"]["wall_s"] == 15.0 and rows["[record_demos]"]["cpu_s"] == 25.0
     assert rows["[record_demos]"]["max_rss_mb"] == 300.0
     assert rows["[total]"]["wall_s"] == 45.0 and rows["[total]"]["cpu_s"] == 80.0
+
+
+def test_the_command_line_starts_without_heavy_imports() -> None:
+    """`progal --help` builds every subcommand's parser without importing torch, sklearn or the
+    config validators (heavy imports live inside the commands): it starts in well under 1 s."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, progal.cli as c; c.build_parser(); "
+        "print(','.join(m for m in ('torch', 'sklearn', 'jsonschema', 'scipy', 'pandas') "
+        "if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""

@@ -18,10 +18,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import dacite
-import jsonschema
-import yaml
-
 from progal.errors import UserError
 from progal.utils.io import atomic_write_json
 
@@ -249,6 +245,8 @@ class Profile:
 @cache
 def profile_schema() -> dict[str, Any]:
     text = resources.files("progal.workflow").joinpath("config.schema.yaml").read_text()
+    import yaml
+
     return yaml.safe_load(text)
 
 
@@ -256,6 +254,8 @@ def validate_profile_dict(data: Any, source: str = "<profile>") -> None:
     """Raise :class:`ConfigError` naming the first bad key, with the valid ones."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: a profile is a mapping of keys, got {type(data).__name__}")
+    import jsonschema
+
     validator = jsonschema.Draft202012Validator(profile_schema())
     errors = sorted(validator.iter_errors(data), key=lambda e: list(e.absolute_path))
     if not errors:
@@ -272,6 +272,8 @@ def validate_profile_dict(data: Any, source: str = "<profile>") -> None:
 
 
 def profile_from_dict(data: dict[str, Any], source: str = "<profile>") -> Profile:
+    import dacite
+
     validate_profile_dict(data, source)
     try:
         return dacite.from_dict(Profile, data, config=dacite.Config(strict=True, cast=[tuple]))
@@ -285,6 +287,8 @@ def available_profiles() -> list[str]:
 
 def load_profile(name_or_path: str | Path) -> Profile:
     """Load ``configs/<name>.yaml`` or a YAML file path; raise a clear error when it is wrong."""
+    import yaml
+
     path = Path(name_or_path)
     if path.suffix not in (".yaml", ".yml"):
         path = CONFIG_DIR / f"{name_or_path}.yaml"

@@ -13,14 +13,15 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
-
-import torch
+from typing import TYPE_CHECKING
 
 from progal.cli import command, non_negative_int, positive_int
 from progal.config import ConfigError, load_profile, repo_relative, write_run_record
-from progal.evaluation.metrics import wilson
 from progal.utils.io import atomic_write_json
 from progal.utils.tables import print_table
+
+if TYPE_CHECKING:
+    import torch
 
 CHUNK = 8  # action-chunk length stored in the arrays (>= every variant's chunk)
 
@@ -43,6 +44,8 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
     ``policy_s<N>.pt`` at every step count N of ``snapshots`` (a learning curve along one run).
     Returns the train.json summary. Shared by ``progal train`` and the sweep."""
     import dataclasses
+
+    import torch
 
     from progal.models.checkpoint import save_checkpoint
     from progal.models.configuration import MonolithicConfig, detector_of, variant_config
@@ -134,6 +137,8 @@ def _configure_arrays(p: argparse.ArgumentParser) -> None:
 @command("arrays", "build the profile's training arrays from its demos (GSM on every frame)",
          _configure_arrays)  # fmt: skip
 def arrays_cmd(args: argparse.Namespace) -> int:
+    import torch
+
     from progal.training.data import arrays_path, training_arrays
 
     profile = load_profile(args.profile)
@@ -196,7 +201,10 @@ def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episode
     ``all`` row; with ``out``, one ``<suite>.json`` each (episodes, rate, Wilson interval).
     ``split``: the scene seeds (:mod:`progal.evaluation.seeds`); ``evaluation`` is the final
     evaluation's, and only the workflow's final rollouts ask for it."""
+    import torch
+
     from progal.evaluation.agents import make_agent
+    from progal.evaluation.metrics import wilson
     from progal.evaluation.rollout import evaluate
     from progal.evaluation.seeds import split_base
     from progal.models.checkpoint import load_checkpoint
@@ -245,6 +253,7 @@ def pooled_nominal(profile, variant: str) -> dict[str, dict]:
     """Per suite (and ``all``): successes and episodes pooled over the profile's seeds that
     have rollout files, the Wilson interval, and the per-seed counts. Empty when none."""
     from progal.envs.episode import SUITE_NAMES
+    from progal.evaluation.metrics import wilson
     from progal.utils.io import read_json
 
     root = profile.results_dir / "rollouts" / variant
@@ -381,6 +390,8 @@ def train_bench_cmd(args: argparse.Namespace) -> int:
     """Milliseconds per optimiser step (forward, backward, AdamW) at the profile's batch size,
     on the real training arrays, with the threads ``progal train`` uses; and what the profile's
     step budget then costs per (variant, seed). Measure here before changing a budget."""
+    import torch
+
     from progal.models.configuration import VARIANTS, MonolithicConfig, trained_as, variant_config
     from progal.models.modeling import make_policy
     from progal.training.data import policy_inputs, training_arrays
@@ -460,6 +471,7 @@ def action_fit_cmd(args: argparse.Namespace) -> int:
     so their R^2 is undefined and printed as NaN). Writes ``action_fit.json`` beside the
     checkpoint (``action_fit_validation.json`` for the validation split)."""
     import numpy as np
+    import torch
     from sklearn.metrics import mean_absolute_error, r2_score
 
     from progal.models.checkpoint import load_checkpoint
