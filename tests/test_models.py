@@ -315,3 +315,18 @@ def test_film_modulates_channels_of_maps_and_of_tokens() -> None:
     assert torch.allclose(
         film(fmap, cond), fmap * (1 + gamma[..., None, None]) + beta[..., None, None]
     )
+
+
+def test_language_is_standardised_by_training_statistics_and_old_weights_read_raw_l() -> None:
+    cfg = variant_config("no_slow")
+    policy = make_policy(cfg)
+    emb = torch.randn(50, cfg.instruction_dim) * 0.03 + 0.1
+    policy.model.set_input_stats(emb)
+    std = policy.model.standardised({"instruction_emb": emb})["instruction_emb"]
+    assert std.mean(0).abs().max() < 1e-4 and (std.std(0) - 1).abs().max() < 1e-3
+    again = policy.model.standardised(policy.model.standardised({"instruction_emb": emb}))
+    assert torch.allclose(again["instruction_emb"], std)  # standardised once only
+    old = {k: v for k, v in policy.state_dict().items() if "lang_" not in k}
+    fresh = make_policy(cfg)
+    fresh.load_state_dict(old)  # written before the statistics existed: the identity
+    assert fresh.model.lang_mean.abs().sum() == 0 and bool((fresh.model.lang_std == 1).all())

@@ -486,10 +486,42 @@ class ProgalModel(nn.Module):
             self.obs_encoder = EntitySetEncoder(cfg.entity_dim, cfg.hidden, cfg.obs_dim)
         self.saca = SACA(cfg.d)
         self.pi_fast = FastPolicy(cfg)
+        # The training rows' statistics of L (the sentence embedding), saved with the weights;
+        # the identity until set_input_stats is called (module docstring of set_input_stats).
+        self.register_buffer("lang_mean", torch.zeros(cfg.instruction_dim))
+        self.register_buffer("lang_std", torch.ones(cfg.instruction_dim))
+
+    def set_input_stats(self, instruction_emb: torch.Tensor) -> None:
+        """Standardise L per dimension by the training rows' mean and std, for every variant
+        that reads L (no_slow, no_slow_phase, lang_to_fast, cond_L; the others never do).
+
+        The unit-norm MiniLM embeddings of our instructions differ little (per-dimension std
+        0.029 on the validation instructions, pairwise cosine 0.66 on average): fed raw, the
+        first no_slow and no_slow_phase runs kept SACA's first-frame attention uniform
+        (median H_t 1.79 nats = log 6) through 6000 steps, 0/40 validation success.
+        """
+        x = instruction_emb.double()
+        self.lang_mean.copy_(x.mean(0).float())
+        self.lang_std.copy_(x.std(0).clamp(min=1e-4).float())
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        # checkpoints written before the statistics existed read raw L: the identity
+        for name, fill in (("lang_mean", 0.0), ("lang_std", 1.0)):
+            if prefix + name not in state_dict:
+                state_dict[prefix + name] = torch.full_like(getattr(self, name), fill)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
+    def standardised(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """The batch with L standardised (once: a batch already standardised is returned)."""
+        if "instruction_emb" not in batch or "_l_standardised" in batch:
+            return batch
+        emb = (batch["instruction_emb"] - self.lang_mean) / self.lang_std
+        return {**batch, "instruction_emb": emb, "_l_standardised": torch.ones(())}
 
     def query(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         if self.cfg.query_from == "template":
             return self.embed_sym(batch["template_tokens"])
+        batch = self.standardised(batch)
         return self.embed_sym(language_query_input(batch, self.cfg.query_from))
 
     def ground(
@@ -498,6 +530,7 @@ class ProgalModel(nn.Module):
         """SACA's keys, values and valid mask: from E_t, or from patch tokens (``no_gsm``)."""
         if self.cfg.key_source == "patches":
             return self.embed_patches(batch)
+        batch = self.standardised(batch)
         feats, mask = batch["entity_feats"], batch["entity_mask"]
         k, v = self.embed_gnd(feats, mask)
         if self.cfg.uses_reference_hop:
@@ -510,6 +543,7 @@ class ProgalModel(nn.Module):
         """Exactly what pi_fast receives (``FastPolicy.forward``'s keyword arguments), with the
         SACA output and the query (None for the variants without SACA)."""
         cfg = self.cfg
+        batch = self.standardised(batch)
         out = q = None
         if cfg.has_saca:
             q = self.query(batch)
@@ -566,7 +600,7 @@ class ProgalPolicy(nn.Module):
         extra = {}
         if self.config.query_from != "template" and self.config.uses_reference_hop:
             # the planner-free variants learn where s_t would have had a reference
-            x = language_query_input(batch, self.config.query_from)
+            x = language_query_input(self.model.standardised(batch), self.config.query_from)
             logit = self.model.reference.gate(x).squeeze(-1)
             l_ref = F.binary_cross_entropy_with_logits(
                 logit, has_reference(batch["template_tokens"])

@@ -65,6 +65,8 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
     policy = make_policy(cfg)
     if isinstance(cfg, MonolithicConfig):
         policy.set_instructions(arrays["instructions"])
+    else:  # the statistics of L, saved with the weights (ProgalModel.set_input_stats)
+        policy.model.set_input_stats(arrays["instruction_emb"])
     meta = {"config": cfg.to_dict(), "name": f"{variant}/seed{seed}",
             "train": dataclasses.asdict(tcfg), "data": arrays["source"]}  # fmt: skip
     t0 = time.perf_counter()
