@@ -23,6 +23,47 @@ def _positive(text: str) -> int:
     return value
 
 
+def _subject_args(p: argparse.ArgumentParser, *, policies: bool, variant_help: str = "") -> None:
+    """--variant (or, where any policy may be evaluated, --policy), --profile, --seed and
+    --checkpoint: who is evaluated, shared by the evaluation commands."""
+    help_ = variant_help or "a trained variant of the profile"
+    if policies:
+        who = p.add_mutually_exclusive_group(required=True)
+        who.add_argument("--variant", help=help_)
+        who.add_argument("--policy", help="any policy class, package.module:Class (the protocol)")
+    else:
+        p.add_argument("--variant", required=True, help=help_)
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
+    p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
+
+
+def _split_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--split",
+        choices=("validation", "evaluation"),
+        default="validation",
+        help="scene seeds; evaluation needs --final",
+    )
+    p.add_argument("--final", action="store_true", help="the final evaluation's one read")
+
+
+def _check_split(args: argparse.Namespace) -> None:
+    if args.split == "evaluation" and not args.final:
+        raise ConfigError("the evaluation block is read once: develop on validation, or --final")
+
+
+def _subject(args: argparse.Namespace, profile):
+    """(agent spec, identity, name) of --variant (its checkpoint) or --policy."""
+    from progal.evaluation.evaluator import AgentSpec
+
+    if getattr(args, "variant", None):
+        spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
+        return spec, identity, args.variant
+    name = args.policy.replace(":", ".")
+    return AgentSpec(name, policy=args.policy), {"policy": name}, name
+
+
 def _configure(p: argparse.ArgumentParser) -> None:
     from progal.evaluation.evaluator import BENCHMARKS
 
@@ -34,13 +75,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, nargs="+", help="training seeds (default: the profile's)")
     p.add_argument("--episodes-per-cell", type=_positive, help="default: the profile's eval size")
     p.add_argument("--only", help="perturbations whose name starts with this (e.g. camera)")
-    p.add_argument(
-        "--split",
-        choices=("validation", "evaluation"),
-        default="validation",
-        help="scene seeds; evaluation needs --final",
-    )
-    p.add_argument("--final", action="store_true", help="the final evaluation's one read")
+    _split_args(p)
     p.add_argument(
         "--recalibrated",
         action="store_true",
@@ -68,11 +103,7 @@ def eval_cmd(args: argparse.Namespace) -> int:
     from progal.evaluation.seeds import split_base
 
     profile = load_profile(args.profile)
-    if args.split == "evaluation" and not args.final:
-        raise ConfigError(
-            "the evaluation block is read once, by the final evaluation: "
-            "develop on --split validation, or pass --final"
-        )
+    _check_split(args)
     seeds = args.seeds if args.seeds is not None else list(profile.seeds)
     sizes = {
         "nominal": profile.eval.episodes_per_cell,
@@ -136,13 +167,10 @@ def _variant_spec(profile, variant: str, seed: int, recalibrated: bool, checkpoi
 
 
 def _configure_cab(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--variant", required=True, help="a trained variant of the profile")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
-    p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
+    _subject_args(p, policies=False)
     p.add_argument("--limit", type=_positive, help="only the first N instructions per split")
     p.add_argument("--final", action="store_true", help="also read the test split (once)")
     p.add_argument("--no-rollout", action="store_true", help="first-frame signals only")
-    p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
 
 
 @command(
@@ -188,17 +216,11 @@ def cab_eval_cmd(args: argparse.Namespace) -> int:
 def _configure_li(p: argparse.ArgumentParser) -> None:
     from progal.evaluation.language_ignorance import TYPES
 
-    who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--variant", help="a trained variant of the profile")
-    who.add_argument("--policy", help="any policy class, package.module:Class (the protocol)")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
-    p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
-    p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
+    _subject_args(p, policies=True)
     p.add_argument("--type", choices=(*TYPES, "all"), default="all", help="instruction type")
     p.add_argument("--scenes", type=_positive, help="scenes per type (default: the profile's)")
     p.add_argument("--k", type=_positive, help="probe instructions per scene, >= 2 (profile's)")
-    p.add_argument("--split", choices=("validation", "evaluation"), default="validation")
-    p.add_argument("--final", action="store_true", help="the final evaluation's one read")
+    _split_args(p)
 
 
 @command(
@@ -212,24 +234,18 @@ def language_ignorance_cmd(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from progal.config import git_commit
-    from progal.evaluation.evaluator import AgentSpec, build_agent
+    from progal.evaluation.evaluator import build_agent
     from progal.evaluation.language_ignorance import TYPES, language_ignorance
     from progal.evaluation.seeds import split_base
     from progal.utils.io import atomic_write_json
 
-    if args.split == "evaluation" and not args.final:
-        raise ConfigError("the evaluation block is read once: develop on validation, or --final")
+    _check_split(args)
     profile = load_profile(args.profile)
     args.scenes = args.scenes or profile.eval.li_scenes
     args.k = args.k or profile.eval.li_instructions
     if args.k < 2:
         raise ConfigError(f"--k {args.k}: Lambda needs at least 2 instructions per scene")
-    if args.variant:
-        spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
-        name = args.variant
-    else:
-        name = args.policy.replace(":", ".")
-        spec, identity = AgentSpec(name, policy=args.policy), {"policy": name}
+    spec, identity, name = _subject(args, profile)
     agent = build_agent(spec)
     kinds = tuple(TYPES) if args.type == "all" else (args.type,)
     table, probes = [], {}
@@ -263,10 +279,7 @@ def language_ignorance_cmd(args: argparse.Namespace) -> int:
 
 
 def _configure_latency(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--variant", required=True, help="a trained variant of the profile")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
-    p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
-    p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
+    _subject_args(p, policies=False)
     p.add_argument("--episodes", type=_positive, default=100, help="nominal validation episodes")
 
 
@@ -349,10 +362,7 @@ def machine() -> str:
 
 
 def _configure_retrieval(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--variant", required=True, help="a trained variant with SACA over entities")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
-    p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
-    p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
+    _subject_args(p, policies=False, variant_help="a trained variant with SACA over entities")
     p.add_argument("--frames", type=_positive, help="validation frames (default: the profile's)")
 
 
@@ -383,15 +393,9 @@ def retrieval_cmd(args: argparse.Namespace) -> int:
 
 
 def _configure_probes(p: argparse.ArgumentParser) -> None:
-    who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--variant", help="a trained variant of the profile")
-    who.add_argument("--policy", help="any policy class, package.module:Class (the protocol)")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
-    p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
-    p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
+    _subject_args(p, policies=True)
     p.add_argument("--episodes", type=_positive, default=20, help="Goal-suite scenes")
-    p.add_argument("--split", choices=("validation", "evaluation"), default="validation")
-    p.add_argument("--final", action="store_true", help="the final evaluation's one read")
+    _split_args(p)
 
 
 @command(
@@ -403,20 +407,14 @@ def _configure_probes(p: argparse.ArgumentParser) -> None:
 )
 def language_probes_cmd(args: argparse.Namespace) -> int:
     from progal.config import git_commit
-    from progal.evaluation.evaluator import AgentSpec, build_agent
+    from progal.evaluation.evaluator import build_agent
     from progal.evaluation.probes import probe_table, run_probes
     from progal.evaluation.seeds import split_base
     from progal.utils.io import atomic_write_json
 
-    if args.split == "evaluation" and not args.final:
-        raise ConfigError("the evaluation block is read once: develop on validation, or --final")
+    _check_split(args)
     profile = load_profile(args.profile)
-    if args.variant:
-        spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
-        name = args.variant
-    else:
-        name = args.policy.replace(":", ".")
-        spec, identity = AgentSpec(name, policy=args.policy), {"policy": name}
+    spec, identity, name = _subject(args, profile)
     rows = run_probes(
         build_agent(spec),
         args.episodes,

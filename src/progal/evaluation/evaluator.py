@@ -91,11 +91,10 @@ def plan_cells(
 
 
 def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    """The sha256 of a file (the training data's digest function)."""
+    from progal.training.data import file_digest
+
+    return file_digest(Path(path))
 
 
 def config_hash(config: dict) -> str:
