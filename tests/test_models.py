@@ -313,3 +313,57 @@ def test_film_modulates_channels_of_maps_and_of_tokens() -> None:
     assert torch.allclose(
         film(fmap, cond), fmap * (1 + gamma[..., None, None]) + beta[..., None, None]
     )
+
+
+@pytest.mark.parametrize("name", ["base_vla", "base_oft"])
+def test_baselines_standardise_proprio_with_saved_training_stats(name: str, tmp_path) -> None:
+    """q_t enters the image baselines standardised by the training rows' statistics, which
+    travel in the checkpoint, so a rollout (raw q_t from the env) sees what training saw.
+    Raw q_t (TCP positions varying by a few cm beside a unit quaternion) left Base OFT's
+    translation actions near a constant fit after thousands of steps."""
+    policy = _make(name).eval()
+    batch = _batch(policy.config)
+    g = torch.Generator().manual_seed(1)
+    rows = torch.randn(50, policy.config.proprio_dim, generator=g) * 0.05 + 0.3
+    policy.set_input_stats(rows)
+    bb = policy.backbone
+    assert torch.allclose(bb.proprio_mean, rows.mean(0), atol=1e-6)
+    assert torch.allclose(bb.proprio_std, rows.std(0), atol=1e-6)
+    raw = make_policy(policy.config).eval()  # the same weights, no statistics
+    raw.load_state_dict({k: v for k, v in policy.state_dict().items() if "proprio_" not in k})
+    raw.set_instructions(["pick up the red mug", "put the block on the blue plate"])
+    assert torch.equal(raw.backbone.proprio_std, torch.ones(policy.config.proprio_dim))
+    pre = {**batch, "proprio": (batch["proprio"] - rows.mean(0)) / rows.std(0)}
+    with torch.no_grad():
+        assert torch.allclose(_outputs(policy, batch), _outputs(raw, pre), atol=1e-5)
+        assert not torch.allclose(_outputs(policy, batch), _outputs(raw, batch), atol=1e-3)
+    save_checkpoint(tmp_path / "p.pt", policy)
+    loaded, _ = load_checkpoint(tmp_path / "p.pt")
+    assert torch.equal(loaded.backbone.proprio_mean, bb.proprio_mean)
+    assert torch.equal(loaded.backbone.proprio_std, bb.proprio_std)
+    const = torch.ones(4, policy.config.proprio_dim)  # a constant dimension divides by the floor
+    policy.set_input_stats(const)
+    assert torch.isfinite(_outputs(policy, batch)).all()
+
+
+def test_train_variant_sets_proprio_stats_from_the_training_arrays(monkeypatch, tmp_path) -> None:
+    """``progal train`` and the sweep standardise q_t by the arrays they train on."""
+    import progal.training.data as data_mod
+    from progal.config import TrainConfig, load_profile
+    from progal.training.commands import train_variant
+
+    g = torch.Generator().manual_seed(0)
+    n, cfg = 12, variant_config("base_oft")
+    arrays = {"tokens": torch.randn(n, TOKEN_GRID**2, cfg.token_dim, generator=g).half(),
+              "q": torch.randn(n, 9, generator=g) * 0.1 + 0.5,
+              "instr_id": torch.zeros(n, dtype=torch.long),
+              "actions": torch.rand(n, 8, 7, generator=g) * 2 - 1,
+              "episode": torch.zeros(n, dtype=torch.long),
+              "instructions": ["pick up the red mug"], "source": "{}"}  # fmt: skip
+    monkeypatch.setattr(data_mod, "training_arrays", lambda *a, **k: arrays)
+    profile = load_profile("smoke")
+    tcfg = TrainConfig(steps=2, batch_size=4, warmup_steps=1)
+    train_variant(profile, "base_oft", 0, tmp_path, tcfg, dim=32, chunk=8)
+    policy, _ = load_checkpoint(tmp_path / "policy.pt")
+    assert torch.allclose(policy.backbone.proprio_mean, arrays["q"].mean(0), atol=1e-6)
+    assert torch.allclose(policy.backbone.proprio_std, arrays["q"].std(0), atol=1e-6)

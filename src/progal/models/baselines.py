@@ -25,6 +25,12 @@ baseline; ``rgb`` (B, H, W, 3) uint8 with the from-scratch ``encoder="scratch"``
 ``actions`` (B, K, 7) float (K >= 1; the Base VLA trains on the first step only), and for
 ``oracle_maps=True`` (``base_oft_oracle``) ``oracle_maps`` (B, 64, 7): the oracle detector's
 pooled class masks and depth, appended to each token.
+
+``proprio`` is standardised inside the network by the training rows' per-dimension mean and
+std (:meth:`_Backbone.set_input_stats`, called by the trainer; buffers saved in the checkpoint,
+so a rollout's raw q_t is scaled as in training). Without it, Base OFT's base sweep point fit
+its translation actions at training R^2 0.02 / 0.00 (x / y) after 1500 steps and 0.27 / 0.13
+after 6000 (``progal action-fit``), 0/40 validation success at each.
 """
 
 from __future__ import annotations
@@ -50,6 +56,8 @@ N_BINS = 256
 
 #: Bin k decodes to (k - ZERO_BIN) / ZERO_BIN: a step of 1/128, zero exactly representable.
 ZERO_BIN = N_BINS // 2
+#: The smallest std a proprio dimension is divided by (a constant dimension stays near 0).
+PROPRIO_STD_FLOOR = 1e-3
 
 
 def to_bins(actions: torch.Tensor) -> torch.Tensor:
@@ -90,10 +98,30 @@ class _Backbone(nn.Module):
         self.norm = nn.LayerNorm(cfg.dim)
         self.register_buffer("instr_tok", torch.zeros(0, 1, EMBED_DIM), persistent=False)
         self.register_buffer("instr_mask", torch.zeros(0, 1, dtype=torch.bool), persistent=False)
+        # training-set statistics of the inputs (saved with the weights, so that a rollout
+        # normalises exactly as training did); the identity until set_input_stats is called
+        self.register_buffer("proprio_mean", torch.zeros(cfg.proprio_dim))
+        self.register_buffer("proprio_std", torch.ones(cfg.proprio_dim))
 
     def set_instructions(self, texts: list[str]) -> None:
         tok, mask = instruction_tokens(texts)
         self.instr_tok, self.instr_mask = tok, mask
+
+    def set_input_stats(self, proprio: torch.Tensor) -> None:
+        """Standardise q_t by the training rows' per-dimension mean and std (OFT normalises
+        its proprio input): raw q_t mixes TCP positions that vary by a few cm with a unit
+        quaternion, and a position enters the actions at 10 units per metre (``POS_SCALE``);
+        unscaled, AdamW needs thousands of steps to grow the weights that read it."""
+        q = proprio.double()
+        self.proprio_mean.copy_(q.mean(0).float())
+        self.proprio_std.copy_(q.std(0).clamp(min=PROPRIO_STD_FLOOR).float())
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        # checkpoints written before the statistics existed trained on raw q_t: the identity
+        for name, fill in (("proprio_mean", 0.0), ("proprio_std", 1.0)):
+            if prefix + name not in state_dict:
+                state_dict[prefix + name] = torch.full_like(getattr(self, name), fill)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def forward(
         self, batch: dict[str, torch.Tensor], weights: bool = False
@@ -115,7 +143,8 @@ class _Backbone(nn.Module):
         parts = [
             patches + self.type_emb[0],
             self.text(tok) + self.type_emb[1],
-            self.proprio(proprio)[:, None] + self.type_emb[2],
+            self.proprio((proprio - self.proprio_mean) / self.proprio_std)[:, None]
+            + self.type_emb[2],
             self.queries.expand(b, -1, -1) + self.type_emb[3],
         ]
         x = torch.cat(parts, 1)
@@ -139,6 +168,9 @@ class BaseVLA(nn.Module):
 
     def set_instructions(self, texts: list[str]) -> None:
         self.backbone.set_instructions(texts)
+
+    def set_input_stats(self, proprio: torch.Tensor) -> None:
+        self.backbone.set_input_stats(proprio)
 
     def logits(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         out, _, _ = self.backbone(batch)
@@ -194,6 +226,9 @@ class BaseOFT(nn.Module):
 
     def set_instructions(self, texts: list[str]) -> None:
         self.backbone.set_instructions(texts)
+
+    def set_input_stats(self, proprio: torch.Tensor) -> None:
+        self.backbone.set_input_stats(proprio)
 
     def predict(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         out, _, _ = self.backbone(batch)

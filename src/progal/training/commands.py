@@ -61,6 +61,7 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
     policy = make_policy(cfg)
     if isinstance(cfg, MonolithicConfig):
         policy.set_instructions(arrays["instructions"])
+        policy.set_input_stats(data["proprio"])  # saved with the weights: rollouts reuse them
     meta = {"config": cfg.to_dict(), "name": f"{variant}/seed{seed}",
             "train": dataclasses.asdict(tcfg), "data": arrays["source"]}  # fmt: skip
     t0 = time.perf_counter()
