@@ -67,6 +67,8 @@ def main() -> None:
     seed_everything(0)
     policy = make_policy(cfg)
     policy.set_instructions(arrays["instructions"])
+    if hasattr(policy, "set_input_stats"):  # as train_variant does (q_t standardised)
+        policy.set_input_stats(data["proprio"])
     tcfg = dataclasses.replace(
         profile.train, steps=args.steps, lr=args.lr, warmup_steps=min(100, args.steps),
         checkpoint_every=10**9,
