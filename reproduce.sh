@@ -9,6 +9,7 @@
 #   ./reproduce.sh figure ID           regenerate one figure
 #   ./reproduce.sh paper               build the replication report (paper/) to PDF
 #   ./reproduce.sh targets             list tables and figures, and which are built
+#   ./reproduce.sh unlock              clear the workflow lock a killed run left behind
 #   ./reproduce.sh --cluster slurm ... run the workflow through Snakemake's SLURM executor
 #
 # Options (--profile, --cluster) may stand before or after the verb; an unknown one is refused.
@@ -43,7 +44,7 @@ while [ $# -gt 0 ]; do
     --cluster=*) CLUSTER=${1#*=}; shift ;;
     -h|--help|help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     --) shift; POSITIONAL+=("$@"); break ;;
-    run|test|doctor|table|figure|paper|targets)
+    run|test|doctor|table|figure|paper|targets|unlock)
       if [ -z "$VERB_GIVEN" ]; then
         VERB=$1; VERB_GIVEN=1; shift
         if [ "$VERB" = test ]; then ARGS=("$@"); break; fi
@@ -172,6 +173,15 @@ profile_file() {
   esac
 }
 
+lock_hint() {
+  # Snakemake refuses to start while a killed run's lock remains: say the one command that clears it
+  local code=$?
+  if [ -n "$(ls -A .snakemake/locks 2>/dev/null)" ] && ! pgrep -f "snakemake --snakefile workflow/Snakefile" >/dev/null; then
+    say "a stopped run left the workflow locked: ./reproduce.sh unlock --profile $PROFILE, then rerun"
+  fi
+  exit "$code"
+}
+
 snakemake_run() {
   local cfg cores; cfg=$(profile_file)
   progal profile "$PROFILE" >/dev/null   # a clear error for a bad profile before Snakemake starts
@@ -186,8 +196,14 @@ case "$VERB" in
   run)
     bootstrap
     t0=$SECONDS
-    snakemake_run
-    say "profile '$PROFILE' done in $((SECONDS - t0)) s; results in results/$(progal profile "$PROFILE" --field name)/"
+    snakemake_run || lock_hint
+    progal manifest --profile "$PROFILE" --write >/dev/null   # stage times, from the benchmarks
+    say "profile '$PROFILE' done in $((SECONDS - t0)) s; results in results/$(progal profile "$PROFILE" --field name)/ (stage times: manifest.json)"
+    ;;
+  unlock)
+    bootstrap
+    snakemake_run --unlock
+    say "workflow unlocked: rerun ./reproduce.sh --profile $PROFILE (finished jobs are kept)"
     ;;
   test)
     bootstrap

@@ -230,6 +230,7 @@ def _parse(*args: str) -> subprocess.CompletedProcess:
         (("table", "T1", "--profile", "paper"), "verb=table profile=paper cluster= args=T1"),
         (("--profile=smoke", "figure", "F2"), "verb=figure profile=smoke cluster= args=F2"),
         (("targets", "--json"), "verb=targets profile=default cluster= args=--json"),
+        (("unlock", "--profile", "smoke"), "verb=unlock profile=smoke cluster= args="),
         (
             ("test", "-k", "x", "--profile", "y"),
             "verb=test profile=default cluster= args=-k x --profile y",

@@ -102,3 +102,34 @@ def test_resume_refuses_another_config(tmp_path) -> None:
             meta={"config": {"variant": "other"}},
             progress=False,
         )
+
+
+def test_an_interrupted_run_saves_its_steps_and_resumes_to_the_same_weights(tmp_path) -> None:
+    """Ctrl-C at step 23 (between checkpoints 15 and 30) keeps all 23 steps."""
+    full, _ = _fit(tmp_path, name="full.pt")
+
+    class Interrupted(Regressor):
+        calls = 0
+
+        def forward(self, batch):
+            Interrupted.calls += 1
+            if Interrupted.calls == 24:
+                raise KeyboardInterrupt
+            return super().forward(batch)
+
+    torch.manual_seed(123)
+    with pytest.raises(KeyboardInterrupt):
+        train(
+            Interrupted(),
+            _data(),
+            CFG,
+            seed=3,
+            ckpt_path=tmp_path / "cut.pt",
+            meta=META,
+            progress=False,
+        )
+    assert load_train_state(tmp_path / "cut.pt")["step"] == 23
+    resumed, res = _fit(tmp_path, name="cut.pt")
+    assert res.resumed_from == 23
+    for p1, p2 in zip(full.parameters(), resumed.parameters(), strict=True):
+        torch.testing.assert_close(p1, p2)

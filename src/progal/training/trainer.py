@@ -168,20 +168,33 @@ def train(
         dynamic_ncols=True,
         mininterval=0.2 if sys.stderr.isatty() else 30.0,  # a log file gets a line per 30 s
     )
-    for step in bar:
-        if stop_at is not None and step >= stop_at:
-            return TrainResult(step, save(step), losses, start)
-        batch = next(it)
-        loss, loss_dict = model(batch)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-        opt.step()
-        sched.step()
-        losses = {k: float(v) for k, v in loss_dict.items()}
-        bar.set_postfix({k: f"{v:.3g}" for k, v in losses.items()}, refresh=False)
-        if (step + 1) % cfg.checkpoint_every == 0 and step + 1 < cfg.steps:
-            save(step + 1)
+    done = start  # steps completed: what an interrupted run saves
+    try:
+        for step in bar:
+            if stop_at is not None and step >= stop_at:
+                return TrainResult(step, save(step), losses, start)
+            batch = next(it)
+            loss, loss_dict = model(batch)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+            opt.step()
+            sched.step()
+            done = step + 1
+            losses = {k: float(v) for k, v in loss_dict.items()}
+            bar.set_postfix({k: f"{v:.3g}" for k, v in losses.items()}, refresh=False)
+            if (step + 1) % cfg.checkpoint_every == 0 and step + 1 < cfg.steps:
+                save(step + 1)
+    except KeyboardInterrupt:
+        # Ctrl-C (SIGINT) keeps the steps since the last checkpoint: the state is saved at the
+        # last completed step, and the same command resumes from it (batches are replayed).
+        save(done)
+        print(
+            f"\n[progal] interrupted: training state saved at step {done} in {ckpt_path}; "
+            "rerun the same command to resume",
+            file=sys.stderr,
+        )
+        raise
     spent = save(cfg.steps)
     model.eval()
     return TrainResult(cfg.steps, spent, losses, start)
