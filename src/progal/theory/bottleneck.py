@@ -280,18 +280,13 @@ def run(
     seed: int = 0,
 ) -> dict[str, Any]:
     """``progal theory bottleneck``: every variant whose checkpoint exists; the rest listed."""
-    from progal.models.checkpoint import load_checkpoint
-    from progal.theory.trained import load_arrays, provenance, record
+    from progal.theory.trained import existing_policies, load_arrays, provenance, record
 
     torch.set_num_threads(1)
     data = load_arrays(arrays)
-    rows, used, missing = [], {}, []
-    for name, path in checkpoints.items():
-        if not Path(path).exists():
-            missing.append({"variant": name, "path": str(path)})
-            continue
-        policy, _ = load_checkpoint(path)
-        used[name] = provenance(Path(path))
+    rows = []
+    loaded, used, missing = existing_policies(checkpoints)
+    for name, policy in loaded:
         expected = "fails" if policy.config.fast_gets_language else "holds"
         rows += check_bottleneck(name, policy, data, k=k, replicates=replicates, n_rand=n_rand,
                                  seed=seed, expected=expected)  # fmt: skip

@@ -243,18 +243,13 @@ def run(
     seed: int = 0,
 ) -> dict[str, Any]:
     """``progal theory bound``: every variant whose checkpoint exists; the others listed."""
-    from progal.models.checkpoint import load_checkpoint
-    from progal.theory.trained import load_arrays, provenance, record
+    from progal.theory.trained import existing_policies, load_arrays, provenance, record
 
     torch.set_num_threads(1)
     data = load_arrays(arrays)
-    rows, used, missing = [], {}, []
-    for name, path in checkpoints.items():
-        if not Path(path).exists():
-            missing.append({"variant": name, "path": str(path)})
-            continue
-        policy, _ = load_checkpoint(path)
-        used[name] = provenance(Path(path))
+    rows = []
+    loaded, used, missing = existing_policies(checkpoints)
+    for name, policy in loaded:
         rows += [r.to_json() for r in check_bound(name, policy, data, ns=ns, trials=trials,
                                                   n_boot=n_boot, seed=seed)]  # fmt: skip
     return record(

@@ -51,6 +51,21 @@ def provenance(path: Path | None) -> dict[str, Any] | None:
     return {"path": repo_relative(path), "sha256": file_digest(path)}
 
 
+def existing_policies(checkpoints: dict[str, Path]) -> tuple[list, dict, list]:
+    """The variants whose checkpoint exists, loaded: ([(name, policy)], their provenance,
+    the missing ones as {variant, path}); a check runs for what exists and lists the rest."""
+    from progal.models.checkpoint import load_checkpoint
+
+    loaded, used, missing = [], {}, []
+    for name, path in checkpoints.items():
+        if not Path(path).exists():
+            missing.append({"variant": name, "path": repo_relative(path)})
+            continue
+        loaded.append((name, load_checkpoint(path)[0]))
+        used[name] = provenance(Path(path))
+    return loaded, used, missing
+
+
 def record(check: str, rows: list[dict], **extra: Any) -> dict[str, Any]:
     """The JSON document of one check: its rows and the provenance of the run."""
     return {"check": check, "git": git_commit(), **extra, "rows": rows}

@@ -78,6 +78,7 @@ def notebook(args: argparse.Namespace) -> int:
 
 
 def run_notebook(target, profile):  # -> Path
+    import json
     import os
     import tempfile
     from pathlib import Path
@@ -115,6 +116,13 @@ def run_notebook(target, profile):  # -> Path
                 f"{target.source.name} failed in cell {err.exec_count}: "
                 f"{err.ename}: {err.evalue} (the executed copy: {failed})"
             ) from None
+        # papermill records the temporary paths it ran from: keep repository paths instead
+        # (no machine paths in results, and the same bytes for the same run)
+        nb = json.loads(partial.read_text())
+        nb.setdefault("metadata", {}).setdefault("papermill", {}).update(
+            input_path=repo_relative(target.source), output_path=repo_relative(out)
+        )
+        partial.write_text(json.dumps(nb, indent=1, ensure_ascii=False) + "\n")
         os.replace(partial, out)
     return out
 
