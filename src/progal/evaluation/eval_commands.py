@@ -64,6 +64,21 @@ def _subject(args: argparse.Namespace, profile):
     return AgentSpec(name, policy=args.policy), {"policy": name}, name
 
 
+def _save_result(
+    profile, args: argparse.Namespace, kind: str, name: str, identity: dict, **payload
+) -> None:
+    """``results/<profile>/eval/<kind>/<split>/<name>/seed<k>.json`` (a checkpoint other than
+    the variant's own goes under ``other/<sha>``), with the identity, split and commit."""
+    from progal.config import git_commit
+    from progal.utils.io import atomic_write_json
+
+    out = profile.results_dir / "eval" / kind / args.split / name
+    if getattr(args, "checkpoint", None):
+        out = out / "other" / identity["checkpoint_sha256"][:12]
+    doc = {**identity, "split": args.split, "commit": git_commit()["commit"], **payload}
+    atomic_write_json(out / f"seed{args.seed}.json", doc)
+
+
 def _configure(p: argparse.ArgumentParser) -> None:
     from progal.evaluation.evaluator import BENCHMARKS
 
@@ -233,11 +248,9 @@ def _configure_li(p: argparse.ArgumentParser) -> None:
 def language_ignorance_cmd(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
-    from progal.config import git_commit
     from progal.evaluation.evaluator import build_agent
     from progal.evaluation.language_ignorance import TYPES, language_ignorance
     from progal.evaluation.seeds import split_base
-    from progal.utils.io import atomic_write_json
 
     _check_split(args)
     profile = load_profile(args.profile)
@@ -261,19 +274,7 @@ def language_ignorance_cmd(args: argparse.Namespace) -> int:
         )
         table.append(row)
         probes[kind] = [asdict(p) for p in scene_probes]
-    out = profile.results_dir / "eval" / "language_ignorance" / args.split / name
-    if args.checkpoint:
-        out = out / "other" / identity["checkpoint_sha256"][:12]
-    atomic_write_json(
-        out / f"seed{args.seed}.json",
-        {
-            **identity,
-            "split": args.split,
-            "commit": git_commit()["commit"],
-            "table": table,
-            "probes": probes,
-        },
-    )
+    _save_result(profile, args, "language_ignorance", name, identity, table=table, probes=probes)
     print_table(table, as_json=args.json, title=f"Lambda, {name} ({args.split} scenes)")
     return 0
 
@@ -406,11 +407,9 @@ def _configure_probes(p: argparse.ArgumentParser) -> None:
     table=True,
 )
 def language_probes_cmd(args: argparse.Namespace) -> int:
-    from progal.config import git_commit
     from progal.evaluation.evaluator import build_agent
     from progal.evaluation.probes import probe_table, run_probes
     from progal.evaluation.seeds import split_base
-    from progal.utils.io import atomic_write_json
 
     _check_split(args)
     profile = load_profile(args.profile)
@@ -423,18 +422,6 @@ def language_probes_cmd(args: argparse.Namespace) -> int:
         final=args.final,
     )
     table = probe_table(rows)
-    out = profile.results_dir / "eval" / "language_probes" / args.split / name
-    if args.checkpoint:
-        out = out / "other" / identity["checkpoint_sha256"][:12]
-    atomic_write_json(
-        out / f"seed{args.seed}.json",
-        {
-            **identity,
-            "split": args.split,
-            "commit": git_commit()["commit"],
-            "table": table,
-            "rows": rows,
-        },
-    )
+    _save_result(profile, args, "language_probes", name, identity, table=table, rows=rows)
     print_table(table, as_json=args.json, title=f"language probes, {name}")
     return 0
