@@ -29,7 +29,7 @@ def tiny_backbone(tmp_path_factory) -> Path:
     from progal.config import BackboneConfig
     from progal.perception.backbone import DenseBackbone, save_backbone
 
-    cfg = BackboneConfig(channels=(8, 8, 64))  # token_dim 77, as the registered variants
+    cfg = BackboneConfig(channels=(8, 8, 64))  # token_dim 81, as the registered variants
     torch.manual_seed(0)
     path = tmp_path_factory.mktemp("backbone") / "backbone.pt"
     return save_backbone(path, DenseBackbone(cfg.channels), cfg, {"data": "untrained (test)"})

@@ -16,6 +16,7 @@ from progal.perception.alignment import iter_demo_files, track_demo
 from progal.perception.backbone import (
     CLASSES,
     IGNORE,
+    SUBCELL_DIM,
     BackbonePretraining,
     DenseBackbone,
     class_weights,
@@ -23,6 +24,7 @@ from progal.perception.backbone import (
     load_backbone,
     pretraining_frames,
     save_backbone,
+    subcell_pool,
 )
 from progal.perception.detector import Frame, make_detector
 from progal.perception.detector_eval import match, score_frame
@@ -125,6 +127,25 @@ def check_pixels_only(det, meta, traj, tiny_backbone) -> None:
         assert np.allclose([d.confidence for d in a], [d.confidence for d in b], atol=1e-6)
     states = track_demo(meta, traj, detector="learned", backbone=tiny_backbone)
     assert len(states) == traj["obs"]["sensor_data"]["base_camera"]["rgb"].shape[0]
+
+
+def test_subcell_pool_finds_the_centre_peak_inside_its_cell() -> None:
+    """The sub-cell token channels: a single centre peak gives its offset from the cell's
+    centre (cell units), the depth under it and the peak logit; the token width agrees."""
+    centre = torch.full((1, 1, 16, 16), -10.0)
+    centre[0, 0, 3, 13] = 10.0
+    depth = torch.zeros(1, 1, 16, 16)
+    depth[0, 0, 3, 13] = 0.5
+    out = subcell_pool(centre, depth, 2)
+    assert out.shape == (1, 4, SUBCELL_DIM)
+    u, v, d, peak = out[0, 1].tolist()  # row 0, column 1: pixels 0-7 x 8-15
+    assert (u, v) == pytest.approx((5.5 / 8 - 0.5, 3.5 / 8 - 0.5), abs=1e-4)
+    assert (d, peak) == pytest.approx((0.5, 10.0), abs=1e-4)
+    assert out[0, 0, :2].abs().max() < 1e-6  # an empty cell: uniform weights, centred
+    with pytest.raises(ValueError, match="multiple"):
+        subcell_pool(torch.zeros(1, 1, 12, 12), torch.zeros(1, 1, 12, 12), 8)
+    net = DenseBackbone(channels=(8, 8, 16))
+    assert net.tokens(torch.zeros(1, 4, 32, 32), 8).shape == (1, 64, net.token_dim)
 
 
 def test_touching_instances_are_split_at_their_centre_peaks() -> None:

@@ -61,6 +61,9 @@ class ProgalConfig:
     ``encoder`` / ``token_dim``: where ``no_gsm``'s patch tokens come from, as for the image
     baselines (:class:`MonolithicConfig`): the frozen pretrained backbone, or a conv stem
     trained from scratch (checkpoints made before the backbone existed).
+    ``query_norm``: LayerNorm on SACA's queries (both hops) before the scaled dot product, so
+    the attention's sharpness no longer depends on how the query embedding is parameterised
+    (the ``*_qnorm`` controls; :class:`progal.models.modeling.ProgalModel`).
     """
 
     name: str = "progal"
@@ -88,7 +91,8 @@ class ProgalConfig:
     detector: str = "learned"
     fast_geometry: bool = True
     encoder: str = "backbone"
-    token_dim: int = 77
+    token_dim: int = 81
+    query_norm: bool = False
 
     def __post_init__(self) -> None:
         for key in ("d", "hidden", "entity_dim", "q_dim", "action_dim", "chunk"):
@@ -190,7 +194,7 @@ class MonolithicConfig:
     chunk: int = 8
     keypoints: bool = False
     encoder: str = "backbone"
-    token_dim: int = 77
+    token_dim: int = 81
     oracle_maps: bool = False
 
     def __post_init__(self) -> None:
@@ -272,6 +276,10 @@ VARIANTS: dict[str, Callable[[], VariantConfig]] = {
     "entropy_only": lambda: ProgalConfig(name="entropy_only", clarify_gate="entropy"),
     "progal_oracle": lambda: ProgalConfig(name="progal_oracle", detector="oracle"),
     "progal_graph": lambda: ProgalConfig(name="progal_graph", relational_keys=True),
+    "progal_qnorm": lambda: ProgalConfig(name="progal_qnorm", query_norm=True),
+    "no_slow_qnorm": lambda: ProgalConfig(
+        name="no_slow_qnorm", query_from="instruction", query_norm=True
+    ),
     "base_vla": lambda: MonolithicConfig(name="base_vla", policy="base_vla", chunk=1),
     "base_oft": lambda: MonolithicConfig(name="base_oft", policy="base_oft"),
     "base_oft_oracle": lambda: MonolithicConfig(
@@ -357,6 +365,16 @@ VARIANT_INFO: dict[str, VariantInfo] = {
         "(relational_keys); the control that decides whether the default keeps them off",
         "none (a design control; the paper's GSM is 'a 3D entity-centric graph')",
     ),
+    "progal_qnorm": VariantInfo(
+        "SACA's queries (both hops) LayerNormed before the dot product: attention sharpness "
+        "independent of the query embedding's parameterisation (query_norm)",
+        "none (a control: is the no_slow collapse the missing planner or the query's scale?)",
+    ),
+    "no_slow_qnorm": VariantInfo(
+        "no_slow on progal_qnorm: Q = LayerNorm(Embed_sym(L)); differs from progal_qnorm in "
+        "query_from only",
+        "none (a control for the no_slow row, beside progal_qnorm)",
+    ),
     "base_vla": VariantInfo(
         "monolithic image + instruction-token policy (the pretrained backbone's frozen patch "
         "tokens), 7 x 256 action bins (no grounding)",
@@ -377,7 +395,11 @@ VARIANT_INFO: dict[str, VariantInfo] = {
 
 #: The reference each variant is compared with field by field: the full model, or for the
 #: image baselines' control the Base OFT it extends.
-REFERENCE: dict[str, str] = {"base_oft_oracle": "base_oft", "base_vla": "base_oft"}
+REFERENCE: dict[str, str] = {
+    "base_oft_oracle": "base_oft",
+    "base_vla": "base_oft",
+    "no_slow_qnorm": "progal_qnorm",
+}
 
 #: The config fields each variant may change against its reference (tests check the diff is
 #: exactly this set, so an ablation that changes two things fails the suite). cond_L / cond_s
@@ -399,6 +421,8 @@ ALLOWED_DIFFERENCES: dict[str, frozenset[str]] = {
     "entropy_only": frozenset({"clarify_gate"}),
     "progal_oracle": frozenset({"detector"}),
     "progal_graph": frozenset({"relational_keys"}),
+    "progal_qnorm": frozenset({"query_norm"}),
+    "no_slow_qnorm": frozenset({"query_from"}),
     "base_oft": frozenset(),  # its own reference: a different policy class
     "base_vla": frozenset({"policy", "chunk"}),
     "base_oft_oracle": frozenset({"oracle_maps"}),

@@ -189,8 +189,12 @@ class ReferenceHop(nn.Module):
     REF_FIELDS = (5, 6, 7)  # ref_category, ref_colour, ref_size in TEMPLATE_FIELDS
     HIDDEN = 64  # both MLPs run on every entity of the batch: keep them narrow (CPU cost)
 
-    def __init__(self, d: int, hidden: int, query_from: str, instruction_dim: int) -> None:
+    def __init__(
+        self, d: int, hidden: int, query_from: str, instruction_dim: int, norm: bool = False
+    ) -> None:
         super().__init__()
+        # query_norm: the reference query LayerNormed as SACA's (ProgalModel.query)
+        self.norm = nn.LayerNorm(d) if norm else None
         if query_from == "template":
             self.tables = nn.ModuleList(
                 nn.Embedding(len(TEMPLATE_FIELDS[i][1]) + 1, d) for i in self.REF_FIELDS
@@ -220,6 +224,8 @@ class ReferenceHop(nn.Module):
             x = language_query_input(batch, self.query_from)
             q = self.from_language(x)
             has_ref = torch.sigmoid(self.gate(x)).squeeze(-1)
+        if self.norm is not None:
+            q = self.norm(q)
         desc = torch.cat([feats[..., SLICES[s]] for s in ("category", "colour", "extent")], -1)
         logits = (self.keys(desc) @ q.unsqueeze(-1)).squeeze(-1) / math.sqrt(self.d)
         a = logits.masked_fill(~mask, float("-inf")).softmax(-1)
@@ -478,12 +484,17 @@ class ProgalModel(nn.Module):
             )
             if cfg.uses_reference_hop:
                 self.reference = ReferenceHop(
-                    cfg.d, cfg.hidden, cfg.query_from, cfg.instruction_dim
+                    cfg.d, cfg.hidden, cfg.query_from, cfg.instruction_dim, cfg.query_norm
                 )
         elif cfg.has_saca:
             self.embed_patches = PatchGround(cfg)
         if cfg.use_obs_features:
             self.obs_encoder = EntitySetEncoder(cfg.entity_dim, cfg.hidden, cfg.obs_dim)
+        if cfg.query_norm and cfg.has_saca:
+            # The template query's norm grows to ~150 in training, an MLP of L's stays at 1-3
+            # (logit spread 41 against 0.2-1.7): LayerNorm fixes both at sqrt(d) times a
+            # learned gain, so only the direction differs between the query sources.
+            self.query_norm = nn.LayerNorm(cfg.d)
         self.saca = SACA(cfg.d)
         self.pi_fast = FastPolicy(cfg)
         # The training rows' statistics of L (the sentence embedding), saved with the weights;
@@ -520,9 +531,11 @@ class ProgalModel(nn.Module):
 
     def query(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         if self.cfg.query_from == "template":
-            return self.embed_sym(batch["template_tokens"])
-        batch = self.standardised(batch)
-        return self.embed_sym(language_query_input(batch, self.cfg.query_from))
+            q = self.embed_sym(batch["template_tokens"])
+        else:
+            batch = self.standardised(batch)
+            q = self.embed_sym(language_query_input(batch, self.cfg.query_from))
+        return self.query_norm(q) if self.cfg.query_norm else q
 
     def ground(
         self, batch: dict[str, torch.Tensor]

@@ -51,6 +51,9 @@ DEPTH_OFFSET_M = 1.0
 TOKEN_GRID = 8
 #: Channels of :func:`oracle_maps`: the one-hot pixel classes and the depth.
 ORACLE_DIM = len(CLASSES) + 1
+#: Channels of :func:`subcell_pool`: the centre peak's offset in its cell (u, v), the depth
+#: there and the peak's centre logit.
+SUBCELL_DIM = 4
 
 
 def _block(cin: int, cout: int) -> nn.Sequential:
@@ -106,14 +109,16 @@ class DenseBackbone(nn.Module):
 
     @property
     def token_dim(self) -> int:
-        """Channels of :meth:`tokens`: the bottleneck plus the four heads' outputs."""
-        return self.channels[2] + sum(self.HEADS.values())
+        """Channels of :meth:`tokens`: the bottleneck, the four heads' outputs and the
+        :func:`subcell_pool` channels."""
+        return self.channels[2] + sum(self.HEADS.values()) + SUBCELL_DIM
 
     def tokens(self, x: torch.Tensor, grid: int) -> torch.Tensor:
         """(B, grid * grid, token_dim) patch tokens for the image policies: the 1/4-resolution
-        bottleneck and the heads' logits, each average-pooled to a ``grid`` x ``grid`` grid.
-        The heads' channels carry what pretraining made explicit (class, colour, size, centre);
-        the bottleneck carries the rest."""
+        bottleneck and the heads' logits, each average-pooled to a ``grid`` x ``grid`` grid,
+        and where in its cell the centre heatmap peaks (:func:`subcell_pool`). The heads'
+        channels carry what pretraining made explicit (class, colour, size, centre); the
+        bottleneck carries the rest."""
         return self.heads_and_tokens(x, grid)[1]
 
     def heads_and_tokens(
@@ -125,7 +130,42 @@ class DenseBackbone(nn.Module):
         heads = self.head(self.decode(f1, f2, f3))
         maps = [F.adaptive_avg_pool2d(f3, grid), F.adaptive_avg_pool2d(heads, grid)]
         out = dict(zip(self.HEADS, heads.split(list(self.HEADS.values()), 1), strict=True))
-        return out, torch.cat(maps, 1).flatten(2).transpose(1, 2)
+        pooled = torch.cat(maps, 1).flatten(2).transpose(1, 2)
+        return out, torch.cat([pooled, subcell_pool(out["centre"], x[:, 3:4], grid)], -1)
+
+
+def subcell_pool(centre: torch.Tensor, depth: torch.Tensor, grid: int) -> torch.Tensor:
+    """Where in each token cell the object-centre heatmap peaks: (B, grid * grid, 4).
+
+    Average pooling to the 8 x 8 token grid keeps *what* is in a 16-px cell but not *where*:
+    on our camera a cell spans several centimetres of table, more than a grasp tolerates, and
+    the first Base OFT sweep (average-pooled tokens only) fit its translation actions at
+    training R^2 <= 0.5 and never succeeded on validation. A ViT's patch embedding (the
+    baselines' encoders in the paper) sees every pixel of its patch; this gives the frozen
+    tokens the same: a spatial soft-argmax (Levine et al. 2016) of the full-resolution centre
+    logits inside each cell, i.e. the expected offset (u, v) from the cell's centre in cell
+    units (-0.5..0.5), the expected input depth channel under the same weights, and the
+    cell's largest centre logit (how sure the cell holds a centre at all). Category-agnostic,
+    the same for every instruction, like the rest of the tokens.
+
+    ``centre``: (B, 1, H, W) logits; ``depth``: (B, 1, H, W), the backbone's depth input;
+    H and W multiples of ``grid``."""
+    b, _, h, w = centre.shape
+    if h % grid or w % grid:
+        raise ValueError(f"frame {h}x{w} px is not a multiple of the {grid}x{grid} token grid")
+    ch, cw = h // grid, w // grid
+
+    def cells(m: torch.Tensor) -> torch.Tensor:  # (B, 1, H, W) -> (B, grid^2, ch * cw)
+        m = m.reshape(b, grid, ch, grid, cw).permute(0, 1, 3, 2, 4)
+        return m.reshape(b, grid * grid, ch * cw)
+
+    logits = cells(centre.float())
+    weights = logits.softmax(-1)
+    ys = ((torch.arange(ch, dtype=torch.float32) + 0.5) / ch - 0.5).repeat_interleave(cw)
+    xs = ((torch.arange(cw, dtype=torch.float32) + 0.5) / cw - 0.5).repeat(ch)
+    u, v = (weights * xs).sum(-1), (weights * ys).sum(-1)
+    d = (weights * cells(depth.float())).sum(-1)
+    return torch.stack([u, v, d, logits.amax(-1)], -1)
 
 
 @torch.inference_mode()

@@ -22,7 +22,9 @@ from progal.envs.episode import SUITE_NAMES
 from progal.models.configuration import MonolithicConfig, VariantConfig
 from progal.utils.io import atomic_save
 
-CACHE_FORMAT = 3  # 3: one cache per detector; 2: chunks cut at sub-goal ends, positive_uv
+# 4: tokens with the sub-cell centre channels; 3: one cache per detector;
+# 2: chunks cut at sub-goal ends, positive_uv
+CACHE_FORMAT = 4
 
 
 def demo_root(profile: Profile) -> Path:
