@@ -23,8 +23,8 @@ from progal.config import load_profile, repo_relative
 from progal.envs.episode import SUITE_NAMES
 from progal.perception.alignment import iter_demo_files
 from progal.perception.backbone import frame_tokens, load_backbone
-from progal.training.commands import CHUNK
 from progal.training.data import _key, arrays_path, backbone_path, demo_dirs
+from progal.training.runs import CHUNK
 from progal.training.sweep import validation_arrays_path
 from progal.utils.io import atomic_save
 

@@ -9,7 +9,7 @@ import pytest
 
 from progal.config import ConfigError
 from progal.evaluation.evaluator import RowFile, plan_cells, summarise
-from progal.evaluation.seeds import EVAL_SEED_BASE, VALIDATION_SEED_BASE
+from progal.seeds import EVAL_SEED_BASE, VALIDATION_SEED_BASE
 
 
 def test_cells_spread_suites_pair_scenes_and_filter() -> None:

@@ -367,7 +367,7 @@ def test_train_variant_sets_proprio_stats_from_the_training_arrays(monkeypatch, 
     """``progal train`` and the sweep standardise q_t by the arrays they train on."""
     import progal.training.data as data_mod
     from progal.config import TrainConfig, load_profile
-    from progal.training.commands import train_variant
+    from progal.training.runs import train_variant
 
     g = torch.Generator().manual_seed(0)
     n, cfg = 12, variant_config("base_oft")

@@ -26,8 +26,9 @@ from progal.perception.backbone import (
     save_backbone,
     subcell_pool,
 )
-from progal.perception.detector import Frame, make_detector
+from progal.perception.detector import Frame
 from progal.perception.detector_eval import match, score_frame
+from progal.perception.detector_factory import make_detector
 from progal.perception.learned_detector import LearnedDetector
 from progal.training.trainer import train
 

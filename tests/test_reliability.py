@@ -134,7 +134,7 @@ def test_a_torch_file_written_through_atomic_save_does_not_embed_its_temp_name(t
 def test_rollout_files_are_byte_identical_and_keep_timings_apart(tmp_path, monkeypatch) -> None:
     import progal.evaluation.agents as agents
     import progal.evaluation.rollout as rollout
-    from progal.training.commands import rollout_suites
+    from progal.evaluation.nominal import rollout_suites
 
     ckpt = _policy_checkpoint(tmp_path / "policy.pt")
     clock = iter(range(1, 100))

@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from progal.evaluation.seeds import (
+from progal.models.baselines import from_bins, to_bins
+from progal.seeds import (
     BLOCK,
     EVAL_SEED_BASE,
     RETIRED_SEED_BASE,
@@ -18,12 +19,11 @@ from progal.evaluation.seeds import (
     check_scene_seeds,
     split_base,
 )
-from progal.models.baselines import from_bins, to_bins
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "progal"
 #: The only modules that may name the evaluation block: where it is defined, the rollout loop
 #: that checks it, and the command that the workflow's final rollouts run.
-MAY_NAME_EVAL = {"evaluation/seeds.py", "evaluation/rollout.py"}
+MAY_NAME_EVAL = {"seeds.py", "evaluation/rollout.py"}
 
 
 def test_blocks_are_disjoint_and_named() -> None:

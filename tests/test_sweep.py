@@ -180,7 +180,8 @@ def test_training_summary_reads_train_records_and_sweep_time(tmp_path) -> None:
 
     import yaml
 
-    from progal.training.commands import run_dir, training_summary
+    from progal.training.commands import training_summary
+    from progal.training.runs import run_dir
     from progal.utils.io import atomic_write_json
 
     name = f"test-summary-{tmp_path.name}"

@@ -38,9 +38,9 @@ def main() -> None:
     from progal.envs.episode import SUITE_NAMES
     from progal.evaluation.agents import make_agent
     from progal.evaluation.rollout import make_eval_env, run_episode
-    from progal.evaluation.seeds import check_scene_seeds
     from progal.models.configuration import variant_config
     from progal.models.modeling import make_policy
+    from progal.seeds import check_scene_seeds
     from progal.training.data import arrays_path, backbone_path, demo_root, policy_inputs
     from progal.training.trainer import seed_everything, train
 

@@ -39,8 +39,8 @@ def main() -> None:
     from progal.models.checkpoint import save_checkpoint
     from progal.models.configuration import variant_config
     from progal.models.modeling import make_policy
-    from progal.training.commands import CHUNK
     from progal.training.data import policy_inputs, training_arrays
+    from progal.training.runs import CHUNK
     from progal.training.trainer import seed_everything, train
 
     profile = load_profile(args.profile)

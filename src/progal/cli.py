@@ -1,9 +1,11 @@
 """The ``progal`` command line: one subcommand per stage.
 
 Subcommands are contributed by the stage modules listed in ``COMMAND_MODULES``; each
-module calls :func:`command` to register a function and its argument setup, so a new
-stage adds its command without touching this file's logic. Every command that prints a
-table takes ``--json`` and prints the same rows as JSON.
+module calls :func:`progal.command_registry.command` to register a function and its argument
+setup, so a new stage adds its command without touching this file's logic. Every command that
+prints a table takes ``--json`` and prints the same rows as JSON. This module is the top of the
+import layers: it imports the stage modules (by name, when it builds the parser), and they
+import only the registry, never this module.
 
 Errors have one exit path (:func:`main`): a bad argument or a bad input file is one line on
 stderr naming the input and the fix, exit status 2, no traceback, and nothing written.
@@ -15,8 +17,8 @@ import argparse
 import importlib
 import os
 import sys
-from collections.abc import Callable
-from dataclasses import dataclass
+
+from progal.command_registry import COMMANDS
 
 COMMAND_MODULES = [
     "progal.doctor",
@@ -35,67 +37,12 @@ COMMAND_MODULES = [
 ]
 
 
-@dataclass(frozen=True)
-class Command:
-    name: str
-    help: str
-    run: Callable[[argparse.Namespace], int | None]
-    configure: Callable[[argparse.ArgumentParser], None] | None
-    table: bool
-
-
-COMMANDS: dict[str, Command] = {}
-
-
-def positive_int(text: str) -> int:
-    """``argparse`` type of every count (episodes, steps, rows): an integer >= 1.
-
-    A zero or negative count used to run and write an empty or untrained result (0/0 and
-    NaN rates, an untrained ``policy.pt``), or silently fall back to the profile's count."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer: give a count >= 1") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is not a positive count: give a count >= 1")
-    return value
-
-
-def non_negative_int(text: str) -> int:
-    """``argparse`` type of a seed or an index: an integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer: give one >= 0") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} is negative: give an integer >= 0")
-    return value
-
-
 class _Parser(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose errors are one line (the usage block is in ``--help``), in
     the same form as every other user error of :func:`main`."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
-
-
-def command(
-    name: str,
-    help: str,
-    configure: Callable[[argparse.ArgumentParser], None] | None = None,
-    *,
-    table: bool = False,
-) -> Callable[[Callable[[argparse.Namespace], int | None]], Callable]:
-    """Register ``fn(args) -> exit code`` as ``progal <name>``; ``table=True`` adds ``--json``."""
-
-    def decorate(fn: Callable[[argparse.Namespace], int | None]) -> Callable:
-        if name in COMMANDS:
-            raise ValueError(f"command {name!r} registered twice")
-        COMMANDS[name] = Command(name, help, fn, configure, table)
-        return fn
-
-    return decorate
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -4,6 +4,12 @@ A profile is checked twice: against the JSON schema ``workflow/config.schema.yam
 keys, types, ranges; the same schema the Snakefile validates with) and by the dataclasses'
 ``__post_init__`` (combinations). Every results directory gets the resolved profile and the
 git commit beside it (:func:`write_run_record`), so a number can be traced to its run.
+
+Layering: this module is on the floor (with :mod:`progal.errors` and :mod:`progal.utils`), since
+every stage reads its section of a profile. Its one import from above is lazy and one-way: a
+profile checks its variant names against the registry :data:`progal.models.configuration.
+VARIANTS` when it is constructed, and that registry imports nothing that imports this module
+(:class:`~progal.errors.ConfigError` lives in :mod:`progal.errors`, re-exported here).
 """
 
 from __future__ import annotations
@@ -18,17 +24,13 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from progal.errors import UserError
+from progal.errors import ConfigError
 from progal.utils.io import atomic_write_json
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIR = REPO_ROOT / "configs"
 #: A profile's name is a directory under results/: one path component, never ``..``.
 PROFILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
-
-
-class ConfigError(UserError, ValueError):
-    """A profile or model config is invalid; the message says which key and why."""
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ import platform
 import sys
 from importlib import metadata
 
-from progal.cli import command
+from progal.command_registry import command
 from progal.utils.render import NoRenderDeviceError, check_render_device
 from progal.utils.tables import print_table
 

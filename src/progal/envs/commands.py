@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from progal.cli import command, positive_int
+from progal.command_registry import command, positive_int
 from progal.envs.episode import suite_list
 from progal.utils.tables import print_table
 

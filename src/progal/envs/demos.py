@@ -33,22 +33,20 @@ episodes (seeds ``seed_offset + i``; DART noise from the seed).
 
 from __future__ import annotations
 
+import json
 import os
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from progal.errors import UserError
+from progal.errors import DemoError
 from progal.utils.io import atomic_path, atomic_write_json, read_json
 
 IMAGE_MODE = "rgb+depth+segmentation"
-
-
-class DemoError(UserError, OSError):
-    """A demonstration file is truncated or unreadable; the message names it and the fix."""
 
 
 @dataclass(frozen=True)
@@ -313,7 +311,7 @@ def collect_demos(
     env_id(suite)  # a clear error for an unknown suite
     if episodes < 1:
         raise ValueError(f"episodes={episodes!r}: at least 1")
-    from progal.evaluation.seeds import block_of, check_scene_seeds
+    from progal.seeds import block_of, check_scene_seeds
 
     settings = settings or DemoSettings()
     plan = shard_seeds(episodes, seed_offset, settings.episodes_per_shard)
@@ -428,6 +426,21 @@ def iter_demos(suite_dir: str | Path):
                     msg = f"demo shard {h5}: episode {ep['episode_id']} is unreadable ({err})"
                     raise DemoError(f"{msg}: {redo}") from err
                 yield ep, arrays
+
+
+def iter_demo_files(paths: list[str | Path]) -> Iterator[tuple[dict[str, Any], Any]]:
+    """``(episode meta, h5 group)`` for shard files (``shard_XXXX.h5``, json beside) or suite
+    directories (with ``index.json``, :func:`iter_demos`), in the given order."""
+    import h5py
+
+    for p in map(Path, paths):
+        if p.is_dir():
+            yield from iter_demos(p)
+            continue
+        meta = json.loads(p.with_suffix(".json").read_text())
+        with h5py.File(p, "r") as f:
+            for ep in meta["episodes"]:
+                yield ep, f[f"traj_{ep['episode_id']}"]
 
 
 def _read_group(group) -> dict[str, Any]:

@@ -2,7 +2,7 @@
 
 The envs of :mod:`progal.envs.tasks` take ``perturbation=`` at ``gym.make`` time: None (the
 nominal episode, nothing changes), a string such as ``"camera/viewpoint:3"`` (resolved by
-``progal.envs.perturbations.make_perturbation``), or any object with the hook methods below.
+:func:`progal.envs.perturbations.resolve_hooks`), or any object with the hook methods below.
 The base env calls them at fixed points, always in this order within one episode:
 
 1. ``on_episode_spec(spec, rng) -> spec``: in ``reset``, after the :class:`EpisodeSpec` is
@@ -22,6 +22,10 @@ The base env calls them at fixed points, always in this order within one episode
 the episode seed and the perturbation's name, shared by the four calls in the order above,
 so that a perturbed episode replays exactly from its seed. :class:`IdentityHooks` is a base
 class whose methods change nothing; a perturbation overrides the hooks it needs.
+
+This module is the protocol only, below the perturbation package that implements it (whose
+registry subclasses :class:`IdentityHooks`); turning a name into hooks is the package's own
+:func:`~progal.envs.perturbations.resolve_hooks`, so nothing here imports a perturbation.
 """
 
 from __future__ import annotations
@@ -66,23 +70,6 @@ class IdentityHooks:
 
     def on_obs(self, env: Any, obs: Any, rng: np.random.Generator) -> Any:
         return obs
-
-
-def resolve_hooks(perturbation: str | EpisodeHooks | None) -> EpisodeHooks | None:
-    """None -> None; a string -> ``progal.envs.perturbations.make_perturbation(string)``;
-    an object with the four hook methods -> itself; anything else -> TypeError."""
-    if perturbation is None:
-        return None
-    if isinstance(perturbation, str):
-        from progal.envs.perturbations import make_perturbation
-
-        return make_perturbation(perturbation)
-    if isinstance(perturbation, EpisodeHooks):
-        return perturbation
-    raise TypeError(
-        f"perturbation={perturbation!r}: give None, a name such as 'camera/viewpoint:3', or an "
-        f"object with on_episode_spec, on_instruction, on_episode, on_obs and a name"
-    )
 
 
 def episode_rng(seed: int, name: str) -> np.random.Generator:

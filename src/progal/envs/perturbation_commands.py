@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from progal.cli import command
+from progal.command_registry import command
 from progal.config import REPO_ROOT
 from progal.utils.tables import print_table
 

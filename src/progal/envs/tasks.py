@@ -83,7 +83,7 @@ from progal.envs.episode import (
     EpisodeSpec,
     sample_episode,
 )
-from progal.envs.hooks import EpisodeHooks, episode_rng, resolve_hooks
+from progal.envs.hooks import EpisodeHooks, episode_rng
 from progal.envs.objects import (
     ALL_OBJECT_SPECS,
     PLATE_RADIUS,
@@ -94,6 +94,7 @@ from progal.envs.objects import (
     grasp_offset,
     yaw_quat,
 )
+from progal.envs.perturbations import resolve_hooks
 from progal.envs.vocabulary import ObjectSpec
 
 SUITES: dict[str, str] = {

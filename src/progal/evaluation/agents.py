@@ -101,7 +101,8 @@ class ProgalAgent:
 
     def reset(self, env: Any) -> None:
         from progal.models.modeling import template_tokens
-        from progal.perception.detector import labels_from_env, make_detector
+        from progal.perception.detector import labels_from_env
+        from progal.perception.detector_factory import make_detector
         from progal.perception.gsm import GroundedStateModule
         from progal.planning.planner import instruction_embedding
         from progal.planning.scheduler import SubgoalScheduler

@@ -15,7 +15,7 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from progal.cli import command
+from progal.command_registry import command
 from progal.config import ConfigError
 
 if TYPE_CHECKING:

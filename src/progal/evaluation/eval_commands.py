@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from progal.cli import command
+from progal.command_registry import command
 from progal.config import ConfigError, load_profile
 from progal.utils.tables import print_table
 
@@ -115,7 +115,7 @@ def eval_cmd(args: argparse.Namespace) -> int:
         run_cells,
         summarise,
     )
-    from progal.evaluation.seeds import split_base
+    from progal.seeds import split_base
 
     profile = load_profile(args.profile)
     _check_split(args)
@@ -162,8 +162,8 @@ def _variant_spec(profile, variant: str, seed: int, recalibrated: bool, checkpoi
     from progal.evaluation.evaluator import AgentSpec, config_hash, file_sha256
     from progal.models.checkpoint import load_checkpoint
     from progal.models.configuration import trained_as
-    from progal.training.commands import run_dir
     from progal.training.data import backbone_path
+    from progal.training.runs import run_dir
 
     ckpt = checkpoint or run_dir(profile, trained_as(variant), seed) / "policy.pt"
     _, meta = load_checkpoint(ckpt)  # a clear error when missing or corrupt
@@ -250,7 +250,7 @@ def language_ignorance_cmd(args: argparse.Namespace) -> int:
 
     from progal.evaluation.evaluator import build_agent
     from progal.evaluation.language_ignorance import TYPES, language_ignorance
-    from progal.evaluation.seeds import split_base
+    from progal.seeds import split_base
 
     _check_split(args)
     profile = load_profile(args.profile)
@@ -294,7 +294,7 @@ def _configure_latency(p: argparse.ArgumentParser) -> None:
 def latency_cmd(args: argparse.Namespace) -> int:
     from progal.evaluation.evaluator import build_agent
     from progal.evaluation.rollout import evaluate
-    from progal.evaluation.seeds import VALIDATION_SEED_BASE
+    from progal.seeds import VALIDATION_SEED_BASE
     from progal.utils.io import atomic_write_json
 
     profile = load_profile(args.profile)
@@ -409,7 +409,7 @@ def _configure_probes(p: argparse.ArgumentParser) -> None:
 def language_probes_cmd(args: argparse.Namespace) -> int:
     from progal.evaluation.evaluator import build_agent
     from progal.evaluation.probes import probe_table, run_probes
-    from progal.evaluation.seeds import split_base
+    from progal.seeds import split_base
 
     _check_split(args)
     profile = load_profile(args.profile)

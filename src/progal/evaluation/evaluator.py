@@ -14,7 +14,7 @@ tidy row per episode to ``<out>/<policy>/seed<k>.jsonl``:
   seed and config give the same bytes whatever the worker count; wall-clock timings go to a
   separate ``seed<k>.timing.jsonl``.
 
-Scene seeds come from the split's block (:mod:`progal.evaluation.seeds`): the same scene is
+Scene seeds come from the split's block (:mod:`progal.seeds`): the same scene is
 used for every perturbation of one episode index (a paired design: a level is compared with the
 nominal run of the same scenes), and the episodes of a cell are spread over the four suites.
 """
@@ -216,7 +216,7 @@ def run_task(args: tuple[AgentSpec, list[Cell], int, bool]) -> list[tuple[Cell, 
     """Run the cells of one (suite, perturbation) task in one env; return their results."""
     from progal.envs.perturbations import make_perturbation
     from progal.evaluation.rollout import make_eval_env, run_episode
-    from progal.evaluation.seeds import block_of, check_scene_seeds
+    from progal.seeds import block_of, check_scene_seeds
 
     spec, cells, resolution, final = args
     suite, name = cells[0].task

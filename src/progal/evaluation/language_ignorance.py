@@ -170,7 +170,7 @@ def language_ignorance(
     """Lambda of one agent for one instruction type over ``scenes`` scenes of its suite."""
     from progal.envs.episode import sample_episode
     from progal.evaluation.rollout import make_eval_env
-    from progal.evaluation.seeds import block_of, check_scene_seeds
+    from progal.seeds import block_of, check_scene_seeds
 
     suite = TYPES[kind]
     env = make_eval_env(suite, resolution)

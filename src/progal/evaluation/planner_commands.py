@@ -13,7 +13,7 @@ import argparse
 import json
 from pathlib import Path
 
-from progal.cli import command
+from progal.command_registry import command
 from progal.config import ConfigError
 from progal.utils.tables import print_table
 

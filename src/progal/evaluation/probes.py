@@ -50,7 +50,7 @@ def run_probes(
     """Rows (scene seed, probe, success, outcome, clarified) over ``episodes`` Goal scenes."""
     from progal.envs.episode import sample_episode
     from progal.evaluation.rollout import make_eval_env, run_episode
-    from progal.evaluation.seeds import block_of, check_scene_seeds
+    from progal.seeds import block_of, check_scene_seeds
 
     seeds = [seed_base + 600_000 + i for i in range(episodes)]
     check_scene_seeds(seeds, block_of(seed_base), final=final)

@@ -9,7 +9,7 @@ fewer rendering milliseconds a step with 8-action chunks), executes the chunk op
 at success or at the suite's step limit. The outcome label (success / grounding / grasp / planning
 fail) is the env's own (``env.unwrapped.outcome()``).
 
-Scene seeds come from the blocks of :mod:`progal.evaluation.seeds`: validation scenes for every
+Scene seeds come from the blocks of :mod:`progal.seeds`: validation scenes for every
 choice made during development, the evaluation block only for the final evaluation
 (``final=True``), both disjoint from the demonstration seeds, so no evaluated scene was seen in
 training (the Goal suite's layouts included).
@@ -24,7 +24,7 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm.auto import tqdm
 
-from progal.evaluation.seeds import (
+from progal.seeds import (
     EVAL_SEED_BASE,
     VALIDATION_SEED_BASE,
     block_of,
@@ -210,7 +210,7 @@ def evaluate(
 ) -> list[EpisodeResult]:
     """``episodes`` rollouts on seeds ``seed_base + 10_000 * seed + i``: validation scenes by
     default; :data:`EVAL_SEED_BASE` only with ``final=True``, the final evaluation's call
-    (:func:`progal.evaluation.seeds.check_scene_seeds`)."""
+    (:func:`progal.seeds.check_scene_seeds`)."""
     seeds = [seed_base + 10_000 * seed + i for i in range(episodes)]
     check_scene_seeds(seeds, block_of(seed_base), final=final)
     env = make_eval_env(suite, resolution, perturbation)

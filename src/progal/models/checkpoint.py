@@ -28,16 +28,12 @@ from typing import Any
 import torch
 
 from progal.config import git_commit
-from progal.errors import UserError
+from progal.errors import CheckpointError
 from progal.models.configuration import config_from_dict
 from progal.models.modeling import make_policy
 from progal.utils.io import atomic_write_bytes
 
 FORMAT = 1
-
-
-class CheckpointError(UserError, RuntimeError):
-    """A checkpoint is missing or unusable; the message says how to remake it."""
 
 
 def torch_bytes(obj: Any) -> bytes:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from progal.cli import command
+from progal.command_registry import command
 from progal.utils.tables import print_table
 
 

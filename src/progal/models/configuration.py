@@ -4,6 +4,10 @@
 over it, so a new entry (``no_gsm``, ``cond_L``, ``base_vla``, ...) is covered unasked. A
 variant that needs a different network class names it in ``ProgalConfig.policy`` and registers
 that class in :data:`progal.models.modeling.POLICIES`.
+
+Plain dataclasses, no torch: the profile (:mod:`progal.config`) imports this registry to check
+its variant names, so this module imports only the floor (:mod:`progal.errors`) and perception's
+constants (:mod:`progal.perception.features`), never :mod:`progal.config` or a detector.
 """
 
 from __future__ import annotations
@@ -13,9 +17,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from progal.config import ConfigError
-from progal.perception.detector import DETECTOR_KINDS
-from progal.perception.features import ENTITY_FEATURE_DIM
+from progal.errors import ConfigError
+from progal.perception.features import DETECTOR_KINDS, ENTITY_FEATURE_DIM
 
 QUERY_SOURCES = ("template", "instruction", "instruction_phase")
 #: Phase slots of ``no_slow_phase``'s query (sub-goal index from gripper events, clipped): the
@@ -52,7 +55,7 @@ class ProgalConfig:
     ``reference_hop`` (on in the full model; :class:`progal.models.modeling.ReferenceHop`):
     the entity keys carry each entity's offset from the template's reference entity, found by
     a first attention over E_t; it only acts where SACA reads GSM entities.
-    ``detector``: what the GSM perceives through (:func:`progal.perception.detector.
+    ``detector``: what the GSM perceives through (:func:`progal.perception.detector_factory.
     make_detector`): ``learned`` (RGB-D pixels through the pretrained backbone; every main row)
     or ``oracle`` (the simulator's segmentation; the labelled "oracle perception" rows).
     ``fast_geometry``: pi_fast also reads the attended entity's centroid minus TCP, extent and

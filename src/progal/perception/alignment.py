@@ -25,15 +25,15 @@ in training.
 
 from __future__ import annotations
 
-import json
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from progal.perception.detector import DetectorNoise, Frame, labels_from_demo, make_detector
+from progal.envs.demos import iter_demo_files
+from progal.perception.detector import DetectorNoise, Frame, labels_from_demo
+from progal.perception.detector_factory import make_detector
 from progal.perception.features import SLICES
 from progal.perception.gsm import EntityState, GroundedStateModule, GSMConfig
 
@@ -62,23 +62,6 @@ def active_subgoal(t: int, events: list[int]) -> int:
     return int(sum(e < t for e in events))
 
 
-def iter_demo_files(paths: list[str | Path]) -> Iterator[tuple[dict[str, Any], Any]]:
-    """``(episode meta, h5 group)`` for shard files (``shard_XXXX.h5``, json beside) or suite
-    directories (with ``index.json``, progal.envs.demos), in the given order."""
-    import h5py
-
-    from progal.envs.demos import iter_demos
-
-    for p in map(Path, paths):
-        if p.is_dir():
-            yield from iter_demos(p)
-            continue
-        meta = json.loads(p.with_suffix(".json").read_text())
-        with h5py.File(p, "r") as f:
-            for ep in meta["episodes"]:
-                yield ep, f[f"traj_{ep['episode_id']}"]
-
-
 def track_demo(
     meta: dict[str, Any],
     traj: Any,
@@ -89,10 +72,10 @@ def track_demo(
     tokens_out: list | None = None,
 ) -> list[EntityState]:
     """E_t for every stored frame of a demo, with the nominal calibration of its json, through
-    the ``detector`` of :func:`progal.perception.detector.make_detector` (the oracle reads the
-    demo's segmentation-id table; the learned one, the pixels through ``backbone``). With the
-    learned detector and a ``tokens_out`` list, the frames' backbone tokens from the same
-    forward pass are appended to it (the image policies' inputs, computed once)."""
+    the ``detector`` of :func:`progal.perception.detector_factory.make_detector` (the oracle
+    reads the demo's segmentation-id table; the learned one, the pixels through ``backbone``).
+    With the learned detector and a ``tokens_out`` list, the frames' backbone tokens from the
+    same forward pass are appended to it (the image policies' inputs, computed once)."""
     det = make_detector(detector, labels=labels_from_demo(meta), backbone=backbone, noise=noise,
                         seed=int(meta["episode_seed"]))  # fmt: skip
     cam = traj["obs"]["sensor_data"]["base_camera"]

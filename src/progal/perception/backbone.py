@@ -22,7 +22,9 @@ a colour word means.
 
 Who reads it: :class:`progal.perception.learned_detector.LearnedDetector` (the default detector
 of every GSM-reading variant) and the image baselines and ``no_gsm``, whose patch tokens start
-from :meth:`DenseBackbone.tokens` (:mod:`progal.models.vision`).
+from :meth:`DenseBackbone.tokens` (:mod:`progal.models.vision`). Being below all of them, it
+reads demos through :mod:`progal.envs.demos` and raises :class:`progal.errors.CheckpointError`,
+importing no model, detector or alignment module.
 Departure (paper/departures.md): a 120k-parameter U-Net trained on our own frames stands in for
 open-vocabulary detectors and web-scale encoders; it knows only this benchmark's categories.
 """
@@ -40,6 +42,7 @@ from torch import nn
 
 from progal.config import BackboneConfig
 from progal.envs.vocabulary import COLOURS, SIZES
+from progal.errors import CheckpointError
 from progal.perception.features import ENTITY_CATEGORIES
 
 #: The per-pixel classes: 0 is background, then the entity categories in their feature order.
@@ -239,7 +242,7 @@ def pretraining_frames(
     """Every ``frame_stride``-th stored frame of the demos with its dense labels (at most
     ``max_frames``, evenly thinned): ``rgb`` (N, H, W, 3) uint8, ``depth`` (N, H, W) int16,
     ``class`` / ``colour`` / ``size`` / ``centre`` as :func:`dense_targets`. Deterministic."""
-    from progal.perception.alignment import iter_demo_files
+    from progal.envs.demos import iter_demo_files
 
     cols: dict[str, list[np.ndarray]] = {k: [] for k in ("rgb", "depth", "class", "colour",
                                                          "size", "centre")}  # fmt: skip
@@ -355,8 +358,6 @@ _LOADED: dict[str, DenseBackbone] = {}
 
 def load_backbone(path: str | Path) -> DenseBackbone:
     """The pretrained backbone at ``path`` in eval mode (cached per process), or a clear error."""
-    from progal.models.checkpoint import CheckpointError
-
     key = str(Path(path).resolve())
     if key in _LOADED:
         return _LOADED[key]

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from progal.cli import command
+from progal.command_registry import command
 from progal.utils.tables import print_table
 
 
@@ -200,8 +200,9 @@ def detector_eval_cmd(args: argparse.Namespace) -> int:
     from progal.config import load_profile, repo_relative
     from progal.envs.commands import _suites
     from progal.envs.perturbations import make_perturbation
-    from progal.perception.detector import labels_from_env, make_detector
+    from progal.perception.detector import labels_from_env
     from progal.perception.detector_eval import evaluate_detectors, summarise
+    from progal.perception.detector_factory import make_detector
     from progal.training.data import backbone_path
     from progal.utils.io import atomic_write_json
 

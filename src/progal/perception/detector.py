@@ -1,4 +1,4 @@
-"""The Detector interface, the oracle :class:`SimDetector`, its noise model, and the factory.
+"""The Detector interface, the oracle :class:`SimDetector` and its noise model.
 
 The paper's GSM runs YOLO-World "as released" on each frame and lifts the boxes with
 Metric3D depth (section 3, "Grounded State Module"). Two detectors stand behind one interface:
@@ -19,12 +19,15 @@ are background for both.
 :class:`DetectorNoise` degrades the oracle, seeded: misses, false positives (random blobs, or
 a true mask with a wrong label), mask erosion, label flips and confidence noise. The default
 is no noise; the knobs exist for the detector-noise ablation and the tests.
+
+Both detectors are made by :func:`progal.perception.detector_factory.make_detector`, which sits
+above this module and :mod:`progal.perception.learned_detector` (which imports this interface),
+so that neither of the two imports the other.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -33,8 +36,6 @@ from progal.config import ConfigError
 from progal.perception.features import ENTITY_CATEGORIES
 
 FP_KINDS = ("blob", "relabel")
-#: The detectors a GSM can run (module docstring); ``learned`` is the default.
-DETECTOR_KINDS = ("learned", "oracle")
 # A true detection's confidence before noise; below 1 so that noise can move it both ways.
 BASE_CONFIDENCE = 0.95
 
@@ -218,33 +219,3 @@ def labels_from_env(env: Any) -> dict[int, str]:
 def labels_from_demo(meta: dict[str, Any]) -> dict[int, str]:
     """The same table from a demo episode's json (``entities``, progal.envs.demos)."""
     return {int(e["segmentation_id"]): e["category"] for e in meta["entities"]}
-
-
-def make_detector(
-    kind: str,
-    *,
-    labels: dict[int, str] | None = None,
-    backbone: str | Path | None = None,
-    noise: DetectorNoise | None = None,
-    seed: int = 0,
-) -> Detector:
-    """The detector ``kind`` (:data:`DETECTOR_KINDS`): ``oracle`` needs the scene's id table
-    ``labels``; ``learned`` needs the path of the profile's pretrained ``backbone`` and reads
-    pixels only. Noise knobs degrade the oracle only."""
-    if kind == "oracle":
-        if labels is None:
-            raise ConfigError("the oracle detector needs the scene's segmentation-id table")
-        return SimDetector(labels, noise, seed=seed)
-    if kind != "learned":
-        raise ConfigError(f"detector={kind!r}: choose one of {DETECTOR_KINDS}")
-    if noise is not None and noise.active:
-        raise ConfigError("DetectorNoise degrades the oracle detector only (detector: oracle)")
-    if backbone is None:
-        raise ConfigError(
-            "the learned detector needs the profile's pretrained backbone: run "
-            "`progal pretrain-backbone --profile ...` and pass its path"
-        )
-    from progal.perception.backbone import load_backbone
-    from progal.perception.learned_detector import LearnedDetector
-
-    return LearnedDetector(load_backbone(backbone))

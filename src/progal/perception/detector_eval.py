@@ -1,7 +1,7 @@
 """How well a detector, and the GSM on top of it, perceive: learned against oracle.
 
 Frames come from *validation* scenes (seeds from
-:data:`progal.evaluation.seeds.VALIDATION_SEED_BASE`, never the evaluation block), rendered live
+:data:`progal.seeds.VALIDATION_SEED_BASE`, never the evaluation block), rendered live
 with RGB, depth and segmentation: the first observation of an episode and then every
 ``stride``-th step of the scripted expert, so that the arm enters the view and occludes. An
 optional perturbation (``"sensor/gaussian:5"``) acts on the scene as in the evaluation.
@@ -114,7 +114,7 @@ def evaluate_detectors(
     import progal.envs.tasks  # noqa: F401  (registers the suites)
     from progal.envs.expert import ScriptedExpert
     from progal.envs.tasks import env_id
-    from progal.evaluation.seeds import VALIDATION_SEED_BASE
+    from progal.seeds import VALIDATION_SEED_BASE
     from progal.utils.render import setup_render_env
 
     setup_render_env()

@@ -17,11 +17,20 @@ confidence             1     detector confidence (with noise)
 =====================  ====  ===============================================================
 
 Size (small/large) is a descriptor derived from the extent, not a separate slot.
+
+Also the names of the detectors an entity node can come from (:data:`DETECTOR_KINDS`). This
+module holds constants only and imports nothing but the vocabulary, so that the model configs
+(:mod:`progal.models.configuration`, which the profile imports) read them without importing a
+detector.
 """
 
 from __future__ import annotations
 
 from progal.envs.vocabulary import CATEGORIES, COLOURS, RECEPTACLES
+
+#: The detectors the GSM can perceive through (:func:`progal.perception.detector_factory.
+#: make_detector`; ``ProgalConfig.detector``).
+DETECTOR_KINDS = ("learned", "oracle")
 
 ENTITY_CATEGORIES: tuple[str, ...] = CATEGORIES + RECEPTACLES
 SLICES: dict[str, slice] = {}

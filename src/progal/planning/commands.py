@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from progal.cli import command
+from progal.command_registry import command
 
 
 def _configure(p: argparse.ArgumentParser) -> None:

@@ -20,7 +20,7 @@ import argparse
 import json
 from pathlib import Path
 
-from progal.cli import command
+from progal.command_registry import command
 from progal.utils.tables import print_table
 
 CHECKS = ("validate", "infonce", "bound", "bottleneck", "lipschitz")

@@ -169,7 +169,7 @@ def check_lipschitz(
     from progal.envs.perturbations import make_perturbation
     from progal.evaluation.agents import make_agent
     from progal.evaluation.rollout import make_eval_env
-    from progal.evaluation.seeds import VALIDATION_SEED_BASE
+    from progal.seeds import VALIDATION_SEED_BASE
 
     agent = make_agent(policy, "progal", backbone=backbone)
     per = [scenes // len(suites) + (i < scenes % len(suites)) for i in range(len(suites))]

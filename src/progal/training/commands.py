@@ -1,11 +1,9 @@
 """``progal train`` and ``progal rollout``: one (variant, seed) of a profile, resumable.
 
-Layout: ``results/<profile>/checkpoints/<variant>/seed<S>/`` holds ``policy.pt`` (the final
-policy with its resolved config and commit), ``train_state.pt`` (for resume), ``train.json``
-(losses, steps, wall time, number of samples) and ``run.json`` (profile, config, machine).
-``results/<profile>/rollouts/<variant>/seed<S>/<suite>.json`` holds the episodes of a nominal
-rollout and its success rate with the Wilson interval; ``<suite>.timing.json`` beside it the
-seconds of each episode (kept apart so that the same seed gives a byte-identical result file).
+The run and its checkpoint directory are :func:`progal.training.runs.train_variant`, the nominal
+rollouts and their result files :func:`progal.evaluation.nominal.rollout_suites`; the sweep
+(:mod:`progal.training.sweep`) shares both. Like every module that registers commands, this one
+sits above the stages it calls, and no stage imports it.
 """
 
 from __future__ import annotations
@@ -15,19 +13,15 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from progal.cli import command, non_negative_int, positive_int
-from progal.config import ConfigError, load_profile, repo_relative, write_run_record
+from progal.command_registry import command, non_negative_int, positive_int
+from progal.config import ConfigError, load_profile, repo_relative
+from progal.evaluation.nominal import rollout_suites
+from progal.training.runs import CHUNK, run_dir, train_variant
 from progal.utils.io import atomic_write_json
 from progal.utils.tables import print_table
 
 if TYPE_CHECKING:
     import torch
-
-CHUNK = 8  # action-chunk length stored in the arrays (>= every variant's chunk)
-
-
-def run_dir(profile, variant: str, seed: int) -> Path:
-    return profile.results_dir / "checkpoints" / variant / f"seed{seed}"
 
 
 def _configure_train(p: argparse.ArgumentParser) -> None:
@@ -35,64 +29,6 @@ def _configure_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=non_negative_int, required=True)
     p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--steps", type=positive_int, help="override the profile's train.steps")
-
-
-def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
-                  snapshots: tuple[int, ...] = (), **overrides) -> dict:  # fmt: skip
-    """Train ``variant`` (with config ``overrides``) on the profile's arrays into ``out``:
-    ``policy.pt``, ``train_state.pt`` (resume), ``train.json`` and ``run.json``, and a
-    ``policy_s<N>.pt`` at every step count N of ``snapshots`` (a learning curve along one run).
-    Returns the train.json summary. Shared by ``progal train`` and the sweep."""
-    import dataclasses
-
-    import torch
-
-    from progal.models.checkpoint import save_checkpoint
-    from progal.models.configuration import MonolithicConfig, detector_of, variant_config
-    from progal.models.modeling import make_policy
-    from progal.training.data import policy_inputs, training_arrays
-    from progal.training.trainer import seed_everything, train
-
-    cfg = variant_config(variant, **overrides)
-    tcfg = tcfg or profile.train
-    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
-    arrays = training_arrays(profile, chunk=CHUNK, detector=detector_of(cfg))
-    if cfg.encoder == "backbone" and "tokens" in arrays:  # the profile's backbone's width
-        overrides = {**overrides, "token_dim": int(arrays["tokens"].shape[-1])}
-        cfg = variant_config(variant, **overrides)
-    data = policy_inputs(arrays, cfg)
-    seed_everything(seed)
-    policy = make_policy(cfg)
-    if isinstance(cfg, MonolithicConfig):
-        policy.set_instructions(arrays["instructions"])
-        policy.set_input_stats(data["proprio"])  # saved with the weights: rollouts reuse them
-    else:  # the statistics of L, saved with the weights (ProgalModel.set_input_stats)
-        policy.model.set_input_stats(arrays["instruction_emb"])
-    meta = {"config": cfg.to_dict(), "name": f"{variant}/seed{seed}",
-            "train": dataclasses.asdict(tcfg), "data": arrays["source"]}  # fmt: skip
-    t0 = time.perf_counter()
-    provenance = {"seed": seed, "profile": profile.name, "train": dataclasses.asdict(tcfg),
-                  "data": arrays["source"]}  # fmt: skip
-    for n in sorted(x for x in snapshots if x < tcfg.steps):
-        snap = out / f"policy_s{n}.pt"
-        if snap.exists():
-            continue
-        train(policy, data, tcfg, seed, out / "train_state.pt", meta, stop_at=n)
-        save_checkpoint(snap, policy, variant=variant, **provenance, steps=n)
-    result = train(policy, data, tcfg, seed, out / "train_state.pt", meta)
-    save_checkpoint(out / "policy.pt", policy, variant=variant, **provenance)
-    n = len(data["actions"])
-    summary = {"variant": variant, "seed": seed, "steps": result.steps,
-               "resumed_from": result.resumed_from, "samples": n,
-               "demos": int(arrays["episode"].max()) + 1, "lr": tcfg.lr,
-               "batch_size": tcfg.batch_size, "final_losses": result.final_losses,
-               "overrides": overrides, "train_seconds": round(result.seconds, 1),
-               "wall_seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
-    atomic_write_json(out / "train.json", summary)
-    write_run_record(out, cfg, profile=profile.to_dict(), seed=seed)
-    print(f"[progal] {variant} seed {seed}: {result.steps} steps on {n} samples in "
-          f"{result.seconds:.0f} s; losses {result.final_losses}")  # fmt: skip
-    return summary
 
 
 @command("train", "train one variant and seed on the profile's demos (resumes)", _configure_train)
@@ -126,7 +62,7 @@ def train_cmd(args: argparse.Namespace) -> int:
 
 
 def _configure_arrays(p: argparse.ArgumentParser) -> None:
-    from progal.perception.detector import DETECTOR_KINDS
+    from progal.perception.features import DETECTOR_KINDS
 
     p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument(
@@ -195,56 +131,6 @@ def rollout_cmd(args: argparse.Namespace) -> int:
                           execute=args.execute, split=args.split)  # fmt: skip
     print_table(rows, as_json=args.json)
     return 0
-
-
-def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episodes: int,
-                   out: Path | None = None, execute: int | None = None,
-                   split: str = "validation") -> list[dict]:  # fmt: skip
-    """Nominal rollouts of checkpoint ``ckpt`` per suite: a table row per suite and the pooled
-    ``all`` row; with ``out``, one ``<suite>.json`` each (episodes, rate, Wilson interval).
-    ``split``: the scene seeds (:mod:`progal.evaluation.seeds`); ``evaluation`` is the final
-    evaluation's, and only the workflow's final rollouts ask for it."""
-    import torch
-
-    from progal.evaluation.agents import make_agent
-    from progal.evaluation.metrics import wilson
-    from progal.evaluation.rollout import evaluate
-    from progal.evaluation.seeds import split_base
-    from progal.models.checkpoint import load_checkpoint
-    from progal.models.configuration import trained_as
-    from progal.training.data import backbone_path
-
-    if episodes < 1:  # 0 episodes "succeed" at 0/0 with a NaN rate: refuse, write nothing
-        raise ConfigError(f"episodes={episodes}: a rollout needs at least 1 episode per suite")
-    policy, _ = load_checkpoint(ckpt, variant=trained_as(variant))
-    torch.set_num_threads(1)
-    agent = make_agent(policy, variant, backbone=backbone_path(profile))
-    rows, total_s, total_n = [], 0, 0
-    for suite in suites:
-        results = evaluate(agent, suite, episodes, seed=seed, seed_base=split_base(split),
-                           final=split == "evaluation",
-                           resolution=profile.render.resolution, execute=execute)  # fmt: skip
-        rate = wilson(sum(r.success for r in results), len(results))
-        total_s, total_n = total_s + rate.successes, total_n + rate.n
-        outcomes = {
-            o: sum(r.outcome == o for r in results)
-            for o in ("grounding_fail", "grasp_fail", "planning_fail", "clarify")
-        }
-        rows.append({"suite": suite, "success": f"{rate.successes}/{rate.n}",
-                     "rate % [Wilson 95%]": str(rate), **outcomes})  # fmt: skip
-        if out is not None:  # the result (same seed -> same bytes) and, apart, its timing
-            episodes_ = [r.result_dict() for r in results]
-            atomic_write_json(out / f"{suite}.json", {
-                "variant": variant, "seed": seed, "checkpoint": repo_relative(ckpt), "split": split,
-                "successes": rate.successes, "n": rate.n, "rate": rate.rate,
-                "wilson95": [rate.low, rate.high], "episodes": episodes_})  # fmt: skip
-            atomic_write_json(out / f"{suite}.timing.json", {
-                "wall_s": [round(r.wall_s, 3) for r in results],
-                "latency_ms": [r.extra.get("latency_ms", {}) for r in results]})  # fmt: skip
-    mean = wilson(total_s, total_n)
-    rows.append({"suite": "all", "success": f"{total_s}/{total_n}",
-                 "rate % [Wilson 95%]": str(mean)})  # fmt: skip
-    return rows
 
 
 def _configure_nominal(p: argparse.ArgumentParser) -> None:

@@ -1,7 +1,7 @@
 """The recorded tuning of the trained variants on validation scenes: hyperparameters and budget.
 
 Fair baselines (and a fair full model) are tuned, each on its own, on validation scenes only
-(:data:`progal.evaluation.seeds.VALIDATION_SEED_BASE`), never on the evaluation scenes the
+(:data:`progal.seeds.VALIDATION_SEED_BASE`), never on the evaluation scenes the
 reported numbers come from. A profile's ``sweep`` section (:class:`progal.config.SweepConfig`)
 names the swept variants and the values of the learning rate, the width (image baselines:
 ``MonolithicConfig.dim``) and the action-chunk length (Base VLA: 1 is OpenVLA's own), varied
@@ -34,7 +34,7 @@ import dataclasses
 import re
 from pathlib import Path
 
-from progal.cli import command
+from progal.command_registry import command
 from progal.config import ConfigError, Profile, load_profile, repo_relative
 from progal.utils.io import atomic_write_json, read_json
 from progal.utils.tables import print_table
@@ -157,7 +157,8 @@ def learning_curve(
     """Train ``variant`` once to the cap with snapshots at every ``curve`` step, roll each
     snapshot out on the validation scenes, write ``out/point.json``; return the rows."""
     from progal.envs.episode import SUITE_NAMES
-    from progal.training.commands import rollout_suites, train_variant
+    from progal.evaluation.nominal import rollout_suites
+    from progal.training.runs import train_variant
 
     seed, steps = profile.sweep.seed, curve(profile)
     tcfg = dataclasses.replace(profile.train, lr=lr, steps=steps[-1],
@@ -262,10 +263,10 @@ def sweep_validation_cmd(args: argparse.Namespace) -> int:
 
     from progal.envs.demos import DemoSettings, collect_demos
     from progal.envs.episode import SUITE_NAMES
-    from progal.evaluation.seeds import VALIDATION_SEED_BASE
     from progal.perception.dataset import build_training_arrays
-    from progal.training.commands import CHUNK
+    from progal.seeds import VALIDATION_SEED_BASE
     from progal.training.data import backbone_path
+    from progal.training.runs import CHUNK
     from progal.utils.io import atomic_save
 
     profile = load_profile(args.profile)

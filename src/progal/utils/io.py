@@ -15,11 +15,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from progal.errors import UserError
-
-
-class CorruptResultError(UserError, RuntimeError):
-    """A results file exists but cannot be parsed."""
+from progal.errors import CorruptResultError
 
 
 @contextmanager

@@ -18,13 +18,17 @@ so it can no longer give unbiased final numbers and is refused (paper/departures
 protocol"). :func:`check_scene_seeds` is called by every path that resets a scene for a
 policy or the expert: demos, rollouts, the sweep, the detector evaluation; a test proves that no
 training, sweep or selection path reaches the evaluation block.
+
+The module sits on the floor of the import layers (it imports only :mod:`progal.errors`), since
+every layer resets scenes: demos (envs), the detector evaluation (perception), the sweep
+(training), rollouts (evaluation) and the theory checks.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 
-from progal.config import ConfigError
+from progal.errors import ConfigError
 
 BLOCK = 1_000_000
 DEMO_SEED_BASE = 0
@@ -67,7 +71,7 @@ def check_scene_seeds(seeds: Iterable[int], allowed: str, *, final: bool = False
         if block != allowed:
             raise SeedBlockError(
                 f"seed {s} lies in the {block} block, but this path reads the {allowed} block "
-                f"only (progal.evaluation.seeds)"
+                f"only (progal.seeds)"
             )
         if block == "evaluation" and not final:
             raise SeedBlockError(

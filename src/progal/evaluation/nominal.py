@@ -1,0 +1,67 @@
+"""Nominal rollouts of one checkpoint, suite by suite: the rows and the result files.
+
+``results/<profile>/rollouts/<variant>/seed<S>/<suite>.json`` holds the episodes of a nominal
+rollout and its success rate with the Wilson interval; ``<suite>.timing.json`` beside it the
+seconds of each episode (kept apart so that the same seed gives a byte-identical result file).
+
+Shared by ``progal rollout`` (:mod:`progal.training.commands`) and the sweep's learning curves
+(:mod:`progal.training.sweep`), which both sit above the evaluation layer this belongs to.
+Heavy imports (torch, the agents, the rollout loop) stay inside :func:`rollout_suites`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from progal.config import ConfigError, repo_relative
+from progal.utils.io import atomic_write_json
+
+
+def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episodes: int,
+                   out: Path | None = None, execute: int | None = None,
+                   split: str = "validation") -> list[dict]:  # fmt: skip
+    """Nominal rollouts of checkpoint ``ckpt`` per suite: a table row per suite and the pooled
+    ``all`` row; with ``out``, one ``<suite>.json`` each (episodes, rate, Wilson interval).
+    ``split``: the scene seeds (:mod:`progal.seeds`); ``evaluation`` is the final
+    evaluation's, and only the workflow's final rollouts ask for it."""
+    import torch
+
+    from progal.evaluation.agents import make_agent
+    from progal.evaluation.metrics import wilson
+    from progal.evaluation.rollout import evaluate
+    from progal.models.checkpoint import load_checkpoint
+    from progal.models.configuration import trained_as
+    from progal.seeds import split_base
+    from progal.training.data import backbone_path
+
+    if episodes < 1:  # 0 episodes "succeed" at 0/0 with a NaN rate: refuse, write nothing
+        raise ConfigError(f"episodes={episodes}: a rollout needs at least 1 episode per suite")
+    policy, _ = load_checkpoint(ckpt, variant=trained_as(variant))
+    torch.set_num_threads(1)
+    agent = make_agent(policy, variant, backbone=backbone_path(profile))
+    rows, total_s, total_n = [], 0, 0
+    for suite in suites:
+        results = evaluate(agent, suite, episodes, seed=seed, seed_base=split_base(split),
+                           final=split == "evaluation",
+                           resolution=profile.render.resolution, execute=execute)  # fmt: skip
+        rate = wilson(sum(r.success for r in results), len(results))
+        total_s, total_n = total_s + rate.successes, total_n + rate.n
+        outcomes = {
+            o: sum(r.outcome == o for r in results)
+            for o in ("grounding_fail", "grasp_fail", "planning_fail", "clarify")
+        }
+        rows.append({"suite": suite, "success": f"{rate.successes}/{rate.n}",
+                     "rate % [Wilson 95%]": str(rate), **outcomes})  # fmt: skip
+        if out is not None:  # the result (same seed -> same bytes) and, apart, its timing
+            episodes_ = [r.result_dict() for r in results]
+            atomic_write_json(out / f"{suite}.json", {
+                "variant": variant, "seed": seed, "checkpoint": repo_relative(ckpt), "split": split,
+                "successes": rate.successes, "n": rate.n, "rate": rate.rate,
+                "wilson95": [rate.low, rate.high], "episodes": episodes_})  # fmt: skip
+            atomic_write_json(out / f"{suite}.timing.json", {
+                "wall_s": [round(r.wall_s, 3) for r in results],
+                "latency_ms": [r.extra.get("latency_ms", {}) for r in results]})  # fmt: skip
+    mean = wilson(total_s, total_n)
+    rows.append({"suite": "all", "success": f"{total_s}/{total_n}",
+                 "rate % [Wilson 95%]": str(mean)})  # fmt: skip
+    return rows

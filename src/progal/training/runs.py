@@ -1,0 +1,84 @@
+"""One training run of a (variant, seed): the checkpoint directory and the training itself.
+
+Layout: ``results/<profile>/checkpoints/<variant>/seed<S>/`` (:func:`run_dir`) holds
+``policy.pt`` (the final policy with its resolved config and commit), ``train_state.pt`` (for
+resume), ``train.json`` (losses, steps, wall time, number of samples) and ``run.json`` (profile,
+config, machine).
+
+Shared by ``progal train`` (:mod:`progal.training.commands`) and the sweep
+(:mod:`progal.training.sweep`), which both sit above it in the import layers: neither imports the
+other for it. Heavy imports (torch, the models) stay inside :func:`train_variant`, so that the
+command line imports this module without them.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from progal.config import write_run_record
+from progal.utils.io import atomic_write_json
+
+CHUNK = 8  # action-chunk length stored in the arrays (>= every variant's chunk)
+
+
+def run_dir(profile, variant: str, seed: int) -> Path:
+    return profile.results_dir / "checkpoints" / variant / f"seed{seed}"
+
+
+def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
+                  snapshots: tuple[int, ...] = (), **overrides) -> dict:  # fmt: skip
+    """Train ``variant`` (with config ``overrides``) on the profile's arrays into ``out``:
+    ``policy.pt``, ``train_state.pt`` (resume), ``train.json`` and ``run.json``, and a
+    ``policy_s<N>.pt`` at every step count N of ``snapshots`` (a learning curve along one run).
+    Returns the train.json summary. Shared by ``progal train`` and the sweep."""
+    import dataclasses
+
+    import torch
+
+    from progal.models.checkpoint import save_checkpoint
+    from progal.models.configuration import MonolithicConfig, detector_of, variant_config
+    from progal.models.modeling import make_policy
+    from progal.training.data import policy_inputs, training_arrays
+    from progal.training.trainer import seed_everything, train
+
+    cfg = variant_config(variant, **overrides)
+    tcfg = tcfg or profile.train
+    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+    arrays = training_arrays(profile, chunk=CHUNK, detector=detector_of(cfg))
+    if cfg.encoder == "backbone" and "tokens" in arrays:  # the profile's backbone's width
+        overrides = {**overrides, "token_dim": int(arrays["tokens"].shape[-1])}
+        cfg = variant_config(variant, **overrides)
+    data = policy_inputs(arrays, cfg)
+    seed_everything(seed)
+    policy = make_policy(cfg)
+    if isinstance(cfg, MonolithicConfig):
+        policy.set_instructions(arrays["instructions"])
+        policy.set_input_stats(data["proprio"])  # saved with the weights: rollouts reuse them
+    else:  # the statistics of L, saved with the weights (ProgalModel.set_input_stats)
+        policy.model.set_input_stats(arrays["instruction_emb"])
+    meta = {"config": cfg.to_dict(), "name": f"{variant}/seed{seed}",
+            "train": dataclasses.asdict(tcfg), "data": arrays["source"]}  # fmt: skip
+    t0 = time.perf_counter()
+    provenance = {"seed": seed, "profile": profile.name, "train": dataclasses.asdict(tcfg),
+                  "data": arrays["source"]}  # fmt: skip
+    for n in sorted(x for x in snapshots if x < tcfg.steps):
+        snap = out / f"policy_s{n}.pt"
+        if snap.exists():
+            continue
+        train(policy, data, tcfg, seed, out / "train_state.pt", meta, stop_at=n)
+        save_checkpoint(snap, policy, variant=variant, **provenance, steps=n)
+    result = train(policy, data, tcfg, seed, out / "train_state.pt", meta)
+    save_checkpoint(out / "policy.pt", policy, variant=variant, **provenance)
+    n = len(data["actions"])
+    summary = {"variant": variant, "seed": seed, "steps": result.steps,
+               "resumed_from": result.resumed_from, "samples": n,
+               "demos": int(arrays["episode"].max()) + 1, "lr": tcfg.lr,
+               "batch_size": tcfg.batch_size, "final_losses": result.final_losses,
+               "overrides": overrides, "train_seconds": round(result.seconds, 1),
+               "wall_seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
+    atomic_write_json(out / "train.json", summary)
+    write_run_record(out, cfg, profile=profile.to_dict(), seed=seed)
+    print(f"[progal] {variant} seed {seed}: {result.steps} steps on {n} samples in "
+          f"{result.seconds:.0f} s; losses {result.final_losses}")  # fmt: skip
+    return summary
