@@ -25,6 +25,19 @@ def test_cells_spread_suites_pair_scenes_and_filter() -> None:
         plan_cells("perturbations", [0], 1, VALIDATION_SEED_BASE, only="nonsense")
     with pytest.raises(ConfigError, match="at least 1"):
         plan_cells("nominal", [0], 0, VALIDATION_SEED_BASE)
+    top = plan_cells("perturbations", [0], 1, VALIDATION_SEED_BASE, levels=[5])
+    assert len(top) == 24 and all(c.perturbation.endswith(":5") for c in top)
+    assert len(plan_cells("nominal", [0], 1, VALIDATION_SEED_BASE, levels=[5])) == 1
+
+
+def test_profile_levels_are_validated() -> None:
+    from progal.config import EvalConfig
+
+    assert EvalConfig().perturbation_levels == (1, 2, 3, 4, 5)
+    assert EvalConfig(perturbation_levels=[5, 3]).perturbation_levels == (5, 3)
+    for bad in ([], [0], [6], [2, 2]):
+        with pytest.raises(ConfigError, match="perturbation_levels"):
+            EvalConfig(perturbation_levels=bad)
 
 
 def _row(key: str, perturbation: str = "", episode: int = 0, **kw) -> dict:

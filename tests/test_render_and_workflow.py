@@ -54,6 +54,30 @@ def test_workflow_dry_run(profile: str, repo_root) -> None:
     assert out.returncode == 0, out.stdout + out.stderr
 
 
+def test_the_final_evaluation_is_part_of_the_dag(repo_root) -> None:
+    """`all` reaches every rule of evaluate.smk (a forced dry run lists every job)."""
+    cmd = [SNAKEMAKE, "-s", "workflow/Snakefile", "--configfile", "configs/smoke.yaml",
+           "--cores", "1", "--dry-run", "--forceall"]  # fmt: skip
+    out = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    text = out.stdout + out.stderr
+    for rule in ("eval_perturbations", "eval_cab", "eval_language_ignorance",
+                 "eval_retrieval", "eval_latency"):  # fmt: skip
+        assert f"rule {rule}:" in text, f"{rule} missing from the smoke DAG"
+
+
+def test_evaluation_plan_names_registered_variants_only() -> None:
+    from progal.config import ConfigError
+    from progal.evaluation.plan import EVALUATIONS, evaluated
+    from progal.models.configuration import VARIANTS
+
+    for kind, variants in EVALUATIONS.items():
+        assert set(variants) <= set(VARIANTS), kind
+    assert evaluated("cab", ["base_vla", "progal", "no_slow"]) == ["progal", "base_vla"]
+    with pytest.raises(ConfigError, match="choose one of"):
+        evaluated("nominal_only", ["progal"])
+
+
 def test_slurm_profile_dry_run(repo_root) -> None:
     out = subprocess.run(
         [

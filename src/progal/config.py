@@ -84,6 +84,9 @@ class EvalConfig:
         retrieval_frames: validation frames (queries) of the retrieval table.
         li_scenes: scenes per instruction type for Lambda.
         li_instructions: probe instructions per scene for Lambda.
+        perturbation_levels: the levels (1-5) of every sub-dimension the perturbation
+            benchmark rolls out; all five by default (a profile may keep fewer to fit its
+            budget, and its tables then average over those levels only).
     """
 
     episodes_per_cell: int = 2
@@ -92,6 +95,19 @@ class EvalConfig:
     retrieval_frames: int = 1000
     li_scenes: int = 50
     li_instructions: int = 4
+    perturbation_levels: tuple[int, ...] = (1, 2, 3, 4, 5)
+
+    def __post_init__(self) -> None:
+        levels = tuple(self.perturbation_levels)
+        if (
+            not levels
+            or any(lv not in range(1, 6) for lv in levels)
+            or len(set(levels)) < len(levels)
+        ):
+            raise ConfigError(
+                f"eval.perturbation_levels={list(levels)!r}: distinct levels from 1 to 5"
+            )
+        object.__setattr__(self, "perturbation_levels", levels)
 
 
 @dataclass(frozen=True)

@@ -67,7 +67,15 @@ def frame_inputs(obs: dict[str, Any], cfg: Any, backbone: str | Path | None) -> 
     cam = obs["sensor_data"]["base_camera"]
     rgb = np.asarray(cam["rgb"])[:1]
     depth = np.asarray(cam["depth"])[:1, ..., 0]
-    return {"tokens": frame_tokens(load_backbone(backbone), rgb, depth)[0]}
+    tokens = frame_tokens(load_backbone(backbone), rgb, depth)[0]
+    if tokens.shape[-1] != cfg.token_dim:
+        raise CheckpointError(
+            f"{cfg.name} was trained on patch tokens {cfg.token_dim} wide, but the backbone now "
+            f"gives {tokens.shape[-1]} (the token definition changed: "
+            "progal.perception.backbone.DenseBackbone.tokens): retrain it, e.g. delete its "
+            "checkpoint and rerun ./reproduce.sh"
+        )
+    return {"tokens": tokens}
 
 
 class ProgalAgent:

@@ -125,7 +125,8 @@ def eval_cmd(args: argparse.Namespace) -> int:
         "perturbations": profile.eval.perturbation_episodes,
     }
     per_cell = args.episodes_per_cell or sizes[args.benchmark]
-    cells = plan_cells(args.benchmark, seeds, per_cell, split_base(args.split), only=args.only)
+    cells = plan_cells(args.benchmark, seeds, per_cell, split_base(args.split), only=args.only,
+                       levels=profile.eval.perturbation_levels)  # fmt: skip
     name = args.variant or args.policy.replace(":", ".")
     mode = f"{args.benchmark}_recalibrated" if args.recalibrated else args.benchmark
     out = args.out or profile.results_dir / "eval" / mode / args.split / name

@@ -63,9 +63,11 @@ def plan_cells(
     split_base: int,
     *,
     only: str | None = None,
+    levels: Iterable[int] | None = None,
 ) -> list[Cell]:
     """The cells of ``benchmark`` (module docstring); ``only`` keeps perturbations whose name
-    starts with it (a dimension, ``camera``, or a sub-dimension, ``camera/viewpoint``)."""
+    starts with it (a dimension, ``camera``, or a sub-dimension, ``camera/viewpoint``);
+    ``levels`` keeps those levels of each (the profile's ``eval.perturbation_levels``)."""
     from progal.envs.episode import SUITE_NAMES
     from progal.envs.perturbations import perturbation_names
 
@@ -74,6 +76,9 @@ def plan_cells(
     if episodes_per_cell < 1:
         raise ConfigError(f"episodes per cell = {episodes_per_cell}: give at least 1")
     names = [""] if benchmark == "nominal" else perturbation_names()
+    if levels is not None and benchmark != "nominal":
+        keep = {int(lv) for lv in levels}
+        names = [n for n in names if int(n.rsplit(":", 1)[1]) in keep]
     if only:
         names = [n for n in names if n.startswith(only)]
         if not names:

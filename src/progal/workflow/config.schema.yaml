@@ -166,6 +166,13 @@ properties:
         minimum: 2
         default: 4
         description: Probe instructions per scene for Lambda.
+      perturbation_levels:
+        type: array
+        items: {type: integer, minimum: 1, maximum: 5}
+        minItems: 1
+        uniqueItems: true
+        default: [1, 2, 3, 4, 5]
+        description: The levels of every sub-dimension the perturbation benchmark rolls out.
   sweep:
     type: object
     additionalProperties: false
