@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import pytest
 import torch
+import yaml
 from torch import nn
 
-from progal.config import TrainConfig
-from progal.models.checkpoint import CheckpointError
-from progal.training.trainer import load_train_state, train
+from progal.config import CONFIG_DIR, ConfigError, TrainConfig, validate_profile_dict
+from progal.models.checkpoint import CheckpointError, torch_bytes
+from progal.training.trainer import LOSS_LOG, load_train_state, lr_lambda, train
+from progal.utils.io import read_jsonl
 
 
 class Regressor(nn.Module):
@@ -33,6 +36,7 @@ def _data() -> dict[str, torch.Tensor]:
 
 CFG = TrainConfig(steps=40, batch_size=8, lr=1e-2, warmup_steps=5, checkpoint_every=15)
 META = {"config": {"variant": "toy"}, "name": "toy"}
+SMOKE = CONFIG_DIR / "smoke.yaml"
 
 
 def _fit(tmp_path, cfg=CFG, name="a.pt", stop_at=None):
@@ -133,3 +137,81 @@ def test_an_interrupted_run_saves_its_steps_and_resumes_to_the_same_weights(tmp_
     assert res.resumed_from == 23
     for p1, p2 in zip(full.parameters(), resumed.parameters(), strict=True):
         torch.testing.assert_close(p1, p2)
+
+
+def _log(where) -> list[dict]:
+    return read_jsonl(where / LOSS_LOG)
+
+
+def test_the_loss_log_has_a_row_per_window_and_at_the_last_step(tmp_path) -> None:
+    """Rows at every log_every steps and the last: the window's mean of each term, its lr."""
+    cfg = dataclasses.replace(CFG, log_every=15)
+    _fit(tmp_path / "w15", cfg=cfg)
+    rows = _log(tmp_path / "w15")
+    assert [(r["step"], r["window"]) for r in rows] == [(15, 15), (30, 15), (40, 10)]
+    schedule = lr_lambda(cfg)
+    assert [r["lr"] for r in rows] == pytest.approx(
+        [CFG.lr * schedule(s - 1) for s in (15, 30, 40)]
+    )
+    assert 0 < rows[0]["seconds"] <= rows[1]["seconds"] <= rows[2]["seconds"]
+    _fit(tmp_path / "w1", cfg=dataclasses.replace(CFG, log_every=1))  # a row per step
+    each = [r["losses"]["action"] for r in _log(tmp_path / "w1")]
+    assert len(each) == CFG.steps
+    assert rows[0]["losses"]["action"] == pytest.approx(sum(each[:15]) / 15)
+    assert rows[2]["losses"]["action"] == pytest.approx(sum(each[30:]) / 10)
+
+
+def _without_seconds(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
+
+
+def test_logged_runs_are_deterministic_and_resume_under_another_log_every(tmp_path) -> None:
+    """The same seed and config give the same weights (to the byte) and the same rows but for
+    the seconds; log_every changes no weight, so a state resumes under another one."""
+
+    def run(where, cfg, stop_at=None):
+        torch.manual_seed(123)
+        model = Regressor()
+        meta = {**META, "train": dataclasses.asdict(cfg)}
+        res = train(model, _data(), cfg, seed=3, ckpt_path=where / "s.pt", meta=meta,
+                    progress=False, stop_at=stop_at)  # fmt: skip
+        return model, res
+
+    a, _ = run(tmp_path / "a", CFG)
+    b, _ = run(tmp_path / "b", CFG)
+    assert torch_bytes(a.state_dict()) == torch_bytes(b.state_dict())
+    assert _without_seconds(_log(tmp_path / "a")) == _without_seconds(_log(tmp_path / "b"))
+    run(tmp_path / "c", CFG, stop_at=20)
+    _, res = run(tmp_path / "c", dataclasses.replace(CFG, log_every=7))
+    assert res.resumed_from == 20
+    assert [r["step"] for r in _log(tmp_path / "c")] == [21, 28, 35, 40]
+
+
+def test_a_resumed_run_neither_duplicates_nor_loses_rows(tmp_path) -> None:
+    """A run stopped at 22 (between rows and checkpoints) and resumed logs the rows of an
+    unbroken run; rows a crashed run wrote after its last state, and a torn line, are dropped."""
+    cfg = dataclasses.replace(CFG, log_every=10)
+    _fit(tmp_path / "full", cfg=cfg)
+    _fit(tmp_path / "part", cfg=cfg, stop_at=22)
+    log = tmp_path / "part" / LOSS_LOG
+    assert [r["step"] for r in read_jsonl(log)] == [10, 20]
+    with open(log, "a") as f:  # what a run killed after its state at 22 could leave behind
+        f.write(json.dumps({"step": 30, "window": 10, "lr": 0.0, "seconds": 0.0,
+                            "losses": {"action": 9.0}}) + '\n{"step": 4')  # fmt: skip
+    assert [r["step"] for r in read_jsonl(log)] == [10, 20, 30]  # the torn line is no row
+    _, res = _fit(tmp_path / "part", cfg=cfg)
+    assert res.resumed_from == 22
+
+    full = read_jsonl(tmp_path / "full" / LOSS_LOG)
+    assert [r["step"] for r in full] == [10, 20, 30, 40]
+    assert _without_seconds(read_jsonl(log)) == _without_seconds(full)
+    _fit(tmp_path / "part", cfg=cfg)  # already finished: trains and logs nothing more
+    assert _without_seconds(read_jsonl(log)) == _without_seconds(full)
+
+
+def test_log_every_is_validated() -> None:
+    with pytest.raises(ConfigError, match="log_every"):
+        TrainConfig(log_every=0)
+    with pytest.raises(ConfigError, match=r"train\.log_every"):
+        validate_profile_dict({**yaml.safe_load(SMOKE.read_text()), "train": {"log_every": 0}})
+    assert TrainConfig(steps=6000).steps // TrainConfig().log_every in range(60, 121)

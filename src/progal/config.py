@@ -55,7 +55,11 @@ class DemoConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation of one (variant, seed): AdamW with linear warm-up (paper, supplement)."""
+    """Optimisation of one (variant, seed): AdamW with linear warm-up (paper, supplement).
+
+    ``log_every``: a row of ``losses.jsonl`` (the loss terms' means over the window) every
+    this many steps; it changes what is logged, never the weights.
+    """
 
     steps: int = 10
     batch_size: int = 32
@@ -64,10 +68,13 @@ class TrainConfig:
     warmup_steps: int = 100
     grad_clip: float = 1.0
     checkpoint_every: int = 500
+    log_every: int = 50
 
     def __post_init__(self) -> None:
         if self.steps < 1:  # zero steps would save the untrained initialisation as a policy
             raise ConfigError(f"train.steps={self.steps!r}: train for at least 1 step")
+        if self.log_every < 1:
+            raise ConfigError(f"train.log_every={self.log_every!r}: log every 1 step or more")
         if self.warmup_steps > self.steps:
             object.__setattr__(self, "warmup_steps", self.steps)
 

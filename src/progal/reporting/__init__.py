@@ -6,4 +6,6 @@
   other (CAB Total, latency, robustness breakdown, totals, the 3x-4x claim, ...).
 - :mod:`progal.reporting.claims`: each quantitative claim of the abstract and the results,
   with a verdict rule fixed before any result of ours is read.
+- :mod:`progal.reporting.curves`: the learning curves (validation success per snapshot, the
+  training loss logs) collected from the result files.
 """

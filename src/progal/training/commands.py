@@ -2,7 +2,9 @@
 
 Layout: ``results/<profile>/checkpoints/<variant>/seed<S>/`` holds ``policy.pt`` (the final
 policy with its resolved config and commit), ``train_state.pt`` (for resume), ``train.json``
-(losses, steps, wall time, number of samples) and ``run.json`` (profile, config, machine).
+(last losses, steps, wall time, number of samples), ``losses.jsonl`` (the loss curve: a row
+every ``train.log_every`` steps, :class:`progal.training.trainer.LossLog`) and ``run.json``
+(profile, config, machine).
 ``results/<profile>/rollouts/<variant>/seed<S>/<suite>.json`` holds the episodes of a nominal
 rollout and its success rate with the Wilson interval; ``<suite>.timing.json`` beside it the
 seconds of each episode (kept apart so that the same seed gives a byte-identical result file).

@@ -22,7 +22,8 @@ the full model that is not swept itself trains for the full model's selected bud
 Layout: ``results/<profile>/sweep/validation_demos/<suite>/`` the validation demos and
 ``results/<profile>/sweep/validation_arrays.pt`` their arrays;
 ``results/<profile>/sweep/<variant>/<point>/`` holds the point's checkpoint and snapshots
-(``policy_s<N>.pt``), ``train.json``, ``run.json``, the validation rollouts of each snapshot
+(``policy_s<N>.pt``), ``train.json``, ``losses.jsonl`` (the training losses every
+``train.log_every`` steps), ``run.json``, the validation rollouts of each snapshot
 (``s<N>/<suite>.json``) and ``point.json`` (the curve);
 ``results/<profile>/sweep/<variant>/best.json`` the selection with the whole table.
 """

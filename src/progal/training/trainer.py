@@ -9,12 +9,16 @@ baseline needs.
 Resume: a training state (model, optimiser, scheduler, step, the training seconds and last
 losses so far) is written atomically every ``checkpoint_every`` steps and at the end;
 rerunning the same command continues from it.
+Loss curve: ``losses.jsonl`` beside the state gets a row every ``log_every`` steps and at the
+last (:class:`LossLog`); a resumed run keeps the rows up to its step and drops the later ones
+of the run it replaces, so the file equals an unbroken run's but for the seconds.
 Determinism: one seed fixes initialisation and batch order; the CPU path uses deterministic
 algorithms, so the same seed and config give the same weights.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -29,9 +33,15 @@ from tqdm.auto import tqdm
 
 from progal.config import TrainConfig
 from progal.models.checkpoint import CheckpointError, torch_bytes
-from progal.utils.io import atomic_write_bytes
+from progal.utils.io import atomic_write_bytes, atomic_write_text, read_jsonl
 
 Batch = Mapping[str, torch.Tensor]
+
+#: The loss curve's file name, beside the training state.
+LOSS_LOG = "losses.jsonl"
+#: TrainConfig keys that change what is logged, never the weights: a resume ignores them (so a
+#: state written before one existed still resumes).
+LOG_ONLY_KEYS = frozenset({"log_every"})
 
 
 def seed_everything(seed: int) -> None:
@@ -80,6 +90,52 @@ class TrainResult:
     resumed_from: int
 
 
+class LossLog:
+    """``losses.jsonl``: a row every ``every`` completed steps and at the last step, with the
+    mean of each loss term over the steps since the previous row (``window`` of them), the
+    learning rate of the window's last step, the step and the training seconds so far.
+
+    The open window (sums and count) travels in the training state, so a run stopped or
+    interrupted between rows resumes into the same rows. A row is appended with one ``write``
+    of a whole line; readers (:func:`progal.utils.io.read_jsonl`) leave out a torn last line,
+    and opening the log for step ``start`` rewrites it atomically with the rows up to ``start``
+    (none for a fresh run). The loss values are the floats the loop reads anyway: no extra
+    device syncs.
+    """
+
+    def __init__(self, path: Path, every: int, start: int, window: Mapping[str, Any]) -> None:
+        self.path, self.every = path, every
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.exists():
+            kept = [row for row in read_jsonl(path) if row["step"] <= start]
+            atomic_write_text(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in kept))
+        self.sums = {k: float(v) for k, v in window.get("sums", {}).items()}
+        self.count = int(window.get("count", 0))
+
+    def state(self) -> dict[str, Any]:
+        return {"sums": dict(self.sums), "count": self.count}
+
+    def add(self, step: int, losses: Mapping[str, float], lr: float, seconds: float | None) -> None:
+        """Add the losses of completed step ``step``; write a row when ``seconds`` is given."""
+        for k, v in losses.items():
+            self.sums[k] = self.sums.get(k, 0.0) + v
+        self.count += 1
+        if seconds is None:
+            return
+        row = {"step": step, "window": self.count, "lr": lr, "seconds": round(seconds, 3),
+               "losses": {k: v / self.count for k, v in self.sums.items()}}  # fmt: skip
+        self.sums, self.count = {}, 0  # first: an interrupt may lose a row, never count twice
+        with open(self.path, "a") as f:
+            f.write(json.dumps(row, sort_keys=True) + "\n")
+
+
+def _weights_meta(key: str, value: Any) -> Any:
+    """``meta[key]`` as a resume compares it: the train config without its logging keys."""
+    if key == "train" and isinstance(value, dict):
+        return {k: v for k, v in value.items() if k not in LOG_ONLY_KEYS}
+    return value
+
+
 def load_train_state(path: str | Path) -> dict[str, Any]:
     """Load a resumable training state, with an error that says what to do when it is bad.
 
@@ -111,20 +167,23 @@ def train(
     meta: dict[str, Any],
     progress: bool = True,
     stop_at: int | None = None,
+    log_path: str | Path | None = None,
 ) -> TrainResult:
     """Train ``model`` for ``cfg.steps`` steps, resuming from ``ckpt_path`` when it exists.
 
     ``meta`` (the resolved variant config, commit, data description) is stored in every
-    checkpoint; a resume refuses a checkpoint whose config differs.
+    checkpoint; a resume refuses a checkpoint whose config differs. The loss curve goes to
+    ``log_path`` (default: ``losses.jsonl`` beside ``ckpt_path``; :class:`LossLog`).
     """
     seed_everything(seed)
     ckpt_path = Path(ckpt_path)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_lambda(cfg))
-    start, before, losses = 0, 0.0, {}
+    start, before, losses, window = 0, 0.0, {}, {}
     if ckpt_path.exists():
         ckpt = load_train_state(ckpt_path)
-        changed = [k for k in meta if k != "name" and ckpt.get(k) != meta[k]]
+        changed = [k for k in meta if k != "name"
+                   and _weights_meta(k, ckpt.get(k)) != _weights_meta(k, meta[k])]  # fmt: skip
         if changed:
             raise CheckpointError(
                 f"{ckpt_path} was trained with another {', '.join(changed)}; "
@@ -136,6 +195,9 @@ def train(
             sched.load_state_dict(ckpt["scheduler"])
         start = int(ckpt["step"])
         before, losses = float(ckpt.get("seconds", 0.0)), dict(ckpt.get("losses", {}))
+        window = ckpt.get("loss_window", {})
+    log = LossLog(Path(log_path) if log_path else ckpt_path.parent / LOSS_LOG,
+                  cfg.log_every, start, window)  # fmt: skip
     it = batches(data, cfg.batch_size, seed)
     for _ in range(start):  # replay the batch order so a resumed run equals an unbroken one
         next(it)
@@ -152,6 +214,7 @@ def train(
             "step": step,
             "seconds": spent,
             "losses": losses,
+            "loss_window": log.state(),
             **meta,
         }
         atomic_write_bytes(ckpt_path, torch_bytes(state))  # same state -> same bytes
@@ -178,10 +241,13 @@ def train(
             opt.zero_grad(set_to_none=True)
             loss.backward()
             nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+            lr = opt.param_groups[0]["lr"]  # this step's (a Python float: no sync)
             opt.step()
             sched.step()
             done = step + 1
             losses = {k: float(v) for k, v in loss_dict.items()}
+            row = done % cfg.log_every == 0 or done == cfg.steps
+            log.add(done, losses, lr, seconds() if row else None)
             bar.set_postfix({k: f"{v:.3g}" for k, v in losses.items()}, refresh=False)
             if (step + 1) % cfg.checkpoint_every == 0 and step + 1 < cfg.steps:
                 save(step + 1)

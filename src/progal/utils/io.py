@@ -86,6 +86,27 @@ def read_json(path: str | os.PathLike[str]) -> Any:
         ) from err
 
 
+def read_jsonl(path: str | os.PathLike[str]) -> list[Any]:
+    """The rows of an append-only JSON-lines file; none when it does not exist.
+
+    A last line without its newline (the row a killed writer was appending) is not a row and
+    is left out; a line that does not parse elsewhere is corruption, said as such."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    data = path.read_bytes()
+    rows = []
+    for n, line in enumerate(data[: data.rfind(b"\n") + 1].decode().splitlines(), 1):
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError as err:
+            raise CorruptResultError(
+                f"{path}:{n} is not a JSON row ({err}): the file was edited or damaged; "
+                f"delete it and rerun the stage that writes it"
+            ) from err
+    return rows
+
+
 def _jsonable(obj: Any) -> Any:
     if hasattr(obj, "tolist"):
         return obj.tolist()

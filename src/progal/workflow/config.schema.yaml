@@ -109,6 +109,13 @@ properties:
         minimum: 1
         default: 500
         description: Save a resumable checkpoint every this many steps.
+      log_every:
+        type: integer
+        minimum: 1
+        default: 50
+        description: >
+          Append a row to losses.jsonl beside the checkpoint every this many steps (the mean of
+          each loss term over those steps, the lr, the training seconds); 6000 steps give 120.
   backbone:
     type: object
     additionalProperties: false

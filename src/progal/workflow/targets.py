@@ -51,6 +51,13 @@ TARGETS: dict[str, Target] = {
             "10_robustness.ipynb",
         ),
         Target(
+            "learning-curves",
+            "figure",
+            "-",
+            "validation success vs training steps (Wilson 95%), training losses",
+            "10_learning_curves.ipynb",
+        ),
+        Target(
             "breakdown",
             "table",
             "tab:robustness_breakdown",
