@@ -425,3 +425,36 @@ def language_probes_cmd(args: argparse.Namespace) -> int:
     _save_result(profile, args, "language_probes", name, identity, table=table, rows=rows)
     print_table(table, as_json=args.json, title=f"language probes, {name}")
     return 0
+
+
+BENCH_HELP = (
+    "ms per env step (physics, render, transfer) and per model component, the stack's "
+    "amortised overhead, training samples/s, eval episodes/s, demo s/episode, peak memory"
+)
+
+
+def _configure_bench(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--out", type=Path, help="default: results/<profile>/bench/bench.json")
+    p.add_argument("--quick", action="store_true", help="few samples and episodes (1-2 minutes)")
+
+
+@command("bench", BENCH_HELP, _configure_bench, table=True)
+def bench_cmd(args: argparse.Namespace) -> int:
+    """Measure on this machine (:mod:`progal.evaluation.bench` says what each number
+    means) and write the document atomically; ``--json`` prints its rows."""
+    from progal.config import repo_relative
+    from progal.evaluation.bench import run_bench
+    from progal.utils.io import atomic_write_json
+
+    profile = load_profile(args.profile)
+    doc = run_bench(profile, quick=args.quick)
+    out = args.out or profile.results_dir / "bench" / "bench.json"
+    atomic_write_json(out, doc)
+    title = f"bench, profile {profile.name}{' (quick)' if args.quick else ''}: {doc['machine']}"
+    if doc["warning"]:
+        title += f"\n{doc['warning']}"
+    print_table(doc["rows"], as_json=args.json, title=title)
+    if not args.json:
+        print(f"written to {repo_relative(out)}")
+    return 0

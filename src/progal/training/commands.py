@@ -398,7 +398,7 @@ def train_bench_cmd(args: argparse.Namespace) -> int:
     from progal.models.configuration import VARIANTS, MonolithicConfig, trained_as, variant_config
     from progal.models.modeling import make_policy
     from progal.training.data import policy_inputs, training_arrays
-    from progal.training.trainer import batches, seed_everything
+    from progal.training.trainer import batches, seed_everything, timed_steps
 
     profile = load_profile(args.profile)
     torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
@@ -415,16 +415,8 @@ def train_bench_cmd(args: argparse.Namespace) -> int:
         policy = make_policy(cfg)
         if isinstance(cfg, MonolithicConfig):
             policy.set_instructions(arrays["instructions"])
-        opt = torch.optim.AdamW(policy.parameters(), lr=profile.train.lr)
         it = batches(policy_inputs(arrays, cfg), profile.train.batch_size, 0)
-        for i in range(3 + args.steps):
-            if i == 3:
-                t0 = time.perf_counter()
-            loss, _ = policy(next(it))
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-        ms = (time.perf_counter() - t0) / args.steps * 1e3
+        ms = sum(timed_steps(policy, it, profile.train.lr, args.steps)) / args.steps * 1e3
         budget = round(ms * profile.train.steps / 6e4, 1)
         rows.append({"variant": name, "ms/step": round(ms, 1),
                      "params": sum(p.numel() for p in policy.parameters()),

@@ -69,6 +69,27 @@ def lr_lambda(cfg: TrainConfig) -> Callable[[int], float]:
     return f
 
 
+def timed_steps(
+    model: nn.Module, it: Iterator[Batch], lr: float, steps: int, warmup: int = 3
+) -> list[float]:
+    """Wall seconds of each of ``steps`` optimiser steps (forward, backward, AdamW; no
+    clipping or schedule) after ``warmup`` untimed ones, on the batches of ``it``: the cost of
+    a training step that ``progal train-bench`` and ``progal bench`` report."""
+    opt = torch.optim.AdamW(model.parameters(), lr=lr)
+    model.train()
+    times = []
+    for i in range(warmup + steps):
+        t0 = time.perf_counter()
+        loss, _ = model(next(it))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        if i >= warmup:
+            times.append(time.perf_counter() - t0)
+    model.eval()
+    return times
+
+
 @dataclass
 class TrainResult:
     """``seconds`` is the training-loop time summed over every run that built these weights
