@@ -57,7 +57,11 @@ class DemoConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation of one (variant, seed): AdamW with linear warm-up (paper, supplement)."""
+    """Optimisation of one (variant, seed): AdamW with linear warm-up (paper, supplement).
+
+    ``log_every``: a row of ``losses.jsonl`` (the loss terms' means over the window) every
+    this many steps; it changes what is logged, never the weights.
+    """
 
     steps: int = 10
     batch_size: int = 32
@@ -66,10 +70,13 @@ class TrainConfig:
     warmup_steps: int = 100
     grad_clip: float = 1.0
     checkpoint_every: int = 500
+    log_every: int = 50
 
     def __post_init__(self) -> None:
         if self.steps < 1:  # zero steps would save the untrained initialisation as a policy
             raise ConfigError(f"train.steps={self.steps!r}: train for at least 1 step")
+        if self.log_every < 1:
+            raise ConfigError(f"train.log_every={self.log_every!r}: log every 1 step or more")
         if self.warmup_steps > self.steps:
             object.__setattr__(self, "warmup_steps", self.steps)
 
@@ -86,6 +93,9 @@ class EvalConfig:
         retrieval_frames: validation frames (queries) of the retrieval table.
         li_scenes: scenes per instruction type for Lambda.
         li_instructions: probe instructions per scene for Lambda.
+        perturbation_levels: the levels (1-5) of every sub-dimension the perturbation
+            benchmark rolls out; all five by default (a profile may keep fewer to fit its
+            budget, and its tables then average over those levels only).
     """
 
     episodes_per_cell: int = 2
@@ -94,6 +104,19 @@ class EvalConfig:
     retrieval_frames: int = 1000
     li_scenes: int = 50
     li_instructions: int = 4
+    perturbation_levels: tuple[int, ...] = (1, 2, 3, 4, 5)
+
+    def __post_init__(self) -> None:
+        levels = tuple(self.perturbation_levels)
+        if (
+            not levels
+            or any(lv not in range(1, 6) for lv in levels)
+            or len(set(levels)) < len(levels)
+        ):
+            raise ConfigError(
+                f"eval.perturbation_levels={list(levels)!r}: distinct levels from 1 to 5"
+            )
+        object.__setattr__(self, "perturbation_levels", levels)
 
 
 @dataclass(frozen=True)

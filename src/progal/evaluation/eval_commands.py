@@ -13,6 +13,7 @@ from pathlib import Path
 
 from progal.command_registry import command
 from progal.config import ConfigError, load_profile
+from progal.utils.machine import machine
 from progal.utils.tables import print_table
 
 
@@ -125,7 +126,8 @@ def eval_cmd(args: argparse.Namespace) -> int:
         "perturbations": profile.eval.perturbation_episodes,
     }
     per_cell = args.episodes_per_cell or sizes[args.benchmark]
-    cells = plan_cells(args.benchmark, seeds, per_cell, split_base(args.split), only=args.only)
+    cells = plan_cells(args.benchmark, seeds, per_cell, split_base(args.split), only=args.only,
+                       levels=profile.eval.perturbation_levels)  # fmt: skip
     name = args.variant or args.policy.replace(":", ".")
     mode = f"{args.benchmark}_recalibrated" if args.recalibrated else args.benchmark
     out = args.out or profile.results_dir / "eval" / mode / args.split / name
@@ -346,22 +348,6 @@ def latency_table(results: list) -> list[dict]:
     return rows
 
 
-def machine() -> str:
-    """The machine the timings come from, in words."""
-    import os
-    import platform
-
-    model = platform.processor() or "cpu"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{model}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}"
-
-
 def _configure_retrieval(p: argparse.ArgumentParser) -> None:
     _subject_args(p, policies=False, variant_help="a trained variant with SACA over entities")
     p.add_argument("--frames", type=_positive, help="validation frames (default: the profile's)")
@@ -424,4 +410,37 @@ def language_probes_cmd(args: argparse.Namespace) -> int:
     table = probe_table(rows)
     _save_result(profile, args, "language_probes", name, identity, table=table, rows=rows)
     print_table(table, as_json=args.json, title=f"language probes, {name}")
+    return 0
+
+
+BENCH_HELP = (
+    "ms per env step (physics, render, transfer) and per model component, the stack's "
+    "amortised overhead, training samples/s, eval episodes/s, demo s/episode, peak memory"
+)
+
+
+def _configure_bench(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--out", type=Path, help="default: results/<profile>/bench/bench.json")
+    p.add_argument("--quick", action="store_true", help="few samples and episodes (1-2 minutes)")
+
+
+@command("bench", BENCH_HELP, _configure_bench, table=True)
+def bench_cmd(args: argparse.Namespace) -> int:
+    """Measure on this machine (:mod:`progal.evaluation.bench` says what each number
+    means) and write the document atomically; ``--json`` prints its rows."""
+    from progal.config import repo_relative
+    from progal.evaluation.bench import run_bench
+    from progal.utils.io import atomic_write_json
+
+    profile = load_profile(args.profile)
+    doc = run_bench(profile, quick=args.quick)
+    out = args.out or profile.results_dir / "bench" / "bench.json"
+    atomic_write_json(out, doc)
+    title = f"bench, profile {profile.name}{' (quick)' if args.quick else ''}: {doc['machine']}"
+    if doc["warning"]:
+        title += f"\n{doc['warning']}"
+    print_table(doc["rows"], as_json=args.json, title=title)
+    if not args.json:
+        print(f"written to {repo_relative(out)}")
     return 0

@@ -2,8 +2,9 @@
 
 Layout: ``results/<profile>/checkpoints/<variant>/seed<S>/`` (:func:`run_dir`) holds
 ``policy.pt`` (the final policy with its resolved config and commit), ``train_state.pt`` (for
-resume), ``train.json`` (losses, steps, wall time, number of samples) and ``run.json`` (profile,
-config, machine).
+resume), ``train.json`` (last losses, steps, wall time, number of samples), ``losses.jsonl``
+(the loss curve: a row every ``train.log_every`` steps, :class:`progal.training.trainer.LossLog`)
+and ``run.json`` (profile, config, machine).
 
 Shared by ``progal train`` (:mod:`progal.training.commands`) and the sweep
 (:mod:`progal.training.sweep`), which both sit above it in the import layers: neither imports the

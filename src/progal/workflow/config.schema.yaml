@@ -109,6 +109,13 @@ properties:
         minimum: 1
         default: 500
         description: Save a resumable checkpoint every this many steps.
+      log_every:
+        type: integer
+        minimum: 1
+        default: 50
+        description: >
+          Append a row to losses.jsonl beside the checkpoint every this many steps (the mean of
+          each loss term over those steps, the lr, the training seconds); 6000 steps give 120.
   backbone:
     type: object
     additionalProperties: false
@@ -166,6 +173,13 @@ properties:
         minimum: 2
         default: 4
         description: Probe instructions per scene for Lambda.
+      perturbation_levels:
+        type: array
+        items: {type: integer, minimum: 1, maximum: 5}
+        minItems: 1
+        uniqueItems: true
+        default: [1, 2, 3, 4, 5]
+        description: The levels of every sub-dimension the perturbation benchmark rolls out.
   sweep:
     type: object
     additionalProperties: false
