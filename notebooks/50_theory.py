@@ -14,7 +14,8 @@
 # %% [markdown]
 # # The theory checks (paper section 4 and supplement)
 #
-# Reads the result files of `progal theory validate | infonce | bound | bottleneck | lipschitz`
+# Reads the result files of `progal theory validate | infonce | bound | bottleneck | lipschitz |
+# selective`
 # (all computed in `progal.theory`, each with its provenance and a verdict decided by a rule
 # in code) and draws them. Nothing is computed here but tables and plots of those files.
 
@@ -52,7 +53,8 @@ def show(name: str, frame: pd.DataFrame) -> None:
     display(flat)
 
 
-files = {n: load(n) for n in ("validate", "infonce", "bound", "bottleneck", "lipschitz")}
+names = ("validate", "infonce", "bound", "bottleneck", "lipschitz", "selective")
+files = {n: load(n) for n in names}
 print({n: ("present" if f else "missing: run progal theory " + n) for n, f in files.items()})
 
 # %% [markdown]
@@ -140,3 +142,42 @@ if files["lipschitz"]:
 # **Caption.** ||g' - g|| of the full model's first frame against the camera shift, with the
 # fitted constant; above the dashed line the bound no longer separates entities (vacuous).
 # It does not show the action-level bound of Prop. 2 (total variation of the actions).
+
+# %% [markdown]
+# ## Selective prediction: abstaining where H_t is highest
+# Per record set (CAB instructions, nominal rollout episodes): the risk-coverage curve of the
+# policy that keeps the records whose first-frame H_t is lowest, against the oracle (errors
+# abstained first) and random abstention (expected risk = the error rate). The verdict is the
+# rule in `progal.theory.selective`: the bootstrap 95% interval of AURC(H_t) - AURC(random).
+
+# %%
+if files["selective"]:
+    sel = files["selective"]
+    print(sel["rule"])
+    cols = ["records", "split", "score", "n", "errors", "aurc", "aurc_oracle", "aurc_random",
+            "e_aurc", "ci95_lo", "ci95_hi", "verdict", "reaches_oracle"]  # fmt: skip
+    show("selective", pd.DataFrame(sel["rows"])[cols])
+    rows = sel["rows"]
+    fig, axes = plt.subplots(1, len(rows), figsize=(4.2 * len(rows), 3.5), squeeze=False)
+    for ax, row in zip(axes[0], rows, strict=True):
+        styles = {"score": ("C0", "-"), "oracle": ("k", "--"), "random": ("grey", ":")}
+        for name, (color, ls) in styles.items():
+            c = sel["curves"][row["records"]][name]
+            area = row["aurc" if name == "score" else f"aurc_{name}"]
+            label = f"{row['score'].split()[0] if name == 'score' else name} (AURC {area:.3f})"
+            xs, ys = [0.0, *c["coverage"]], [c["risk"][0], *c["risk"]]
+            ax.step(xs, ys, where="pre", color=color, ls=ls, label=label)
+        ax.set_xlabel("coverage (share kept)")
+        ax.set_ylabel("risk (error rate among the kept)")
+        ax.set_title(f"{row['records']}\nn={row['n']}, {row['verdict']}", fontsize=8)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "selective.png", dpi=150)
+    fig.savefig(out / "selective.pdf")
+
+# %% [markdown]
+# **Caption.** Risk against coverage when the policy abstains where H_t on the first frame is
+# highest (tied scores enter together), with the oracle and random abstention; the title gives
+# the verdict of the paired bootstrap (records resampled). It shows whether H_t orders the
+# errors on these records; it does not show it on the CAB test split (read once, by the final
+# evaluation) nor pooled over training seeds, and with a dozen records the interval is wide.

@@ -128,15 +128,18 @@ def gate_scores(rows: list[dict]):
     )
 
 
+def refused(rows: list[dict]) -> np.ndarray:
+    """Per row: a pi_slow refusal, or a row without a SACA signal. It clarifies whatever the
+    gate says, so every score built from the rows puts it above all the others."""
+    return np.array([bool(r["planner_refused"]) or r["entropy"] is None for r in rows], bool)
+
+
 def gated_scores(gate: str, val: list[dict], test: list[dict]) -> tuple[np.ndarray, float]:
     """Per test row: the gate's ambiguity score (a probability where the gate calibrates) and
     the threshold it clarifies at, both chosen on ``val``; pi_slow refusals score 1."""
     from progal.evaluation.clarify import EntropyGate, make_gate
 
-    def usable(rows: list[dict]) -> list[dict]:
-        return [r for r in rows if not r["planner_refused"] and r["entropy"] is not None]
-
-    fit_rows = usable(val)
+    fit_rows = [r for r, out in zip(val, refused(val), strict=True) if not out]
     y = np.array([r["ambiguous"] for r in fit_rows], int)
     if len(set(y)) < 2:
         raise ConfigError("the CAB val split gives the gate only one class: cannot fit it")
@@ -149,9 +152,8 @@ def gated_scores(gate: str, val: list[dict], test: list[dict]) -> tuple[np.ndarr
         raw, threshold = gate_scores(test).entropy, float(model.threshold)
     else:
         raise ConfigError(f"unknown CAB gate {gate!r}: choose one of {GATE_ROWS}")
-    refused = np.array([r["planner_refused"] or r["entropy"] is None for r in test])
     top = 1.0 if calibrated else max(float(np.max(raw)), threshold) + 1.0
-    return np.where(refused, top, raw), threshold
+    return np.where(refused(test), top, raw), threshold
 
 
 def cab_table(gate: str, val: list[dict], test: list[dict]) -> dict[str, Any]:

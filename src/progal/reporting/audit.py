@@ -19,8 +19,6 @@ Tolerances (stated here, before any check is run):
 
 from __future__ import annotations
 
-import csv
-import io
 import itertools
 import math
 from collections.abc import Callable, Iterable, Sequence
@@ -30,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from progal.reporting import reported as R
-from progal.utils.io import atomic_write_json, atomic_write_text
+from progal.utils.io import atomic_write_json, atomic_write_text, csv_text
 
 
 @dataclass(frozen=True)
@@ -842,12 +840,7 @@ FIELDS = ("check", "expected", "reported", "agrees", "tolerance", "note")
 
 
 def to_csv(rows: Sequence[AuditRow]) -> str:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=FIELDS, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: "" if v is None else v for k, v in asdict(row).items()})
-    return buf.getvalue()
+    return csv_text((asdict(row) for row in rows), FIELDS)
 
 
 def write_audit(out_dir: str | Path, rows: Sequence[AuditRow] | None = None) -> tuple[Path, Path]:

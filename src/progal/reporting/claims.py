@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Literal
 
 from progal.reporting import reported as R
-from progal.utils.io import atomic_write_json, atomic_write_text
+from progal.utils.io import atomic_write_json, atomic_write_text, csv_text
 
 Kind = Literal["difference", "ratio", "non_inferiority", "direction"]
 Verdict = Literal["replicates", "direction only", "does not replicate", "not testable here"]
@@ -433,17 +433,9 @@ def load_ours(path: str | Path) -> dict[str, Ours]:
 
 def write_claims(out_dir: str | Path, rows: Sequence[ClaimRow]) -> tuple[Path, Path]:
     """Write ``claims.csv`` and ``claims.json`` under ``out_dir``; return their paths."""
-    import csv
-    import io
-
     out_dir = Path(out_dir)
-    buf = io.StringIO()
-    fields = list(ClaimRow.__dataclass_fields__)
-    writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
-    writer.writeheader()
-    for r in rows:
-        writer.writerow({k: "" if v is None else v for k, v in asdict(r).items()})
-    csv_path = atomic_write_text(out_dir / "claims.csv", buf.getvalue())
+    text = csv_text((asdict(r) for r in rows), list(ClaimRow.__dataclass_fields__))
+    csv_path = atomic_write_text(out_dir / "claims.csv", text)
     counts = {v: sum(r.verdict == v for r in rows) for v in VERDICTS}
     json_path = atomic_write_json(
         out_dir / "claims.json",

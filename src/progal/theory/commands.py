@@ -12,6 +12,12 @@ with its provenance, or ``--out``):
 * ``bottleneck``: Prop. 1's assumption ``I(L; a | g, C) = 0`` (:mod:`progal.theory.bottleneck`).
 * ``lipschitz``: Prop. 2's Lipschitz grounding under camera motions, rendered
   (:mod:`progal.theory.lipschitz`).
+
+On evaluation rows (CAB instructions, nominal rollout episodes):
+
+* ``selective``: the risk-coverage curve of abstaining where H_t is highest, against the
+  oracle and random abstention (:mod:`progal.theory.selective`); writes
+  ``<results>/theory/selective.json`` and the curves as ``selective_curves.csv``.
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ from pathlib import Path
 from progal.command_registry import command
 from progal.utils.tables import print_table
 
-CHECKS = ("validate", "infonce", "bound", "bottleneck", "lipschitz")
+CHECKS = ("validate", "infonce", "bound", "bottleneck", "lipschitz", "selective")
 TRAINED = ("bound", "bottleneck", "lipschitz")
 
 
@@ -86,7 +92,32 @@ def _configure(p: argparse.ArgumentParser) -> None:
         "--out",
         type=Path,
         default=None,
-        help="where the JSON goes (default: results/default/theory/<check>.json)",
+        help="where the JSON goes (default: results/default/theory/<check>.json; selective: "
+        "<results>/theory/selective.json)",
+    )
+    p.add_argument(
+        "--score",
+        default="entropy",
+        choices=("entropy", "score", "margin"),
+        help="selective: abstain where this is highest (entropy: H_t on the first frame; "
+        "score: the agent's own first-frame score, CAB rows only; margin: where the "
+        "attention margin is lowest, CAB rows only)",
+    )
+    p.add_argument(
+        "--variant",
+        nargs="+",
+        default=["progal"],
+        metavar="NAME",
+        help="selective: the variants whose rows are read ('all': every one found)",
+    )
+    p.add_argument(
+        "--boot", type=int, default=2000, help="selective: bootstrap resamples of the records"
+    )
+    p.add_argument(
+        "--oracle-tol",
+        type=float,
+        default=0.01,
+        help="selective: the E-AURC at or below which the score reaches the oracle",
     )
     p.add_argument(
         "--replicates-power",
@@ -105,7 +136,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
 
 @command(
     "theory",
-    "synthetic checks of the MI estimators (validate) and of Thm. 1's InfoNCE bound (infonce)",
+    "the checks of section 4: synthetic (validate, infonce), on trained checkpoints (bound, "
+    "bottleneck, lipschitz) and on evaluation rows (selective)",
     _configure,
     table=True,
 )
@@ -124,6 +156,8 @@ def theory(args: argparse.Namespace) -> int:
         return 0 if all(r.passes for r in rows) else 1
     if args.check in TRAINED:
         return _trained(args)
+    if args.check == "selective":
+        return _selective(args)
     from progal.theory.infonce import NS, check_bound
 
     rows = check_bound(ns=args.n or NS, trials=args.trials or 20000, seed=args.seed)
@@ -218,3 +252,29 @@ def _lipschitz(args: argparse.Namespace, root: Path, checkpoints: dict[str, Path
         checkpoints={name: trained.provenance(path)}, backbone=trained.provenance(backbone),
         n=len(res["scenes"]), seed=args.seed, **res,
     )  # fmt: skip
+
+
+def _selective(args: argparse.Namespace) -> int:
+    from progal.config import repo_relative
+    from progal.theory import selective, trained
+    from progal.utils.io import atomic_write_json, atomic_write_text, csv_text
+
+    root = args.results or trained.RESULTS
+    variants = None if "all" in args.variant else tuple(args.variant)
+    doc = selective.run(root, variants=variants, score=args.score, n_boot=args.boot,
+                        seed=args.seed, oracle_tol=args.oracle_tol)  # fmt: skip
+    out = args.out or root / "theory" / "selective.json"
+    atomic_write_json(out, doc)
+    table = out.with_name(f"{out.stem}_curves.csv")
+    atomic_write_text(table, csv_text(selective.curve_rows(doc), selective.CURVE_FIELDS))
+    if args.json:
+        print(json.dumps({k: v for k, v in doc.items() if k != "curves"}, indent=2))
+    else:
+        print_table(doc["rows"], title=f"selective prediction, score {args.score}")
+        for s in doc["skipped"]:
+            print(f"[theory selective] {s['records']}: {s['why']}")
+        print(f"[theory selective] wrote {repo_relative(out)} and {repo_relative(table)}")
+    if not doc["rows"]:
+        print(f"[theory selective] no CAB rows or rollout episodes under {repo_relative(root)}")
+        return 1
+    return 0 if all(r["verdict"] != selective.FAILS for r in doc["rows"]) else 1

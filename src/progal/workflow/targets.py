@@ -114,7 +114,7 @@ TARGETS: dict[str, Target] = {
             "theory",
             "table",
             "section 4 + supplement",
-            "Prop. 1, Thm. 1, Prop. 2, Lambda",
+            "Prop. 1, Thm. 1, Prop. 2, Lambda, selective prediction with H_t",
             "50_theory.ipynb",
         ),
         Target(
