@@ -94,6 +94,7 @@ class EvalConfig:
         perturbation_levels: the levels (1-5) of every sub-dimension the perturbation
             benchmark rolls out; all five by default (a profile may keep fewer to fit its
             budget, and its tables then average over those levels only).
+        latency_episodes: nominal validation episodes the latency table times per variant.
     """
 
     episodes_per_cell: int = 2
@@ -103,6 +104,7 @@ class EvalConfig:
     li_scenes: int = 50
     li_instructions: int = 4
     perturbation_levels: tuple[int, ...] = (1, 2, 3, 4, 5)
+    latency_episodes: int = 20
 
     def __post_init__(self) -> None:
         levels = tuple(self.perturbation_levels)

@@ -282,7 +282,8 @@ def language_ignorance_cmd(args: argparse.Namespace) -> int:
 
 def _configure_latency(p: argparse.ArgumentParser) -> None:
     _subject_args(p, policies=False)
-    p.add_argument("--episodes", type=_positive, default=100, help="nominal validation episodes")
+    p.add_argument("--episodes", type=_positive,
+                   help="nominal validation episodes (default: eval.latency_episodes)")  # fmt: skip
 
 
 @command(
@@ -299,6 +300,7 @@ def latency_cmd(args: argparse.Namespace) -> int:
     from progal.utils.io import atomic_write_json
 
     profile = load_profile(args.profile)
+    args.episodes = args.episodes or profile.eval.latency_episodes
     spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
     agent = build_agent(spec)
     results = []

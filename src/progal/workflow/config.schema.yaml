@@ -180,6 +180,11 @@ properties:
         uniqueItems: true
         default: [1, 2, 3, 4, 5]
         description: The levels of every sub-dimension the perturbation benchmark rolls out.
+      latency_episodes:
+        type: integer
+        minimum: 1
+        default: 20
+        description: Nominal validation episodes the latency table times per variant.
   sweep:
     type: object
     additionalProperties: false
