@@ -95,6 +95,8 @@ class EvalConfig:
             benchmark rolls out; all five by default (a profile may keep fewer to fit its
             budget, and its tables then average over those levels only).
         latency_episodes: nominal validation episodes the latency table times per variant.
+        cab_instructions: CAB instructions per split (evenly spaced over the split, so both
+            the unambiguous and the ambiguous halves appear); 0 = every instruction.
     """
 
     episodes_per_cell: int = 2
@@ -105,6 +107,7 @@ class EvalConfig:
     li_instructions: int = 4
     perturbation_levels: tuple[int, ...] = (1, 2, 3, 4, 5)
     latency_episodes: int = 20
+    cab_instructions: int = 0
 
     def __post_init__(self) -> None:
         levels = tuple(self.perturbation_levels)

@@ -184,7 +184,9 @@ def _variant_spec(profile, variant: str, seed: int, recalibrated: bool, checkpoi
 
 def _configure_cab(p: argparse.ArgumentParser) -> None:
     _subject_args(p, policies=False)
-    p.add_argument("--limit", type=_positive, help="only the first N instructions per split")
+    p.add_argument("--limit", type=_positive,
+                   help="only N instructions per split, evenly spaced (default: "
+                        "eval.cab_instructions; 0 there = all)")  # fmt: skip
     p.add_argument("--final", action="store_true", help="also read the test split (once)")
     p.add_argument("--no-rollout", action="store_true", help="first-frame signals only")
 
@@ -216,7 +218,7 @@ def cab_eval_cmd(args: argparse.Namespace) -> int:
             rollout=not args.no_rollout,
             final=args.final,
             resolution=profile.render.resolution,
-            limit=args.limit,
+            limit=args.limit or profile.eval.cab_instructions or None,
         )
         atomic_write_json(out / f"seed{args.seed}_{split}.json", {**identity, "rows": rows[split]})
     target = rows.get("test", rows["val"])

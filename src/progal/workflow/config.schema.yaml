@@ -185,6 +185,11 @@ properties:
         minimum: 1
         default: 20
         description: Nominal validation episodes the latency table times per variant.
+      cab_instructions:
+        type: integer
+        minimum: 0
+        default: 0
+        description: CAB instructions per split, evenly spaced (0 = every instruction).
   sweep:
     type: object
     additionalProperties: false
