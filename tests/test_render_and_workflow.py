@@ -66,6 +66,17 @@ def test_the_final_evaluation_is_part_of_the_dag(repo_root) -> None:
         assert f"rule {rule}:" in text, f"{rule} missing from the smoke DAG"
 
 
+def test_the_perturbation_notebooks_run_after_the_perturbation_evaluation(repo_root) -> None:
+    """A notebook run before eval_perturbations would report rows on their way as missing."""
+    cmd = [SNAKEMAKE, "-s", "workflow/Snakefile", "--configfile", "configs/smoke.yaml",
+           "--cores", "1", "--dry-run", "--forceall", "--quiet", "rules", "--",
+           "results/smoke/notebooks/10_robustness.ipynb"]  # fmt: skip
+    out = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    for rule in ("eval_perturbations", "rollout_nominal", "table_robustness"):
+        assert rule in out.stdout, f"{rule} is not upstream of the robustness notebook"
+
+
 def test_evaluation_plan_names_registered_variants_only() -> None:
     from progal.config import ConfigError
     from progal.evaluation.plan import EVALUATIONS, evaluated

@@ -8,4 +8,7 @@
   with a verdict rule fixed before any result of ours is read.
 - :mod:`progal.reporting.curves`: the learning curves (validation success per snapshot, the
   training loss logs) collected from the result files.
+- :mod:`progal.reporting.robustness`: the perturbation benchmark's tables and figure
+  (tab:libero-robustness, tab:robustness_breakdown, tab:failure_modes, fig:libero_robustness)
+  collected from its row files and the nominal rollouts.
 """
