@@ -69,3 +69,16 @@ def test_a_real_cab_row(tiny_backbone) -> None:
         env.close()
     assert row["ambiguous"] and row["correct"] == 0 and row["pick"] is None
     assert (row["n_entities"] >= 3 and np.isfinite(row["entropy"])) or row["planner_refused"]
+
+
+def test_a_limited_split_keeps_both_classes() -> None:
+    """A few CAB instructions (the smoke profile's) still give the gate both classes."""
+    from progal.evaluation.cab_eval import cab_items, limited
+
+    items = cab_items("val")
+    for n in (2, 3, 7):
+        picked = limited(items, n)
+        assert len(picked) == n
+        assert {bool(i["ambiguous"]) for _, i in picked} == {False, True}
+        assert [items.index(p) for p in picked] == sorted(items.index(p) for p in picked)
+    assert len(limited(items, 10_000)) == len(items)

@@ -97,8 +97,9 @@ def evaluate_cab(
     resolution: int = 128,
     limit: int | None = None,
 ) -> list[dict]:
-    """Every instruction of ``split`` (``test`` only with ``final=True``); ``limit``: the
-    first N only (tests and quick looks)."""
+    """Every instruction of ``split`` (``test`` only with ``final=True``); ``limit``: N of
+    them, evenly spaced within each class (unambiguous, ambiguous), half from each, so that a
+    gate fitted on them sees both classes (tests, quick looks, the smoke profile)."""
     from progal.evaluation.rollout import make_eval_env
 
     if split == "test" and not final:
@@ -109,11 +110,22 @@ def evaluate_cab(
     env = make_eval_env("object", resolution)
     try:
         items = cab_items(split)
-        if limit is not None:  # evenly spaced, so both halves (unambiguous, ambiguous) appear
-            items = items[:: max(1, len(items) // limit)][:limit]
+        if limit is not None:
+            items = limited(items, limit)
         return [cab_row(env, agent, s, i, rollout, seed=int(s["index"])) for s, i in items]
     finally:
         env.close()
+
+
+def limited(items: list, limit: int) -> list:
+    """``limit`` items, evenly spaced within each class, the ambiguous ones getting the odd
+    one out; the split's order is kept."""
+    picked = []
+    for ambiguous, share in ((False, limit // 2), (True, limit - limit // 2)):
+        group = [k for k, (_, i) in enumerate(items) if bool(i["ambiguous"]) == ambiguous]
+        if group and share:
+            picked += group[:: max(1, len(group) // share)][:share]
+    return [items[k] for k in sorted(picked)]
 
 
 def gate_scores(rows: list[dict]):
