@@ -66,6 +66,23 @@ def test_the_final_evaluation_is_part_of_the_dag(repo_root) -> None:
         assert f"rule {rule}:" in text, f"{rule} missing from the smoke DAG"
 
 
+@pytest.mark.parametrize(
+    ("target", "reads"),
+    [("figure_risk_coverage", ("eval_cab",)), ("table_latency", ("eval_latency",)),
+     ("table_retrieval", ("eval_retrieval", "eval_language_ignorance"))],
+)  # fmt: skip
+def test_a_notebook_waits_for_the_evaluation_it_reads(target: str, reads, repo_root) -> None:
+    """Each evaluation notebook's rule has the evaluation's outputs as inputs (a forced dry
+    run of the notebook's rule alone lists the evaluation's jobs), so the workflow never
+    draws it before its files exist."""
+    cmd = [SNAKEMAKE, "-s", "workflow/Snakefile", "--configfile", "configs/smoke.yaml",
+           "--cores", "1", "--dry-run", "--forceall", target]  # fmt: skip
+    out = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    for rule in reads:
+        assert f"rule {rule}:" in out.stdout + out.stderr, f"{target} does not wait for {rule}"
+
+
 def test_evaluation_plan_names_registered_variants_only() -> None:
     from progal.config import ConfigError
     from progal.evaluation.plan import EVALUATIONS, evaluated

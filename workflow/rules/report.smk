@@ -1,8 +1,27 @@
 # The notebooks: one rule per built table or figure (progal.workflow.targets), each running
 # `progal notebook ID` (papermill) on the profile's results. `./reproduce.sh table ID` runs one.
+# A notebook that reads the final evaluation's files waits for them (REPORT_INPUTS), so that
+# it is drawn from them rather than before them.
 from progal.workflow.targets import TARGETS
 
 REPORT_TARGETS = [t for t in TARGETS.values() if t.built]
+
+_CAB = expand(rules.eval_cab.output, variant=evaluated("cab", VARIANTS), seed=SEEDS)
+_LI = expand(
+    rules.eval_language_ignorance.output,
+    variant=evaluated("language_ignorance", VARIANTS),
+    seed=SEEDS,
+)
+_CONDITIONED = [v for v in ("cond_L", "cond_s", "cond_g") if v in VARIANTS]
+REPORT_INPUTS = {
+    "cab": _CAB,
+    "risk-coverage": _CAB,
+    "retrieval": expand(rules.eval_retrieval.output, variant=evaluated("retrieval", VARIANTS))
+    + _LI,
+    "success-li": expand(rules.rollout_nominal.output, variant=_CONDITIONED, seed=SEEDS)
+    + [f for f in _LI if f.split("/")[-2] in _CONDITIONED],
+    "latency": expand(rules.eval_latency.output, variant=evaluated("latency", VARIANTS)),
+}
 
 for _target in REPORT_TARGETS:
 
@@ -11,6 +30,7 @@ for _target in REPORT_TARGETS:
             _target.rule
         input:
             f"notebooks/{_target.stem}.py",
+            REPORT_INPUTS.get(_target.id, []),
         output:
             f"{RESULTS}/notebooks/{_target.stem}.ipynb",
         params:

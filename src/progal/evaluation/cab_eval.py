@@ -33,6 +33,12 @@ CAB_SPLITS = ("val", "test")
 GATE_ROWS = ("calibrated", "entropy", "calibrated_gamma", "token_entropy")
 
 
+def gates_for(variant: str) -> list[str]:
+    """The gate rows ``cab-eval`` scores for ``variant``: the token-entropy threshold for the
+    image baselines (no SACA signals), the SACA gates for every other variant."""
+    return [g for g in GATE_ROWS if (g == "token_entropy") == variant.startswith("base_")]
+
+
 def cab_items(split: str, path: Any = None) -> list[tuple[dict, dict]]:
     """(scene, instruction) pairs of a CAB split, in file order."""
     from progal.envs.cab import CAB_PATH, load_cab

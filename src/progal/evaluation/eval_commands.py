@@ -197,7 +197,7 @@ def _configure_cab(p: argparse.ArgumentParser) -> None:
     table=True,
 )
 def cab_eval_cmd(args: argparse.Namespace) -> int:
-    from progal.evaluation.cab_eval import GATE_ROWS, cab_table, evaluate_cab
+    from progal.evaluation.cab_eval import cab_table, evaluate_cab, gates_for
     from progal.evaluation.evaluator import build_agent
     from progal.utils.io import atomic_write_json
 
@@ -220,8 +220,7 @@ def cab_eval_cmd(args: argparse.Namespace) -> int:
         )
         atomic_write_json(out / f"seed{args.seed}_{split}.json", {**identity, "rows": rows[split]})
     target = rows.get("test", rows["val"])
-    gates = [g for g in GATE_ROWS if (g == "token_entropy") == (spec.name.startswith("base_"))]
-    table = [cab_table(g, rows["val"], target) for g in gates]
+    table = [cab_table(g, rows["val"], target) for g in gates_for(spec.name)]
     for t in table:
         t["scored_on"] = "test" if args.final else "val (the gates' own fitting split)"
     atomic_write_json(out / f"seed{args.seed}_metrics.json", {**identity, "table": table})

@@ -8,4 +8,7 @@
   with a verdict rule fixed before any result of ours is read.
 - :mod:`progal.reporting.curves`: the learning curves (validation success per snapshot, the
   training loss logs) collected from the result files.
+- :mod:`progal.reporting.results`: the evaluation files (CAB, language ignorance, retrieval,
+  latency, nominal success) collected for tab:cab-ambiguity, fig:risk_coverage, tab:core,
+  fig:success_LI and tab:latency, a row that says so where a file is missing.
 """

@@ -257,18 +257,24 @@ def _configure_nominal(p: argparse.ArgumentParser) -> None:
 def pooled_nominal(profile, variant: str) -> dict[str, dict]:
     """Per suite (and ``all``): successes and episodes pooled over the profile's seeds that
     have rollout files, the Wilson interval, and the per-seed counts. Empty when none."""
+    return pool_rollouts(profile.results_dir / "rollouts" / variant, profile.seeds)
+
+
+def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
+    """:func:`pooled_nominal` of the rollout folder ``root`` (``<variant>/``, one ``seed<S>/``
+    per seed of ``seeds``); ``all`` also lists the scene-seed splits the files name."""
     from progal.envs.episode import SUITE_NAMES
     from progal.evaluation.metrics import wilson
     from progal.utils.io import read_json
 
-    root = profile.results_dir / "rollouts" / variant
-    out, total, seeds_seen = {}, [0, 0], set()
+    out, total, seeds_seen, splits = {}, [0, 0], set(), set()
     for suite in SUITE_NAMES:
-        found = {seed: read_json(f) for seed in profile.seeds
+        found = {seed: read_json(f) for seed in seeds
                  if (f := root / f"seed{seed}" / f"{suite}.json").exists()}  # fmt: skip
         if not found:
             continue
         seeds_seen |= set(found)
+        splits |= {r.get("split", "validation") for r in found.values()}
         s = sum(r["successes"] for r in found.values())
         n = sum(r["n"] for r in found.values())
         total = [total[0] + s, total[1] + n]
@@ -276,7 +282,7 @@ def pooled_nominal(profile, variant: str) -> dict[str, dict]:
         out[suite] = {"successes": s, "n": n, "rate": wilson(s, n), "per_seed": per_seed}
     if out:
         out["all"] = {"successes": total[0], "n": total[1], "rate": wilson(*total),
-                      "seeds": sorted(seeds_seen)}  # fmt: skip
+                      "seeds": sorted(seeds_seen), "splits": sorted(splits)}  # fmt: skip
     return out
 
 
