@@ -65,3 +65,31 @@ def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episode
     rows.append({"suite": "all", "success": f"{total_s}/{total_n}",
                  "rate % [Wilson 95%]": str(mean)})  # fmt: skip
     return rows
+
+
+def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
+    """The pooled nominal success (``progal nominal``) of the rollout folder ``root``
+    (``<variant>/``, one ``seed<S>/`` per seed of ``seeds``): per suite the successes, n, the
+    Wilson interval and the per-seed counts; ``all`` also lists the scene-seed splits the
+    files name."""
+    from progal.envs.episode import SUITE_NAMES
+    from progal.evaluation.metrics import wilson
+    from progal.utils.io import read_json
+
+    out, total, seeds_seen, splits = {}, [0, 0], set(), set()
+    for suite in SUITE_NAMES:
+        found = {seed: read_json(f) for seed in seeds
+                 if (f := root / f"seed{seed}" / f"{suite}.json").exists()}  # fmt: skip
+        if not found:
+            continue
+        seeds_seen |= set(found)
+        splits |= {r.get("split", "validation") for r in found.values()}
+        s = sum(r["successes"] for r in found.values())
+        n = sum(r["n"] for r in found.values())
+        total = [total[0] + s, total[1] + n]
+        per_seed = {seed: f"{r['successes']}/{r['n']}" for seed, r in found.items()}
+        out[suite] = {"successes": s, "n": n, "rate": wilson(s, n), "per_seed": per_seed}
+    if out:
+        out["all"] = {"successes": total[0], "n": total[1], "rate": wilson(*total),
+                      "seeds": sorted(seeds_seen), "splits": sorted(splits)}  # fmt: skip
+    return out

@@ -11,4 +11,7 @@
 - :mod:`progal.reporting.robustness`: the perturbation benchmark's tables and figure
   (tab:libero-robustness, tab:robustness_breakdown, tab:failure_modes, fig:libero_robustness)
   collected from its row files and the nominal rollouts.
+- :mod:`progal.reporting.results`: the evaluation files (CAB, language ignorance, retrieval,
+  latency, nominal success) collected for tab:cab-ambiguity, fig:risk_coverage, tab:core,
+  fig:success_LI and tab:latency, a row that says so where a file is missing.
 """

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 from progal.command_registry import command, non_negative_int, positive_int
 from progal.config import ConfigError, load_profile, repo_relative
-from progal.evaluation.nominal import rollout_suites
+from progal.evaluation.nominal import pool_rollouts, rollout_suites
 from progal.training.runs import CHUNK, run_dir, train_variant
 from progal.utils.io import atomic_write_json
 from progal.utils.tables import print_table
@@ -141,27 +141,7 @@ def _configure_nominal(p: argparse.ArgumentParser) -> None:
 def pooled_nominal(profile, variant: str) -> dict[str, dict]:
     """Per suite (and ``all``): successes and episodes pooled over the profile's seeds that
     have rollout files, the Wilson interval, and the per-seed counts. Empty when none."""
-    from progal.envs.episode import SUITE_NAMES
-    from progal.evaluation.metrics import wilson
-    from progal.utils.io import read_json
-
-    root = profile.results_dir / "rollouts" / variant
-    out, total, seeds_seen = {}, [0, 0], set()
-    for suite in SUITE_NAMES:
-        found = {seed: read_json(f) for seed in profile.seeds
-                 if (f := root / f"seed{seed}" / f"{suite}.json").exists()}  # fmt: skip
-        if not found:
-            continue
-        seeds_seen |= set(found)
-        s = sum(r["successes"] for r in found.values())
-        n = sum(r["n"] for r in found.values())
-        total = [total[0] + s, total[1] + n]
-        per_seed = {seed: f"{r['successes']}/{r['n']}" for seed, r in found.items()}
-        out[suite] = {"successes": s, "n": n, "rate": wilson(s, n), "per_seed": per_seed}
-    if out:
-        out["all"] = {"successes": total[0], "n": total[1], "rate": wilson(*total),
-                      "seeds": sorted(seeds_seen)}  # fmt: skip
-    return out
+    return pool_rollouts(profile.results_dir / "rollouts" / variant, profile.seeds)
 
 
 @command("nominal", "nominal success per suite pooled over the profile's seeds (reads rollouts)",
