@@ -25,6 +25,9 @@
 # no reported curve to draw beside ours.
 
 # %%
+import textwrap
+from pathlib import Path
+
 import matplotlib.pyplot as plt
 import pandas as pd
 from IPython.display import display
@@ -43,9 +46,12 @@ want = expected(results_dir)
 variants = EVALUATIONS["cab"]
 curves = pd.DataFrame(cab_curves(results_dir, variants, want))
 drawn = set(curves.variant) if len(curves) else set()
+root = Path(results_dir)
+status = {v: "curves from the rows" if v in drawn else
+          want.status(v, root / "eval" / "cab" / v / f"seed{want.seeds[0]}_val.json", root)
+          for v in variants}  # fmt: skip
 for v in variants:
-    print(f"{v}: " + ("curves from the rows" if v in drawn else
-                      f"not evaluated yet (no eval/cab/{v}/seed<k>_val.json)"))  # fmt: skip
+    print(f"{v}: {status[v]}")
 
 # %% [markdown]
 # ## The curves
@@ -61,7 +67,8 @@ styles = ["-", "--", ":", "-."]
 for ax, variant in zip(axes[0], variants, strict=True):
     part = curves[curves.variant == variant] if len(curves) else curves
     if part.empty:
-        ax.text(0.5, 0.5, "not evaluated yet", ha="center", va="center", transform=ax.transAxes)
+        ax.text(0.5, 0.5, textwrap.fill(status[variant], 30), ha="center", va="center",
+                transform=ax.transAxes, fontsize=8)  # fmt: skip
     for i, seed in enumerate(sorted(set(part.seed)) if len(part) else []):
         for _, row in part[part.seed == seed].iterrows():
             oracle = row.gate == "oracle"
@@ -79,7 +86,7 @@ for ax, variant in zip(axes[0], variants, strict=True):
     ax.set_xlabel("coverage (share of instructions acted on)")
     ax.set_ylabel("selective risk")
     if len(part):
-        ax.legend(fontsize=6, loc="upper left")
+        ax.legend(fontsize=6, loc="best")
 write_figure(fig, out_dir, "risk_coverage")
 plt.show()
 
