@@ -384,3 +384,37 @@ def test_train_variant_sets_proprio_stats_from_the_training_arrays(monkeypatch, 
     policy, _ = load_checkpoint(tmp_path / "policy.pt")
     assert torch.allclose(policy.backbone.proprio_mean, arrays["q"].mean(0), atol=1e-6)
     assert torch.allclose(policy.backbone.proprio_std, arrays["q"].std(0), atol=1e-6)
+
+
+def test_fused_attention_matches_the_written_out_one() -> None:
+    """Training and rollouts take the fused kernel; the retrieval score reads the written-out
+    weights: both paths compute the same block, padding included."""
+    from progal.models.vision import AttnBlock
+
+    torch.manual_seed(0)
+    blk = AttnBlock(32, 4).eval()
+    x = torch.randn(3, 11, 32)
+    pad = torch.zeros(3, 11, dtype=torch.bool)
+    pad[0, 7:] = True
+    fused, none = blk(x, pad)
+    written, w = blk(x, pad, weights=True)
+    assert none is None and w.shape == (3, 11, 11) and torch.all(w[0, :, 7:] == 0)
+    assert torch.allclose(fused, written, atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["base_vla", "base_oft"])
+def test_baselines_drop_only_padding_keys(name: str) -> None:
+    """The instruction table pads to MAX_TOKENS; a batch reads only up to its longest
+    instruction, and a row's output does not depend on the padding of the others."""
+    from progal.models.vision import MAX_TOKENS
+
+    policy = _make(name).eval()
+    batch = _batch(policy.config)
+    tok, tmask = policy.backbone.instruction(batch["instr_id"])
+    longest = int(policy.backbone.instr_mask[batch["instr_id"]].sum(1).max())
+    assert tok.shape[1] == tmask.shape[1] == longest < MAX_TOKENS
+    with torch.no_grad():
+        full, _, _ = policy.backbone(batch)
+        one = {k: v[1:2] for k, v in batch.items()}  # row 1 alone: a shorter table width
+        alone, _, _ = policy.backbone(one)
+    assert torch.allclose(full[1:2], alone, atol=1e-5)

@@ -247,3 +247,34 @@ def test_showing_the_sweep_table_writes_nothing(tmp_path, capsys) -> None:
         import shutil
 
         shutil.rmtree(p.results_dir, ignore_errors=True)
+
+
+def test_plateau_curve_steps_extend_the_sweep_curve_by_doublings() -> None:
+    from progal.training.plateau import plateau_steps
+
+    p = _profile(curve=[25, 50, 100])
+    assert plateau_steps(p, 100) == (25, 50, 100)
+    assert plateau_steps(p, 800) == (25, 50, 100, 200, 400, 800)
+    assert plateau_steps(p, 300) == (25, 50, 100, 200, 300)
+    assert plateau_steps(p, 40) == (25, 40)
+
+
+def test_demo_subsets_are_nested_whole_episodes() -> None:
+    import json
+
+    import torch
+
+    from progal.training.data import episode_subset
+
+    episode = torch.arange(20).repeat_interleave(3)
+    arrays = {"episode": episode, "x": torch.arange(60.0), "instructions": ["a"],
+              "source": json.dumps({"demos": []})}  # fmt: skip
+    quarter, half = episode_subset(arrays, 0.25), episode_subset(arrays, 0.5)
+    assert episode_subset(arrays, 1.0) is arrays
+    kept_q, kept_h = set(quarter["episode"].tolist()), set(half["episode"].tolist())
+    assert len(kept_q) == 5 and len(kept_h) == 10 and kept_q < kept_h
+    assert len(quarter["x"]) == 15 and quarter["instructions"] == ["a"]  # whole episodes
+    assert json.loads(quarter["source"])["demos_fraction"] == 0.25
+    assert torch.equal(episode_subset(arrays, 0.25)["x"], quarter["x"])  # seeded
+    with pytest.raises(ConfigError, match="fraction"):
+        episode_subset(arrays, 0)

@@ -28,6 +28,7 @@ COMMAND_MODULES = [
     "progal.evaluation.planner_commands",
     "progal.training.commands",
     "progal.training.sweep",
+    "progal.training.plateau",
     "progal.envs.perturbation_commands",
     "progal.perception.commands",
     "progal.models.commands",

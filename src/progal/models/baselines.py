@@ -116,6 +116,15 @@ class _Backbone(nn.Module):
         self.proprio_mean.copy_(q.mean(0).float())
         self.proprio_std.copy_(q.std(0).clamp(min=PROPRIO_STD_FLOOR).float())
 
+    def instruction(self, instr_id: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The rows' instruction tokens (B, T, 384) and valid mask (B, T), T the batch's
+        longest instruction: the table pads every one to ``MAX_TOKENS``, and keys that are
+        padding in every row are masked anyway, so dropping them changes no output and
+        shortens the sequence (about 105 -> 85 tokens, a fifth of each training step)."""
+        tok, tmask = self.instr_tok[instr_id], self.instr_mask[instr_id]
+        width = max(1, int(tmask.sum(1).max()))
+        return tok[:, :width], tmask[:, :width]
+
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # checkpoints written before the statistics existed trained on raw q_t: the identity
         for name, fill in (("proprio_mean", 0.0), ("proprio_std", 1.0)):
@@ -129,7 +138,7 @@ class _Backbone(nn.Module):
         """Return (query outputs (B, Q, d), attention maps per layer (None unless
         ``weights``), number of image tokens: the patches and any keypoint token)."""
         proprio, instr_id = batch["proprio"], batch["instr_id"]
-        tok, tmask = self.instr_tok[instr_id], self.instr_mask[instr_id]
+        tok, tmask = self.instruction(instr_id)
         pooled = (tok * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)
         cond = pooled if self.patches.films is not None else None
         if self.cfg.encoder == "backbone":
@@ -205,7 +214,7 @@ class BaseVLA(nn.Module):
         entity in proportion to the fraction of its pixels the mask covers.
         """
         _, maps, p = self.backbone(batch, weights=True)
-        tmask = self.backbone.instr_mask[batch["instr_id"]]
+        _, tmask = self.backbone.instruction(batch["instr_id"])
         grid = self.backbone.patches.grid
         att = maps[-1][:, p : p + tmask.shape[1], : grid * grid]  # text queries -> patch keys
         att = (att * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)

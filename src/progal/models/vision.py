@@ -199,8 +199,10 @@ class AttnBlock(nn.Module):
     """A pre-norm transformer block; with ``weights=True`` it also returns its head-averaged
     attention weights (for entity retrieval), else None.
 
-    Attention is written out (one qkv projection, two batched matmuls): for our ~60-token
-    sequences with 16-wide heads it is faster on the CPU than torch's fused kernels."""
+    Training and rollouts use torch's fused ``scaled_dot_product_attention`` with the
+    padding as an additive -inf mask (measured on the 2-core CPU at batch 128, 4 heads of 16,
+    105 tokens: 39 ms forward + backward against 85 ms for the written-out softmax). The
+    written-out path remains for ``weights=True``, which needs the weights themselves."""
 
     def __init__(self, dim: int, heads: int, mlp_ratio: int = 4) -> None:
         super().__init__()
@@ -219,10 +221,19 @@ class AttnBlock(nn.Module):
         b, t, d = x.shape
         q, k, v = self.qkv(self.n1(x)).view(b, t, 3, self.heads, d // self.heads).unbind(2)
         q, k, v = (z.transpose(1, 2) for z in (q, k, v))  # (B, H, T, d_h)
-        scores = q @ k.transpose(-1, -2) / math.sqrt(d // self.heads)
-        if pad is not None:
-            scores = scores.masked_fill(pad[:, None, None, :], float("-inf"))
-        a = scores.softmax(-1)
-        out = (a @ v).transpose(1, 2).reshape(b, t, d)
+        a = None
+        if weights:
+            scores = q @ k.transpose(-1, -2) / math.sqrt(d // self.heads)
+            if pad is not None:
+                scores = scores.masked_fill(pad[:, None, None, :], float("-inf"))
+            a = scores.softmax(-1)
+            out = a @ v
+        else:
+            mask = None
+            if pad is not None:
+                mask = torch.zeros(b, 1, 1, t, dtype=q.dtype, device=q.device)
+                mask = mask.masked_fill(pad[:, None, None, :], float("-inf"))
+            out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+        out = out.transpose(1, 2).reshape(b, t, d)
         x = x + self.proj(out)
-        return x + self.mlp(self.n2(x)), (a.mean(1) if weights else None)
+        return x + self.mlp(self.n2(x)), (a.mean(1) if a is not None else None)

@@ -140,6 +140,28 @@ def phase_index(arrays: dict[str, Any]) -> torch.Tensor:
     return total - start
 
 
+def episode_subset(arrays: dict[str, Any], fraction: float, seed: int = 0) -> dict[str, Any]:
+    """The rows of a seeded ``fraction`` of the demo episodes (the data axis of a learning
+    curve: success against demos). The kept episodes are a prefix of one seeded permutation
+    of all episodes, so a smaller fraction's demos are a subset of a larger one's (the curve
+    adds data, it does not redraw it); whole episodes are kept or dropped, never single
+    frames. ``fraction`` 1 returns ``arrays`` itself."""
+    if not 0 < fraction <= 1:
+        raise ConfigError(f"demos fraction {fraction}: choose a value in (0, 1]")
+    if fraction == 1:
+        return arrays
+    episodes = torch.unique(arrays["episode"])
+    order = episodes[torch.randperm(len(episodes), generator=torch.Generator().manual_seed(seed))]
+    kept = order[: max(1, round(fraction * len(episodes)))]
+    rows = torch.isin(arrays["episode"], kept)
+    n = len(rows)
+    out = {k: (v[rows] if isinstance(v, torch.Tensor) and len(v) == n else v)
+           for k, v in arrays.items()}  # fmt: skip
+    out["source"] = json.dumps({**json.loads(arrays["source"]), "demos_fraction": fraction,
+                                "demos_kept": len(kept), "subset_seed": seed})  # fmt: skip
+    return out
+
+
 def policy_inputs(arrays: dict[str, Any], cfg: VariantConfig) -> dict[str, torch.Tensor]:
     """The tensors variant ``cfg`` trains on (all rows; the trainer batches them): the image
     baselines' keys, or ``ProgalConfig.input_keys`` (``no_gsm`` reads frames, not E_t)."""

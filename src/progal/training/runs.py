@@ -28,10 +28,13 @@ def run_dir(profile, variant: str, seed: int) -> Path:
 
 
 def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
-                  snapshots: tuple[int, ...] = (), **overrides) -> dict:  # fmt: skip
+                  snapshots: tuple[int, ...] = (), demos_fraction: float = 1.0,
+                  **overrides) -> dict:  # fmt: skip
     """Train ``variant`` (with config ``overrides``) on the profile's arrays into ``out``:
     ``policy.pt``, ``train_state.pt`` (resume), ``train.json`` and ``run.json``, and a
     ``policy_s<N>.pt`` at every step count N of ``snapshots`` (a learning curve along one run).
+    ``demos_fraction`` < 1 trains on a seeded subset of the demo episodes
+    (:func:`progal.training.data.episode_subset`, the data axis of ``progal plateau-curve``).
     Returns the train.json summary. Shared by ``progal train`` and the sweep."""
     import dataclasses
 
@@ -40,13 +43,14 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
     from progal.models.checkpoint import save_checkpoint
     from progal.models.configuration import MonolithicConfig, detector_of, variant_config
     from progal.models.modeling import make_policy
-    from progal.training.data import policy_inputs, training_arrays
+    from progal.training.data import episode_subset, policy_inputs, training_arrays
     from progal.training.trainer import seed_everything, train
 
     cfg = variant_config(variant, **overrides)
     tcfg = tcfg or profile.train
     torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
     arrays = training_arrays(profile, chunk=CHUNK, detector=detector_of(cfg))
+    arrays = episode_subset(arrays, demos_fraction)
     if cfg.encoder == "backbone" and "tokens" in arrays:  # the profile's backbone's width
         overrides = {**overrides, "token_dim": int(arrays["tokens"].shape[-1])}
         cfg = variant_config(variant, **overrides)
@@ -74,7 +78,7 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
     n = len(data["actions"])
     summary = {"variant": variant, "seed": seed, "steps": result.steps,
                "resumed_from": result.resumed_from, "samples": n,
-               "demos": int(arrays["episode"].max()) + 1, "lr": tcfg.lr,
+               "demos": int(torch.unique(arrays["episode"]).numel()), "lr": tcfg.lr,
                "batch_size": tcfg.batch_size, "final_losses": result.final_losses,
                "overrides": overrides, "train_seconds": round(result.seconds, 1),
                "wall_seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip

@@ -153,18 +153,29 @@ def sweep_point_cmd(args: argparse.Namespace) -> int:
 
 
 def learning_curve(
-    profile: Profile, variant: str, point: str, lr: float, width: int, chunk: int, out: Path
+    profile: Profile,
+    variant: str,
+    point: str,
+    lr: float,
+    width: int,
+    chunk: int,
+    out: Path,
+    steps: tuple[int, ...] | None = None,
+    demos_fraction: float = 1.0,
 ) -> list[dict]:
     """Train ``variant`` once to the cap with snapshots at every ``curve`` step, roll each
-    snapshot out on the validation scenes, write ``out/point.json``; return the rows."""
+    snapshot out on the validation scenes, write ``out/point.json``; return the rows.
+    ``steps`` replaces the profile's curve and ``demos_fraction`` trains on a subset of the
+    demo episodes (both for ``progal plateau-curve``; the sweep uses neither)."""
     from progal.envs.episode import SUITE_NAMES
     from progal.evaluation.nominal import rollout_suites
     from progal.training.runs import train_variant
 
-    seed, steps = profile.sweep.seed, curve(profile)
+    seed, steps = profile.sweep.seed, steps or curve(profile)
     tcfg = dataclasses.replace(profile.train, lr=lr, steps=steps[-1],
                                warmup_steps=min(profile.train.warmup_steps, steps[-1]))  # fmt: skip
     summary = train_variant(profile, variant, seed, out, tcfg, snapshots=steps[:-1],
+                            demos_fraction=demos_fraction,
                             **point_overrides(variant, width, chunk))  # fmt: skip
     rows, results = [], []
     for n in steps:
@@ -189,6 +200,7 @@ def learning_curve(
     atomic_write_json(out / "point.json", {
         "variant": variant, "point": point, "lr": lr, "width": width, "chunk": chunk,
         "seed": seed, "batch_size": tcfg.batch_size, "samples": summary["samples"],
+        "demos": summary["demos"], "demos_fraction": demos_fraction,
         "train_seconds": summary["train_seconds"], "curve": results})  # fmt: skip
     return rows
 
