@@ -188,8 +188,31 @@ snakemake_run() {
   cores=$(progal profile "$PROFILE" --field cores)
   local wf=(--workflow-profile workflow/profiles/local)
   [ -n "$CLUSTER" ] && wf=(--workflow-profile "workflow/profiles/$CLUSTER")
+  # a run killed with SIGKILL cannot stop its jobs: stop the orphans it left, and clear its
+  # lock when no Snakemake runs in this checkout any more (finished jobs are kept)
+  if [ "$(progal workflow-reap)" = unlock ]; then
+    say "a stopped run left the workflow locked and nothing runs here now: unlocking it"
+    snakemake --snakefile workflow/Snakefile --configfile "$cfg" --cores 1 "${wf[@]}" --unlock >/dev/null
+  fi
   say "snakemake on profile '$PROFILE' ($cfg), $cores cores: $*"
-  snakemake --snakefile workflow/Snakefile --configfile "$cfg" --cores "$cores" "${wf[@]}" "$@"
+  # Snakemake leads its own process group (job control on for this one command), recorded in
+  # .snakemake/progal-run.pgid so that the next run finds the jobs of a killed one; Ctrl-C and
+  # SIGTERM reach the whole group as they would in the foreground.
+  mkdir -p .snakemake
+  set -m
+  snakemake --snakefile workflow/Snakefile --configfile "$cfg" --cores "$cores" "${wf[@]}" "$@" &
+  local pid=$! rc=0
+  set +m
+  echo "$pid" > .snakemake/progal-run.pgid 2>/dev/null || true
+  trap 'kill -INT -- -'"$pid"' 2>/dev/null || true' INT
+  trap 'kill -TERM -- -'"$pid"' 2>/dev/null || true' TERM
+  while :; do
+    wait "$pid" && rc=0 || rc=$?
+    kill -0 "$pid" 2>/dev/null || break
+  done
+  trap - INT TERM
+  rm -f .snakemake/progal-run.pgid
+  return "$rc"
 }
 
 case "$VERB" in

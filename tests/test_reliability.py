@@ -258,3 +258,72 @@ def test_reproduce_refuses_what_it_does_not_take(args, needle: str) -> None:
     proc = _parse(*args)
     assert proc.returncode == 2 and proc.stdout == ""
     assert needle in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+
+
+def test_a_table_refuses_rollouts_of_two_checkpoints_or_two_splits(tmp_path) -> None:
+    """An interrupted rollout rerun after retraining leaves suites of two checkpoints in one
+    seed folder; pooling them would label a mix as one model. Two scene splits likewise."""
+    from progal.config import ConfigError
+    from progal.evaluation.nominal import pool_rollouts
+    from progal.utils.io import atomic_write_json
+
+    def write(seed, suite, sha, split="validation"):
+        atomic_write_json(tmp_path / f"seed{seed}" / f"{suite}.json",
+                          {"successes": 1, "n": 2, "checkpoint": f"runs/seed{seed}/policy.pt",
+                           "checkpoint_sha256": sha, "split": split})  # fmt: skip
+
+    for suite in ("spatial", "object", "goal", "long"):
+        write(0, suite, "a" * 64)
+        write(1, suite, "b" * 64)  # another seed, another checkpoint: fine
+    assert pool_rollouts(tmp_path, [0, 1])["all"]["n"] == 16
+    write(0, "goal", "c" * 64)
+    with pytest.raises(ConfigError, match=r"seed0 mixes the rollouts of different checkpoints"):
+        pool_rollouts(tmp_path, [0, 1])
+    write(0, "goal", "a" * 64)
+    write(1, "long", "b" * 64, split="evaluation")
+    with pytest.raises(ConfigError, match="mixes scene splits"):
+        pool_rollouts(tmp_path, [0, 1])
+
+
+def _killed_run(tmp_path, leader_lives: bool) -> tuple[subprocess.Popen, int]:
+    """A process group like a workflow run's: a job (``progal-job``, a sleep) whose group
+    leader (Snakemake's place) exits at once, as after SIGKILL, or stays."""
+    script = "(exec -a progal-job sleep 60) & echo $! ; " + ("sleep 60" if leader_lives else "")
+    leader = subprocess.Popen(["bash", "-c", script], stdout=subprocess.PIPE, text=True,
+                              start_new_session=True)  # fmt: skip
+    job = int(leader.stdout.readline())
+    (tmp_path / ".snakemake").mkdir(exist_ok=True)
+    (tmp_path / ".snakemake" / "progal-run.pgid").write_text(f"{leader.pid}\n")
+    return leader, job
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
+def test_the_jobs_of_a_killed_workflow_are_stopped_before_the_next_run(tmp_path) -> None:
+    import time
+
+    from progal.workflow.reap import _stat, reap, stale_lock
+
+    leader, job = _killed_run(tmp_path, leader_lives=False)
+    leader.wait()
+    for _ in range(50):  # the job runs on in the dead leader's group
+        if (st := _stat(job)) and "progal-job" in st[1]:
+            break
+        time.sleep(0.1)
+    assert reap(tmp_path, grace_s=2) == [job]
+    assert _stat(job) is None and not (tmp_path / ".snakemake" / "progal-run.pgid").exists()
+    (tmp_path / ".snakemake" / "locks").mkdir()
+    assert not stale_lock(tmp_path)  # no lock yet
+    (tmp_path / ".snakemake" / "locks" / "0.input.lock").write_text("x")
+    assert stale_lock(tmp_path)  # a lock and no Snakemake here: reproduce.sh unlocks
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
+def test_a_live_workflow_run_is_left_alone(tmp_path) -> None:
+    from progal.workflow.reap import _stat, reap
+
+    leader, job = _killed_run(tmp_path, leader_lives=True)
+    try:
+        assert reap(tmp_path, grace_s=1) == [] and _stat(job) is not None
+    finally:
+        os.killpg(leader.pid, 9)
+        leader.wait()

@@ -23,6 +23,7 @@ from progal.command_registry import COMMANDS
 COMMAND_MODULES = [
     "progal.doctor",
     "progal.workflow.commands",
+    "progal.workflow.reap",
     "progal.envs.commands",
     "progal.planning.commands",
     "progal.evaluation.planner_commands",

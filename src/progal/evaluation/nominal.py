@@ -36,7 +36,7 @@ def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episode
 
     if episodes < 1:  # 0 episodes "succeed" at 0/0 with a NaN rate: refuse, write nothing
         raise ConfigError(f"episodes={episodes}: a rollout needs at least 1 episode per suite")
-    policy, _ = load_checkpoint(ckpt, variant=trained_as(variant))
+    policy, meta = load_checkpoint(ckpt, variant=trained_as(variant))
     torch.set_num_threads(1)
     agent = make_agent(policy, variant, backbone=backbone_path(profile))
     rows, total_s, total_n = [], 0, 0
@@ -55,7 +55,8 @@ def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episode
         if out is not None:  # the result (same seed -> same bytes) and, apart, its timing
             episodes_ = [r.result_dict() for r in results]
             atomic_write_json(out / f"{suite}.json", {
-                "variant": variant, "seed": seed, "checkpoint": repo_relative(ckpt), "split": split,
+                "variant": variant, "seed": seed, "checkpoint": repo_relative(ckpt),
+                "checkpoint_sha256": meta.get("sha256"), "split": split,
                 "successes": rate.successes, "n": rate.n, "rate": rate.rate,
                 "wilson95": [rate.low, rate.high], "episodes": episodes_})  # fmt: skip
             atomic_write_json(out / f"{suite}.timing.json", {
@@ -71,15 +72,22 @@ def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
     """The pooled nominal success (``progal nominal``) of the rollout folder ``root``
     (``<variant>/``, one ``seed<S>/`` per seed of ``seeds``): per suite the successes, n, the
     Wilson interval and the per-seed counts; ``all`` also lists the scene-seed splits the
-    files name."""
+    files name.
+
+    A table is built from one checkpoint per seed and one scene split: a seed whose suite
+    files name different checkpoints (an interrupted rollout rerun after retraining), or a
+    folder that mixes validation and evaluation scenes, is refused with the fix, never pooled.
+    """
     from progal.envs.episode import SUITE_NAMES
     from progal.evaluation.metrics import wilson
     from progal.utils.io import read_json
 
+    files = {(suite, seed): read_json(f) for suite in SUITE_NAMES for seed in seeds
+             if (f := root / f"seed{seed}" / f"{suite}.json").exists()}  # fmt: skip
+    _refuse_mixed(root, files)
     out, total, seeds_seen, splits = {}, [0, 0], set(), set()
     for suite in SUITE_NAMES:
-        found = {seed: read_json(f) for seed in seeds
-                 if (f := root / f"seed{seed}" / f"{suite}.json").exists()}  # fmt: skip
+        found = {seed: files[suite, seed] for seed in seeds if (suite, seed) in files}
         if not found:
             continue
         seeds_seen |= set(found)
@@ -93,3 +101,22 @@ def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
         out["all"] = {"successes": total[0], "n": total[1], "rate": wilson(*total),
                       "seeds": sorted(seeds_seen), "splits": sorted(splits)}  # fmt: skip
     return out
+
+
+def _refuse_mixed(root: Path, files: dict[tuple[str, int], dict]) -> None:
+    """A ConfigError when the suite files of one seed come from different checkpoints (path
+    or content hash), or the folder's files come from different scene splits."""
+    redo = "rerun every suite of it ('progal rollout' without --suite), or delete the folder"
+    for seed in sorted({s for _, s in files}):
+        made = {suite: (f.get("checkpoint"), f.get("checkpoint_sha256"))
+                for (suite, s), f in files.items() if s == seed}  # fmt: skip
+        paths = {p for p, _ in made.values()}
+        hashes = {h for _, h in made.values() if h is not None}
+        if len(paths) > 1 or len(hashes) > 1:
+            which = ", ".join(f"{suite}: {p} ({(h or 'no hash')[:12]})"
+                              for suite, (p, h) in made.items())  # fmt: skip
+            raise ConfigError(f"{root / f'seed{seed}'} mixes the rollouts of different "
+                              f"checkpoints ({which}): {redo}")  # fmt: skip
+    splits = {f.get("split", "validation") for f in files.values()}
+    if len(splits) > 1:
+        raise ConfigError(f"{root} mixes scene splits {sorted(splits)}: a table reads one; {redo}")
