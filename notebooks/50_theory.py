@@ -181,3 +181,49 @@ if files["selective"]:
 # the verdict of the paired bootstrap (records resampled). It shows whether H_t orders the
 # errors on these records; it does not show it on the CAB test split (read once, by the final
 # evaluation) nor pooled over training seeds, and with a dozen records the interval is wide.
+
+# %% [markdown]
+# ## Lambda per instruction type: is ProGAL's the lowest?
+# Lambda = 1 - E[I(L; a | O, q)] / log |L| per instruction type, from the final evaluation's
+# language-ignorance files (`progal language-ignorance`, the estimator of
+# `progal.evaluation.language_ignorance`, pooled over seeds with its bootstrap over scenes);
+# the verdict per (type, compared variant) is the rule of `progal.theory.language`: ProGAL's
+# whole 95% interval below the other's holds, above fails, overlapping is inconclusive.
+
+# %%
+from progal.evaluation.plan import EVALUATIONS  # noqa: E402
+from progal.reporting.results import expected, li_files, li_pooled  # noqa: E402
+from progal.theory.language import COMPARED, lambda_verdicts  # noqa: E402
+
+li_variants = [v for v in ("progal", *COMPARED) if v in EVALUATIONS["language_ignorance"]]
+pooled = li_pooled(li_files(results_dir, li_variants, "evaluation", expected(results_dir)))
+lam = pd.DataFrame(pooled)
+display(lam)
+verdicts = lambda_verdicts(pooled)
+if verdicts:
+    show("lambda_verdicts", pd.DataFrame(verdicts))
+else:
+    print("no language-ignorance file evaluated yet:",
+          sorted({r.get("status", "") for r in pooled}))  # fmt: skip
+if "lambda" in lam:
+    done = lam.dropna(subset=["lambda"])
+    kinds = list(dict.fromkeys(done["type"]))
+    fig, ax = plt.subplots(figsize=(5.5, 3.2))
+    width = 0.8 / max(1, len(li_variants))
+    for i, variant in enumerate(li_variants):
+        part = done[done["variant"] == variant].set_index("type").reindex(kinds)
+        xs = [j + i * width for j in range(len(kinds))]
+        err = [part["lambda"] - part["low"], part["high"] - part["lambda"]]
+        ax.bar(xs, part["lambda"], width, yerr=err, capsize=2, label=variant)
+    ax.set_xticks([j + width * (len(li_variants) - 1) / 2 for j in range(len(kinds))], kinds)
+    ax.set_ylabel("Lambda (lower: language moves actions more)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "lambda.png", dpi=150)
+    fig.savefig(out / "lambda.pdf")
+
+# %% [markdown]
+# **Caption.** Lambda per instruction type with the bootstrap 95% interval over scene probes
+# (seeds pooled), for ProGAL and the variants the paper compares it with. It shows the
+# ordering the rule tests; it does not show success (fig:success_LI) nor any variant the
+# language-ignorance evaluation does not run.

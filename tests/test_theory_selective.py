@@ -141,3 +141,22 @@ def test_cli_writes_json_csv_and_provenance(tmp_path, capsys):
     assert csv[0] == "records,curve,coverage,risk,threshold"
     assert len(csv) == 1 + sum(len(c["coverage"]) for s in doc["curves"].values()
                                for c in s.values())  # fmt: skip
+
+
+def test_lambda_ordering_verdicts_follow_the_interval_rule() -> None:
+    from progal.theory.language import lambda_verdicts
+
+    def row(variant, kind, lam, lo, hi):
+        return {"variant": variant, "type": kind, "lambda": lam, "low": lo, "high": hi}
+
+    rows = [
+        row("progal", "simple", 0.1, 0.05, 0.15),
+        row("base_vla", "simple", 0.5, 0.4, 0.6),
+        row("no_gac", "simple", 0.12, 0.08, 0.2),
+        row("lang_to_fast", "simple", 0.02, 0.0, 0.04),
+        {"variant": "progal", "status": "not evaluated yet"},
+    ]
+    got = {r["other"]: r["verdict"] for r in lambda_verdicts(rows)}
+    assert got == {"base_vla": "holds", "no_gac": "inconclusive at this n",
+                   "lang_to_fast": "fails"}  # fmt: skip
+    assert lambda_verdicts(rows[:1], others=("base_vla",))[0]["verdict"] == "not evaluated"

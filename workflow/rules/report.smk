@@ -35,6 +35,9 @@ NOTEBOOK_INPUTS.update({
     "success-li": expand(rules.rollout_nominal.output, variant=_CONDITIONED, seed=SEEDS)
     + [f for f in _LI if f.split("/")[-2] in _CONDITIONED],
     "latency": expand(rules.eval_latency.output, variant=evaluated("latency", VARIANTS)),
+    # Lambda per instruction type (progal.theory.language) reads the final evaluation's files
+    "theory": [f for f in _LI if f.split("/")[-2] in ("progal", "base_vla", "no_gac",
+                                                       "lang_to_fast")],
 })
 
 for _target in REPORT_TARGETS:

@@ -38,7 +38,8 @@ EVALUATIONS: dict[str, tuple[str, ...]] = {
     ),
     "cab": ("progal", "no_gac", "entropy_only", "base_vla"),
     "language_ignorance": (
-        "progal", "lang_to_fast", "no_slow", "cond_L", "cond_s", "cond_g", "base_vla", "base_oft",
+        "progal", "no_gac", "lang_to_fast", "no_slow", "cond_L", "cond_s", "cond_g", "base_vla",
+        "base_oft",
     ),
     "retrieval": ("progal", "no_gac", "lang_to_fast", "no_slow"),
     "latency": ("progal", "base_vla", "base_oft"),

@@ -95,6 +95,9 @@ def run_notebook(target, profile):  # -> Path
         "results_dir": repo_relative(profile.results_dir),
         "out_dir": repo_relative(profile.results_dir / target.id),
     }
+    # matplotlib stamps a PDF with its creation time unless SOURCE_DATE_EPOCH says which:
+    # the kernel inherits it, so a redrawn figure has the same bytes when its data does
+    os.environ.setdefault("SOURCE_DATE_EPOCH", "0")
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / f"{target.stem}.ipynb"
         jupytext.write(jupytext.read(target.source), src)
