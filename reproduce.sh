@@ -11,6 +11,10 @@
 #   ./reproduce.sh targets             list tables and figures, and which are built
 #   ./reproduce.sh unlock              clear the workflow lock a killed run left behind
 #   ./reproduce.sh --cluster slurm ... run the workflow through Snakemake's SLURM executor
+#   ./reproduce.sh --update-committed  run into results/<name>/ even where results are committed
+#
+# A profile whose results are committed (default) is reproduced into runs/<name>/, and the run
+# ends by comparing its tables with the committed ones cell by cell (progal agreement).
 #
 # Options (--profile, --cluster) may stand before or after the verb; an unknown one is refused.
 #
@@ -22,6 +26,7 @@ ROOT=$(pwd)
 VENV="$ROOT/.venv"
 PROFILE=default
 CLUSTER=""
+UPDATE_COMMITTED=""
 VERB=run
 ARGS=()
 
@@ -42,7 +47,8 @@ while [ $# -gt 0 ]; do
     --profile=*) PROFILE=${1#*=}; shift ;;
     --cluster) [ $# -ge 2 ] || usage_error "--cluster needs a name (slurm)"; CLUSTER=$2; shift 2 ;;
     --cluster=*) CLUSTER=${1#*=}; shift ;;
-    -h|--help|help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --update-committed) UPDATE_COMMITTED=1; shift ;;
+    -h|--help|help) sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     --) shift; POSITIONAL+=("$@"); break ;;
     run|test|doctor|table|figure|paper|targets|unlock)
       if [ -z "$VERB_GIVEN" ]; then
@@ -59,6 +65,7 @@ done
 if [ -n "$CLUSTER" ] && [ ! -d "workflow/profiles/$CLUSTER" ]; then
   usage_error "unknown --cluster '$CLUSTER': the executors are $(ls workflow/profiles | grep -vx local | paste -sd, -)"
 fi
+[ -z "$UPDATE_COMMITTED" ] || [ "$VERB" = run ] || usage_error "--update-committed is an option of run only"
 case "$VERB" in
   test) ;;
   doctor|targets) ARGS=(${UNKNOWN[@]+"${UNKNOWN[@]}"} ${POSITIONAL[@]+"${POSITIONAL[@]}"}) ;;
@@ -73,7 +80,7 @@ case "$VERB" in
     esac ;;
 esac
 if [ -n "${PROGAL_REPRODUCE_PARSE_ONLY:-}" ]; then  # for the tests: print the parse, run nothing
-  printf 'verb=%s profile=%s cluster=%s args=%s\n' "$VERB" "$PROFILE" "$CLUSTER" "${ARGS[*]:-}"
+  printf 'verb=%s profile=%s cluster=%s args=%s%s\n' "$VERB" "$PROFILE" "$CLUSTER" "${ARGS[*]:-}" "${UPDATE_COMMITTED:+ update-committed}"
   exit 0
 fi
 
@@ -219,9 +226,21 @@ case "$VERB" in
   run)
     bootstrap
     t0=$SECONDS
+    name=$(progal profile "$PROFILE" --field name)
+    # a profile whose results are committed is reproduced beside them, never over them
+    if [ -z "$UPDATE_COMMITTED" ] && [ -z "${PROGAL_RESULTS_ROOT:-}" ] \
+       && [ -n "$(git ls-files -- "results/$name" 2>/dev/null | head -n 1)" ]; then
+      export PROGAL_RESULTS_ROOT=runs
+      say "results/$name/ holds the committed results: this run writes to runs/$name/ and ends by comparing its tables with them (--update-committed writes over them instead)"
+    fi
+    out="${PROGAL_RESULTS_ROOT:-results}/$name"
     snakemake_run || lock_hint
     progal manifest --profile "$PROFILE" --write >/dev/null   # stage times, from the benchmarks
-    say "profile '$PROFILE' done in $((SECONDS - t0)) s; results in results/$(progal profile "$PROFILE" --field name)/ (stage times: manifest.json)"
+    say "profile '$PROFILE' done in $((SECONDS - t0)) s; results in $out/ (stage times: manifest.json)"
+    if [ "$out" != "results/$name" ] && [ -d "results/$name" ]; then
+      progal agreement --profile "$PROFILE" --run "$out" --committed "results/$name"
+      say "the agreement, table by table: $out/agreement.json"
+    fi
     ;;
   unlock)
     bootstrap

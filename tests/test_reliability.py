@@ -231,6 +231,7 @@ def _parse(*args: str) -> subprocess.CompletedProcess:
         (("--profile=smoke", "figure", "F2"), "verb=figure profile=smoke cluster= args=F2"),
         (("targets", "--json"), "verb=targets profile=default cluster= args=--json"),
         (("unlock", "--profile", "smoke"), "verb=unlock profile=smoke cluster= args="),
+        (("--update-committed",), "verb=run profile=default cluster= args= update-committed"),
         (
             ("test", "-k", "x", "--profile", "y"),
             "verb=test profile=default cluster= args=-k x --profile y",
@@ -252,6 +253,7 @@ def test_reproduce_honours_options_wherever_they_stand(args, parsed: str) -> Non
         (("table", "T1", "T2"), "one id"),
         (("--cluster", "nope"), "unknown --cluster 'nope'"),
         (("run", "--profile"), "--profile needs"),
+        (("table", "T1", "--update-committed"), "an option of run only"),
     ],
 )
 def test_reproduce_refuses_what_it_does_not_take(args, needle: str) -> None:
@@ -327,3 +329,43 @@ def test_a_live_workflow_run_is_left_alone(tmp_path) -> None:
     finally:
         os.killpg(leader.pid, 9)
         leader.wait()
+
+
+def test_agreement_compares_every_committed_table_cell_by_cell(tmp_path, capsys) -> None:
+    from progal.workflow.agreement import agreement, is_timing
+
+    run, ref = tmp_path / "run", tmp_path / "committed"
+    for d in (run, ref):
+        (d / "cab").mkdir(parents=True)
+        (d / "latency").mkdir(parents=True)
+    (ref / "cab" / "t.csv").write_text("variant,auroc,n\nprogal,0.8125,40\nbase_vla,0.5,40\n")
+    (run / "cab" / "t.csv").write_text(
+        "variant,auroc,n\nprogal,0.81250000001,40\nbase_vla,0.6,40\n"
+    )
+    (ref / "latency" / "l.csv").write_text("variant,ms per step,wall_s\nprogal,20.1,3.0\n")
+    (run / "latency" / "l.csv").write_text("variant,ms per step,wall_s\nprogal,35.7,9.0\n")
+    (ref / "cab" / "gone.csv").write_text("a\n1\n")
+    rows = {r["table"]: r for r in agreement(run, ref)}
+    assert rows["cab/t.csv"]["status"] == "differs" and rows["cab/t.csv"]["agree"] == 5
+    assert rows["cab/t.csv"]["examples"] == [
+        {"row": 1, "column": "auroc", "run": "0.6", "committed": "0.5"}
+    ]
+    assert rows["latency/l.csv"]["status"] == "agrees"  # only its timing columns differ
+    assert rows["latency/l.csv"]["timing_columns"] == ["ms per step", "wall_s"]
+    assert rows["cab/gone.csv"]["status"] == "missing in the run"
+    assert is_timing("train_seconds") and not is_timing("successes") and not is_timing("steps")
+    assert main(["agreement", "--run", str(run), "--committed", str(ref), "--json"]) == 0
+    assert json.loads((run / "agreement.json").read_text())["tables_agreeing"] == 1
+
+
+def test_a_run_directory_stays_inside_the_repository(monkeypatch) -> None:
+    from progal.config import results_root
+
+    monkeypatch.setenv("PROGAL_RESULTS_ROOT", "runs")
+    assert load_profile("smoke").results_dir == REPO_ROOT / "runs" / "smoke"
+    for bad in ("/tmp/x", "../x"):
+        monkeypatch.setenv("PROGAL_RESULTS_ROOT", bad)
+        with pytest.raises(ConfigError, match="inside the repository"):
+            results_root()
+    monkeypatch.delenv("PROGAL_RESULTS_ROOT")
+    assert load_profile("smoke").results_dir == REPO_ROOT / "results" / "smoke"

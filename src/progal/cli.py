@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "progal.doctor",
     "progal.workflow.commands",
     "progal.workflow.reap",
+    "progal.workflow.agreement",
     "progal.envs.commands",
     "progal.planning.commands",
     "progal.evaluation.planner_commands",

@@ -15,6 +15,7 @@ VARIANTS` when it is constructed, and that registry imports nothing that imports
 from __future__ import annotations
 
 import dataclasses
+import os
 import platform
 import re
 import subprocess
@@ -223,6 +224,26 @@ class SweepConfig:
             raise ConfigError(f"sweep.curve={list(self.curve)!r}: increasing step counts")
 
 
+#: Where results go instead of results/ (a path inside the repository, relative to it):
+#: ``./reproduce.sh`` sets it to ``runs`` on a profile whose results are committed, so that a
+#: reproduction never writes over them (``progal agreement`` then compares the two).
+RESULTS_ROOT_ENV = "PROGAL_RESULTS_ROOT"
+
+
+def results_root() -> Path:
+    """``results/``, or ``$PROGAL_RESULTS_ROOT`` (relative to the repository, inside it)."""
+    raw = os.environ.get(RESULTS_ROOT_ENV, "").strip()
+    if not raw:
+        return REPO_ROOT / "results"
+    rel = Path(raw)
+    if rel.is_absolute() or ".." in rel.parts or not rel.parts:
+        raise ConfigError(
+            f"{RESULTS_ROOT_ENV}={raw!r}: give a folder inside the repository, relative to it "
+            f"(e.g. runs), with no '..'"
+        )
+    return REPO_ROOT / rel
+
+
 @dataclass(frozen=True)
 class Profile:
     """The sizes of one run of the whole pipeline (a profile: smoke, default or paper)."""
@@ -266,7 +287,9 @@ class Profile:
 
     @property
     def results_dir(self) -> Path:
-        return REPO_ROOT / "results" / self.name
+        """``<results root>/<name>``: ``results/`` (the committed results), or the run
+        directory ``./reproduce.sh`` chooses (:func:`results_root`)."""
+        return results_root() / self.name
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
