@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import argparse
+import ast
+import inspect
+import io
 import json
+import re
 import subprocess
 import sys
+from collections.abc import Callable
 
 import pytest
 
@@ -102,12 +108,99 @@ def test_corrupt_results_file_says_what_to_do(tmp_path) -> None:
         read_json(path)
 
 
+def _calls_print_table(fn: Callable) -> bool:
+    """Does ``fn``, or a function of its module that it calls (transitively), call
+    ``print_table``? Read from the module's source, so a command that prints a table through
+    a helper of its own module counts."""
+    module = inspect.getmodule(fn)
+    tree = ast.parse(inspect.getsource(module))
+    defs = {n.name: n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+    seen, todo = set(), [fn.__name__]
+    while todo:
+        name = todo.pop()
+        if name in seen or name not in defs:
+            continue
+        seen.add(name)
+        for node in ast.walk(defs[name]):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+                if node.func.id == "print_table":
+                    return True
+                todo.append(node.func.id)
+    return False
+
+
+def _subparsers() -> dict[str, argparse.ArgumentParser]:
+    return build_parser()._subparsers._group_actions[0].choices
+
+
+#: ``table=True`` commands whose ``--json`` prints one JSON document of their own, not a table.
+JSON_NOT_A_TABLE = {"plan": "--json prints the plan (sub-goals, unresolved words) as one object"}
+
+
 def test_every_table_command_has_json() -> None:
-    parser = build_parser()
+    """A command that prints a table is registered ``table=True`` (which gives it ``--json``),
+    and a ``table=True`` command prints one: a table printed without ``--json`` is a table a
+    script has to parse."""
+    subs = _subparsers()
     for cmd in COMMANDS.values():
-        if cmd.table:
-            sub = parser._subparsers._group_actions[0].choices[cmd.name]
-            assert any("--json" in a.option_strings for a in sub._actions), cmd.name
+        prints_table = _calls_print_table(cmd.run) or cmd.name in JSON_NOT_A_TABLE
+        assert prints_table == cmd.table, (
+            f"{cmd.name}: table={cmd.table}, but it "
+            f"{'prints' if not cmd.table else 'never prints'} a table (print_table)"
+        )
+        has_json = any("--json" in a.option_strings for a in subs[cmd.name]._actions)
+        assert has_json == cmd.table, cmd.name
+
+
+#: A string that is numbers formatted for people: a number, a count (``7/10``, with its rate
+#: after it), a rate and its interval (``70.0 [39.7, 89.2]``), numbers joined (``10 / 12``).
+NUMBER = r"-?\d+(?:\.\d+)?%?"
+DISPLAY_NUMBERS = re.compile(
+    rf"{NUMBER}|\d+/\d+(?:\s.*)?|{NUMBER}\s*\[{NUMBER},\s*{NUMBER}\]|{NUMBER}(?:\s*[/x,]\s*{NUMBER})+"
+)
+
+
+def _display_strings(value: object) -> list[str]:
+    """Every string in a JSON value that carries formatted numbers."""
+    if isinstance(value, str):
+        return [value] if DISPLAY_NUMBERS.fullmatch(value.strip()) else []
+    if isinstance(value, dict):
+        value = list(value.values())
+    if isinstance(value, list):
+        return [s for v in value for s in _display_strings(v)]
+    return []
+
+
+def test_table_json_is_typed() -> None:
+    """``--json`` of a table has numbers as numbers and a rate as its fields; the text table
+    is the same rows formatted."""
+    from progal.evaluation.metrics import wilson
+    from progal.utils.tables import Count, print_table
+
+    rows = [{"suite": "all", "success": wilson(7, 10), "per seed": {0: Count(3, 5)}, "s": 1.5},
+            {"suite": "none", "success": None, "per seed": {}, "s": None}]  # fmt: skip
+    out = io.StringIO()
+    print_table(rows, as_json=True, stream=out)
+    first, second = json.loads(out.getvalue())
+    assert set(first["success"]) == {"successes", "n", "rate", "lo", "hi"}
+    assert (first["success"]["successes"], first["success"]["n"]) == (7, 10)
+    assert first["per seed"] == {"0": {"successes": 3, "n": 5, "rate": 0.6}}
+    assert second == {"suite": "none", "success": None, "per seed": {}, "s": None}
+    assert not _display_strings([first, second])
+    text = io.StringIO()
+    print_table(rows, stream=text)
+    assert "7/10 70.0 [39.7, 89.2]" in text.getvalue() and "0=3/5" in text.getvalue()
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [("targets",), ("variants",), ("profile", "smoke"), ("perturbations", "list")],
+)
+def test_table_commands_print_typed_json(argv: tuple[str, ...], capsys) -> None:
+    """The table commands that read no results print JSON without formatted numbers."""
+    assert main([*argv, "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert rows and not _display_strings(rows), _display_strings(rows)
 
 
 def test_targets_json(capsys) -> None:

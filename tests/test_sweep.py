@@ -144,7 +144,8 @@ def test_shared_network_variants_train_nothing() -> None:
 
 def test_nominal_table_pools_seeds_and_lists_missing_variants(tmp_path, capsys) -> None:
     """``progal nominal --variant all`` reads rollout files only: pooled counts per suite with
-    the Wilson interval, and "none yet" for a variant without rollouts."""
+    the Wilson interval as typed fields in ``--json`` (formatted in the text table), and no
+    seeds and no rates for a variant without rollouts."""
     import json
     import shutil
 
@@ -165,15 +166,22 @@ def test_nominal_table_pools_seeds_and_lists_missing_variants(tmp_path, capsys) 
                                   f"{suite}.json", {"successes": k, "n": 5})  # fmt: skip
         assert main(["nominal", "--variant", "all", "--profile", str(cfg), "--json"]) == 0
         rows = json.loads(capsys.readouterr().out)
-        assert rows[0]["spatial"].startswith("7/10 70.0 [") and rows[0]["all"].startswith("28/40")
-        assert rows[1] == {"variant": "base_oft", "seeds": "none yet", "spatial": "-",
-                           "object": "-", "goal": "-", "long": "-", "all": "-"}  # fmt: skip
+        spatial = rows[0]["spatial"]
+        assert {k: spatial[k] for k in ("successes", "n", "rate")} == {"successes": 7, "n": 10,
+                                                                       "rate": 0.7}  # fmt: skip
+        assert spatial["lo"] < 0.7 < spatial["hi"] and rows[0]["seeds"] == [0, 1]
+        assert (rows[0]["all"]["successes"], rows[0]["all"]["n"]) == (28, 40)
+        assert rows[1] == {"variant": "base_oft", "seeds": [], "spatial": None,
+                           "object": None, "goal": None, "long": None, "all": None}  # fmt: skip
+        assert main(["nominal", "--variant", "all", "--profile", str(cfg)]) == 0
+        text = capsys.readouterr().out  # the same rows, formatted for people
+        assert "7/10 70.0 [" in text and "28/40" in text and "base_oft" in text
     finally:
         shutil.rmtree(profile.results_dir, ignore_errors=True)
 
 
 def test_training_summary_reads_train_records_and_sweep_time(tmp_path) -> None:
-    """``progal train-summary`` rows: demos, frames, steps x batch and per-seed seconds from
+    """``progal train-summary`` rows: demos, frames, steps and batch and per-seed seconds from
     ``train.json``; the sweep's summed seconds from ``best.json``; a variant sharing another's
     network says whose, and an untrained one says so."""
     import shutil
@@ -198,12 +206,12 @@ def test_training_summary_reads_train_records_and_sweep_time(tmp_path) -> None:
         atomic_write_json(sweep.sweep_dir(profile, "base_oft") / "best.json",
                           {"table": [{"train s": 3.2}, {"train s": 4.1}]})  # fmt: skip
         rows = {r["variant"]: r for r in training_summary(profile)}
-        assert rows["progal"] == {"variant": "progal", "seeds": "0,1", "demos": 30,
-                                  "frames": 900, "steps x batch": "50 x 8",
-                                  "train s per seed": "10 / 12", "sweep points": "-",
-                                  "sweep train s": "-"}  # fmt: skip
+        assert rows["progal"] == {"variant": "progal", "seeds": [0, 1], "demos": 30,
+                                  "frames": 900, "steps": 50, "batch": 8,
+                                  "train s per seed": {0: 10, 1: 12}, "sweep points": None,
+                                  "sweep train s": None}  # fmt: skip
         assert rows["entropy_only"]["seeds"] == "progal's network"
-        assert rows["base_oft"]["seeds"] == "none yet"
+        assert rows["base_oft"]["seeds"] == []
         assert (rows["base_oft"]["sweep points"], rows["base_oft"]["sweep train s"]) == (2, 7)
     finally:
         shutil.rmtree(profile.results_dir, ignore_errors=True)
@@ -241,7 +249,8 @@ def test_showing_the_sweep_table_writes_nothing(tmp_path, capsys) -> None:
         atomic_write_json(path, {"budget_steps": 50, "table": [row]})
         os.utime(path, (1_000_000, 1_000_000))
         assert sweep.sweep_select_cmd(args) == 0
-        assert json.loads(capsys.readouterr().out) == [row]
+        count = {"successes": 1, "n": 4, "rate": 0.25}  # recorded as "1/4", printed typed
+        assert json.loads(capsys.readouterr().out) == [{**row, "validation success": count}]
         assert path.stat().st_mtime == 1_000_000
     finally:
         import shutil

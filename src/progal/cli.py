@@ -3,9 +3,10 @@
 Subcommands are contributed by the stage modules listed in ``COMMAND_MODULES``; each
 module calls :func:`progal.command_registry.command` to register a function and its argument
 setup, so a new stage adds its command without touching this file's logic. Every command that
-prints a table takes ``--json`` and prints the same rows as JSON. This module is the top of the
-import layers: it imports the stage modules (by name, when it builds the parser), and they
-import only the registry, never this module.
+prints a table takes ``--json`` and prints the same rows as typed JSON (numbers as numbers, a
+rate as its count, rate and interval fields: :mod:`progal.utils.tables`). This module is the
+top of the import layers: it imports the stage modules (by name, when it builds the parser),
+and they import only the registry, never this module.
 
 Errors have one exit path (:func:`main`): a bad argument or a bad input file is one line on
 stderr naming the input and the fix, exit status 2, no traceback, and nothing written.

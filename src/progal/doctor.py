@@ -20,7 +20,7 @@ def _version(dist: str) -> str:
         return "not installed"
 
 
-def diagnose() -> tuple[list[dict[str, str]], str | None]:
+def diagnose() -> tuple[list[dict[str, str | int | None]], str | None]:
     """Return (rows of name/value, the fix to apply or None when everything works)."""
     import torch
 
@@ -30,8 +30,8 @@ def diagnose() -> tuple[list[dict[str, str]], str | None]:
         {"check": "mani-skill", "value": _version("mani-skill")},
         {"check": "sapien", "value": _version("sapien")},
         {"check": "numpy", "value": _version("numpy")},
-        {"check": "cpu threads", "value": str(os.cpu_count())},
-        {"check": "torch threads", "value": str(torch.get_num_threads())},
+        {"check": "cpu threads", "value": os.cpu_count()},
+        {"check": "torch threads", "value": torch.get_num_threads()},
         {
             "check": "cuda",
             "value": (

@@ -66,11 +66,8 @@ def expert_bench(args: argparse.Namespace) -> int:
                     "episodes": len(rs),
                     "success": len(ok) / len(rs),
                     "mean_steps": float(np.mean([r["steps"] for r in ok])) if ok else float("nan"),
-                    "fails": ", ".join(
-                        f"{k}={v}" for k, v in sorted(outcomes.items()) if k != "success"
-                    )
-                    or "-",
-                    "wall_s": round(wall, 1) if cat == "all" else "",
+                    "fails": {k: v for k, v in sorted(outcomes.items()) if k != "success"},
+                    "wall_s": round(wall, 1) if cat == "all" else None,
                 }
             )
     print_table(rows, as_json=args.json, title="scripted expert (target category)")

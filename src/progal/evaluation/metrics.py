@@ -21,24 +21,29 @@ import numpy as np
 from sklearn.metrics import average_precision_score, roc_auc_score, roc_curve
 from statsmodels.stats.proportion import proportion_confint
 
+from progal.utils.tables import Count
+
 ECE_BINS = 15
 
 
 @dataclass(frozen=True)
-class Rate:
-    """A success rate with its Wilson 95% interval (one per table cell)."""
+class Rate(Count):
+    """A success rate with its Wilson 95% interval (one per table cell, a
+    :class:`progal.utils.tables.Cell`)."""
 
-    successes: int
-    n: int
     low: float
     high: float
 
-    @property
-    def rate(self) -> float:
-        return self.successes / self.n if self.n else float("nan")
-
     def __str__(self) -> str:
         return f"{100 * self.rate:.1f} [{100 * self.low:.1f}, {100 * self.high:.1f}]"
+
+    def text(self) -> str:
+        """The table cell: ``successes/n rate% [low%, high%]``."""
+        return f"{super().text()} {self}"
+
+    def fields(self) -> dict[str, int | float]:
+        """The cell in ``--json``: the count's fields, then the bounds as shares in [0, 1]."""
+        return {**super().fields(), "lo": self.low, "hi": self.high}
 
 
 def wilson(successes: int, n: int, alpha: float = 0.05) -> Rate:

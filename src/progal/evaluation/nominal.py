@@ -16,12 +16,17 @@ from pathlib import Path
 from progal.config import ConfigError, repo_relative
 from progal.utils.io import atomic_write_json
 
+#: The outcomes other than success that a rollout row counts.
+OUTCOMES = ("grounding_fail", "grasp_fail", "planning_fail", "clarify")
+
 
 def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episodes: int,
                    out: Path | None = None, execute: int | None = None,
                    split: str = "validation") -> list[dict]:  # fmt: skip
     """Nominal rollouts of checkpoint ``ckpt`` per suite: a table row per suite and the pooled
-    ``all`` row; with ``out``, one ``<suite>.json`` each (episodes, rate, Wilson interval).
+    ``all`` row (the success a :class:`~progal.evaluation.metrics.Rate`, then the count of
+    each failure outcome); with ``out``, one ``<suite>.json`` each (episodes, rate, Wilson
+    interval).
     ``split``: the scene seeds (:mod:`progal.seeds`); ``evaluation`` is the final
     evaluation's, and only the workflow's final rollouts ask for it."""
     import torch
@@ -46,12 +51,8 @@ def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episode
                            resolution=profile.render.resolution, execute=execute)  # fmt: skip
         rate = wilson(sum(r.success for r in results), len(results))
         total_s, total_n = total_s + rate.successes, total_n + rate.n
-        outcomes = {
-            o: sum(r.outcome == o for r in results)
-            for o in ("grounding_fail", "grasp_fail", "planning_fail", "clarify")
-        }
-        rows.append({"suite": suite, "success": f"{rate.successes}/{rate.n}",
-                     "rate % [Wilson 95%]": str(rate), **outcomes})  # fmt: skip
+        outcomes = {o: sum(r.outcome == o for r in results) for o in OUTCOMES}
+        rows.append({"suite": suite, "success % [Wilson 95%]": rate, **outcomes})
         if out is not None:  # the result (same seed -> same bytes) and, apart, its timing
             episodes_ = [r.result_dict() for r in results]
             atomic_write_json(out / f"{suite}.json", {
@@ -62,19 +63,21 @@ def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episode
                 "wall_s": [round(r.wall_s, 3) for r in results],
                 "latency_ms": [r.extra.get("latency_ms", {}) for r in results]})  # fmt: skip
     mean = wilson(total_s, total_n)
-    rows.append({"suite": "all", "success": f"{total_s}/{total_n}",
-                 "rate % [Wilson 95%]": str(mean)})  # fmt: skip
+    pooled = {o: sum(r[o] for r in rows) for o in OUTCOMES}
+    rows.append({"suite": "all", "success % [Wilson 95%]": mean, **pooled})
     return rows
 
 
 def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
     """The pooled nominal success (``progal nominal``) of the rollout folder ``root``
     (``<variant>/``, one ``seed<S>/`` per seed of ``seeds``): per suite the successes, n, the
-    Wilson interval and the per-seed counts; ``all`` also lists the scene-seed splits the
+    Wilson interval (a :class:`~progal.evaluation.metrics.Rate`) and the per-seed counts
+    (:class:`~progal.utils.tables.Count`); ``all`` also lists the scene-seed splits the
     files name."""
     from progal.envs.episode import SUITE_NAMES
     from progal.evaluation.metrics import wilson
     from progal.utils.io import read_json
+    from progal.utils.tables import Count
 
     out, total, seeds_seen, splits = {}, [0, 0], set(), set()
     for suite in SUITE_NAMES:
@@ -87,7 +90,7 @@ def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
         s = sum(r["successes"] for r in found.values())
         n = sum(r["n"] for r in found.values())
         total = [total[0] + s, total[1] + n]
-        per_seed = {seed: f"{r['successes']}/{r['n']}" for seed, r in found.items()}
+        per_seed = {seed: Count(r["successes"], r["n"]) for seed, r in found.items()}
         out[suite] = {"successes": s, "n": n, "rate": wilson(s, n), "per_seed": per_seed}
     if out:
         out["all"] = {"successes": total[0], "n": total[1], "rate": wilson(*total),

@@ -149,7 +149,7 @@ def pooled_nominal(profile, variant: str) -> dict[str, dict]:
 def nominal_cmd(args: argparse.Namespace) -> int:
     """Pool the per-seed rollout files: for one variant, a row per suite with the per-seed
     counts; for ``--variant all``, a row per variant of the profile with every suite's rate
-    and Wilson 95% interval. Variants without rollouts are listed as such."""
+    and Wilson 95% interval. A variant without rollouts is a row of no seeds and no rates."""
     from progal.envs.episode import SUITE_NAMES
 
     profile = load_profile(args.profile)
@@ -157,11 +157,10 @@ def nominal_cmd(args: argparse.Namespace) -> int:
         rows = []
         for variant in profile.variants:
             pooled = pooled_nominal(profile, variant)
-            row = {"variant": variant, "seeds": ",".join(map(str, pooled.get("all", {}).get(
-                "seeds", []))) or "none yet"}  # fmt: skip
+            row = {"variant": variant, "seeds": pooled.get("all", {}).get("seeds", [])}
             for suite in (*SUITE_NAMES, "all"):
                 cell = pooled.get(suite)
-                row[suite] = f"{cell['successes']}/{cell['n']} {cell['rate']}" if cell else "-"
+                row[suite] = cell["rate"] if cell else None
             rows.append(row)
         print_table(rows, as_json=args.json,
                     title=f"nominal success % [Wilson 95%], profile {profile.name}")  # fmt: skip
@@ -172,10 +171,9 @@ def nominal_cmd(args: argparse.Namespace) -> int:
         raise FileNotFoundError(f"no rollouts under {root}: run the rollout_nominal rule first")
     rows = []
     for suite, cell in pooled.items():
-        per_seed = ", ".join(cell.get("per_seed", {}).values())
         seeds = len(cell["per_seed"]) if "per_seed" in cell else len(cell["seeds"])
-        rows.append({"suite": suite, "seeds": seeds, "success": f"{cell['successes']}/{cell['n']}",
-                     "rate % [Wilson 95%]": str(cell["rate"]), "per seed": per_seed})  # fmt: skip
+        rows.append({"suite": suite, "seeds": seeds, "success % [Wilson 95%]": cell["rate"],
+                     "per seed": cell.get("per_seed", {})})  # fmt: skip
     print_table(rows, as_json=args.json, title=f"{args.variant}, profile {profile.name}, nominal")
     return 0
 
@@ -205,16 +203,15 @@ def training_summary(profile) -> list[dict]:
             continue
         runs = {seed: read_json(f) for seed in profile.seeds
                 if (f := run_dir(profile, variant, seed) / "train.json").exists()}  # fmt: skip
-        row = {"variant": variant, "seeds": ",".join(map(str, runs)) or "none yet"}
+        row = {"variant": variant, "seeds": list(runs)}
         first = next(iter(runs.values()), None)
         if first is not None and "demos" not in first and fallback is None:
             fallback = demo_count(profile)
-        row["demos"] = first.get("demos", fallback) if first else "-"
-        row["frames"] = first["samples"] if first else "-"
-        row["steps x batch"] = f"{first['steps']} x {first['batch_size']}" if first else "-"
-        row["train s per seed"] = (
-            " / ".join(f"{r['train_seconds']:.0f}" for r in runs.values()) or "-"
-        )
+        row["demos"] = first.get("demos", fallback) if first else None
+        row["frames"] = first["samples"] if first else None
+        row["steps"] = first["steps"] if first else None
+        row["batch"] = first["batch_size"] if first else None
+        row["train s per seed"] = {seed: round(r["train_seconds"]) for seed, r in runs.items()}
         sdir = sweep_dir(profile, variant)
         if variant in profile.sweep.variants and sdir.exists():
             if (sdir / "best.json").exists():
@@ -226,7 +223,7 @@ def training_summary(profile) -> list[dict]:
                 points, secs = len(done), sum(t["train_seconds"] for t in done)
             row["sweep points"], row["sweep train s"] = points, round(secs)
         else:
-            row["sweep points"], row["sweep train s"] = "-", "-"
+            row["sweep points"], row["sweep train s"] = None, None
         rows.append(row)
     return rows
 

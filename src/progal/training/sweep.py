@@ -38,7 +38,7 @@ from pathlib import Path
 from progal.command_registry import command
 from progal.config import ConfigError, Profile, load_profile, repo_relative
 from progal.utils.io import atomic_write_json, read_json
-from progal.utils.tables import print_table
+from progal.utils.tables import Count, print_table
 
 POINT_RE = re.compile(r"^lr(?P<lr>[0-9.e+-]+)_w(?P<width>\d+)_c(?P<chunk>\d+)$")
 
@@ -331,6 +331,18 @@ TABLE_COLUMNS = ("point", "lr", "width", "chunk", "steps", "validation success",
                  "validation loss", "train s", "selected")  # fmt: skip
 
 
+def recorded_row(row: dict) -> dict:
+    """A row of ``best.json``'s table as ``sweep-select`` prints it: the columns of
+    :data:`TABLE_COLUMNS` (None where the file has none), its ``validation success`` (recorded
+    as the text ``5/10``, the format every best.json has) a :class:`Count` again."""
+    out = {k: row.get(k) for k in TABLE_COLUMNS}
+    score = out["validation success"]
+    if isinstance(score, str) and score.count("/") == 1:
+        successes, n = score.split("/")
+        out["validation success"] = Count(int(successes), int(n))
+    return out
+
+
 def _configure_select(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a swept variant")
     p.add_argument("--profile", default="default", help="profile name or YAML path")
@@ -368,7 +380,7 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
             raise ConfigError(f"{path} does not exist: run 'progal sweep-select --variant "
                               f"{args.variant} --profile {profile.name}' first")  # fmt: skip
         best = read_json(path)
-        rows = [{k: row.get(k, "") for k in TABLE_COLUMNS} for row in best["table"]]
+        rows = [recorded_row(row) for row in best["table"]]
         print_table(rows, as_json=args.json,
                     title=f"{args.variant} sweep, profile {profile.name}, recorded in "
                     f"{repo_relative(path)} (cap {best['budget_steps']} steps)")  # fmt: skip
@@ -393,13 +405,14 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     best = select(rows, profile.train.steps)
     table = [{"point": r["point"], "lr": r["lr"], "width": r["width"], "chunk": r["chunk"],
               "steps": r["steps"],
-              "validation success": f"{r['validation_successes']}/{r['validation_episodes']}",
+              "validation success": Count(r["validation_successes"], r["validation_episodes"]),
               "validation loss": round(r["validation_loss"], 4), "train s": r["train_seconds"],
               "selected": "yes" if r is best else ""} for r in rows]  # fmt: skip
+    recorded = [{**t, "validation success": t["validation success"].text()} for t in table]
     atomic_write_json(root / "best.json", {
         "variant": args.variant, "point": best["point"], "lr": best["lr"],
         "width": best["width"], "chunk": best["chunk"], "steps": best["steps"],
-        "budget_steps": cap, "table": table})  # fmt: skip
+        "budget_steps": cap, "table": recorded})  # fmt: skip
     print_table(table, as_json=args.json, title=f"{args.variant} sweep, profile {profile.name}: "
                 f"{demo_count(profile)} demos ({rows[0]['samples']} frames), batch "
                 f"{rows[0]['batch_size']}, seed {profile.sweep.seed}, "
