@@ -10,7 +10,8 @@ import json
 import re
 import subprocess
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import pytest
 
@@ -150,6 +151,45 @@ def test_every_table_command_has_json() -> None:
         )
         has_json = any("--json" in a.option_strings for a in subs[cmd.name]._actions)
         assert has_json == cmd.table, cmd.name
+
+
+def _walk(parser: argparse.ArgumentParser, prog: str) -> Iterator[tuple[str, argparse.Action]]:
+    """Every (command, argument) of ``parser`` and of its sub-commands, at any depth."""
+    for action in parser._actions:
+        if isinstance(action, argparse._HelpAction):
+            continue
+        yield prog, action
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _walk(sub, f"{prog} {name}")
+
+
+def test_every_flag_has_help() -> None:
+    """``progal <command> --help`` says what every argument is for."""
+    missing = [
+        f"{prog}: {'/'.join(a.option_strings) or a.dest}"
+        for prog, a in _walk(build_parser(), "progal")
+        if not a.help
+    ]
+    assert not missing, f"arguments without help: {missing}"
+
+
+def test_profile_flag_is_the_shared_one() -> None:
+    """``--profile`` is defined once (the registry's parent parser, ``profile=True``): every
+    command that takes it has the same default and its registered help, and no command module
+    adds one of its own."""
+    from progal.command_registry import PROFILE_HELP
+
+    subs = _subparsers()
+    for cmd in COMMANDS.values():
+        flag = [a for a in subs[cmd.name]._actions if "--profile" in a.option_strings]
+        assert len(flag) == (cmd.profile is not None), cmd.name
+        if flag:
+            assert (flag[0].default, flag[0].help) == ("default", cmd.profile), cmd.name
+    assert sum(c.profile == PROFILE_HELP for c in COMMANDS.values()) > 10
+    src = Path(progal.__file__).parent
+    own = [p for p in src.rglob("*.py") if '"--profile", default=' in p.read_text()]
+    assert own == [src / "command_registry.py"], own
 
 
 #: A string that is numbers formatted for people: a number, a count (``7/10``, with its rate

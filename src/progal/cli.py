@@ -19,7 +19,7 @@ import importlib
 import os
 import sys
 
-from progal.command_registry import COMMANDS
+from progal.command_registry import COMMANDS, shared_flags
 
 COMMAND_MODULES = [
     "progal.doctor",
@@ -51,13 +51,15 @@ def build_parser() -> argparse.ArgumentParser:
     for module in COMMAND_MODULES:
         importlib.import_module(module)
     parser = _Parser(prog="progal", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    sub = parser.add_subparsers(
+        dest="command", metavar="COMMAND", required=True, help="a stage (COMMAND --help: its flags)"
+    )
     for cmd in COMMANDS.values():
-        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        p = sub.add_parser(
+            cmd.name, help=cmd.help, description=cmd.help, parents=[shared_flags(cmd)]
+        )
         if cmd.configure:
             cmd.configure(p)
-        if cmd.table:
-            p.add_argument("--json", action="store_true", help="print the table as JSON")
         p.set_defaults(_command=cmd)
     return parser
 

@@ -2,9 +2,10 @@
 
 A stage module registers ``progal <name>`` with the :func:`command` decorator; the CLI
 (:mod:`progal.cli`) imports the stage modules listed in its ``COMMAND_MODULES`` and builds one
-subparser per entry of :data:`COMMANDS`. The registry has a module of its own, on the floor of
-the import layers (it imports nothing of ``progal``), so that a stage module never imports the
-CLI that imports it.
+subparser per entry of :data:`COMMANDS`, whose flags shared by many commands (``--profile``,
+``--json``) come from one parent parser, :func:`shared_flags`, so that each is defined once.
+The registry has a module of its own, on the floor of the import layers (it imports nothing of
+``progal``), so that a stage module never imports the CLI that imports it.
 """
 
 from __future__ import annotations
@@ -21,9 +22,26 @@ class Command:
     run: Callable[[argparse.Namespace], int | None]
     configure: Callable[[argparse.ArgumentParser], None] | None
     table: bool
+    #: the help of the command's ``--profile``; None when it reads no profile
+    profile: str | None = None
 
 
 COMMANDS: dict[str, Command] = {}
+
+#: The help of ``--profile`` (``configs/<name>.yaml``, or a YAML file of its own).
+PROFILE_HELP = "profile name or YAML path"
+
+
+def shared_flags(cmd: Command) -> argparse.ArgumentParser:
+    """The parent parser of ``cmd``'s subparser: the flags that many commands share, defined
+    here once: ``--profile`` (default ``default``) where the command reads a profile, and
+    ``--json`` where it prints a table."""
+    parent = argparse.ArgumentParser(add_help=False)
+    if cmd.profile is not None:
+        parent.add_argument("--profile", default="default", help=cmd.profile)
+    if cmd.table:
+        parent.add_argument("--json", action="store_true", help="print the table as JSON")
+    return parent
 
 
 def positive_int(text: str) -> int:
@@ -57,13 +75,17 @@ def command(
     configure: Callable[[argparse.ArgumentParser], None] | None = None,
     *,
     table: bool = False,
+    profile: bool | str = False,
 ) -> Callable[[Callable[[argparse.Namespace], int | None]], Callable]:
-    """Register ``fn(args) -> exit code`` as ``progal <name>``; ``table=True`` adds ``--json``."""
+    """Register ``fn(args) -> exit code`` as ``progal <name>``; ``table=True`` adds ``--json``,
+    ``profile=True`` adds ``--profile`` (:data:`PROFILE_HELP`; a string is a help of its own,
+    for a command that reads one part of the profile)."""
 
     def decorate(fn: Callable[[argparse.Namespace], int | None]) -> Callable:
         if name in COMMANDS:
             raise ValueError(f"command {name!r} registered twice")
-        COMMANDS[name] = Command(name, help, fn, configure, table)
+        profile_help = PROFILE_HELP if profile is True else (profile or None)
+        COMMANDS[name] = Command(name, help, fn, configure, table, profile_help)
         return fn
 
     return decorate

@@ -27,7 +27,7 @@ def _configure_expert(p: argparse.ArgumentParser) -> None:
         "--suite", type=suite_list, default="all", help="a suite, a comma list, or 'all'"
     )
     p.add_argument("--episodes", type=positive_int, default=100, help="episodes per suite")
-    p.add_argument("--seed-offset", type=int, default=0)
+    p.add_argument("--seed-offset", type=int, default=0, help="the first scene seed")
     p.add_argument("--noise-std", type=float, default=0.0, help="DART noise on position")
 
 
@@ -76,9 +76,9 @@ def expert_bench(args: argparse.Namespace) -> int:
 
 
 def _configure_render(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--suite", default="spatial")
-    p.add_argument("--steps", type=int, default=100)
-    p.add_argument("--resolution", type=int, default=128)
+    p.add_argument("--suite", default="spatial", help="the suite whose scenes are rendered")
+    p.add_argument("--steps", type=int, default=100, help="timed steps per measure")
+    p.add_argument("--resolution", type=int, default=128, help="camera resolution (pixels)")
     p.add_argument("--robot", default="panda_lite", help="panda_lite (default) or panda")
 
 
@@ -149,12 +149,24 @@ def _configure_demos(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--episodes", type=positive_int, required=True, help="seeds tried per suite")
     p.add_argument("--out", required=True, help="output directory (one sub-folder per suite)")
-    p.add_argument("--seed-offset", type=int, default=0)
-    p.add_argument("--resolution", type=int, default=128)
-    p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--noise-fraction", type=float, default=0.5)
-    p.add_argument("--noise-std", type=float, default=0.06)
-    p.add_argument("--episodes-per-shard", type=int, default=10)
+    p.add_argument("--seed-offset", type=int, default=0, help="the first scene seed")
+    p.add_argument("--resolution", type=int, default=128, help="camera resolution (pixels)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (one shard each)")
+    p.add_argument(
+        "--noise-fraction",
+        type=float,
+        default=0.5,
+        help="share of episodes with DART noise on the executed actions, in [0, 1]",
+    )
+    p.add_argument(
+        "--noise-std",
+        type=float,
+        default=0.06,
+        help="DART noise on position of a noisy episode, in [0, 0.3]",
+    )
+    p.add_argument(
+        "--episodes-per-shard", type=int, default=10, help="seeds per shard (the unit of resume)"
+    )
 
 
 @command(
@@ -191,9 +203,9 @@ def demos(args: argparse.Namespace) -> int:
 
 
 def _configure_frames(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", default="results/figures")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--resolution", type=int, default=128)
+    p.add_argument("--out", default="results/figures", help="the folder of the PNGs")
+    p.add_argument("--seed", type=int, default=0, help="the scene seed of every suite")
+    p.add_argument("--resolution", type=int, default=128, help="camera resolution (pixels)")
 
 
 @command(

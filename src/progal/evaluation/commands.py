@@ -63,7 +63,7 @@ numbers are deterministic."""
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
-    sub = p.add_subparsers(dest="metric", metavar="METRIC", required=True)
+    sub = p.add_subparsers(dest="metric", metavar="METRIC", required=True, help="what to score")
     raw = argparse.RawDescriptionHelpFormatter
     cab = sub.add_parser(
         "cab", help="CAB ambiguity metrics", description=CAB_DESCRIPTION, formatter_class=raw

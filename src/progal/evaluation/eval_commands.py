@@ -25,8 +25,8 @@ def _positive(text: str) -> int:
 
 
 def _subject_args(p: argparse.ArgumentParser, *, policies: bool, variant_help: str = "") -> None:
-    """--variant (or, where any policy may be evaluated, --policy), --profile, --seed and
-    --checkpoint: who is evaluated, shared by the evaluation commands."""
+    """--variant (or, where any policy may be evaluated, --policy), --seed and --checkpoint:
+    who is evaluated, shared by the evaluation commands (which take ``profile=True``)."""
     help_ = variant_help or "a trained variant of the profile"
     if policies:
         who = p.add_mutually_exclusive_group(required=True)
@@ -34,7 +34,6 @@ def _subject_args(p: argparse.ArgumentParser, *, policies: bool, variant_help: s
         who.add_argument("--policy", help="any policy class, package.module:Class (the protocol)")
     else:
         p.add_argument("--variant", required=True, help=help_)
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
     p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
 
@@ -87,7 +86,6 @@ def _configure(p: argparse.ArgumentParser) -> None:
     who = p.add_mutually_exclusive_group(required=True)
     who.add_argument("--variant", help="a trained variant of the profile (its checkpoints)")
     who.add_argument("--policy", help="any policy class, package.module:Class (the protocol)")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--seeds", type=int, nargs="+", help="training seeds (default: the profile's)")
     p.add_argument("--episodes-per-cell", type=_positive, help="default: the profile's eval size")
     p.add_argument("--only", help="perturbations whose name starts with this (e.g. camera)")
@@ -106,6 +104,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
     "evaluate a variant or any policy on a benchmark: tidy rows, resumable",
     _configure,
     table=True,
+    profile=True,
 )
 def eval_cmd(args: argparse.Namespace) -> int:
     from progal.config import git_commit
@@ -198,6 +197,7 @@ def _configure_cab(p: argparse.ArgumentParser) -> None:
     "gates fitted on val, metrics on test (--final) or on val",
     _configure_cab,
     table=True,
+    profile=True,
 )
 def cab_eval_cmd(args: argparse.Namespace) -> int:
     from progal.evaluation.cab_eval import cab_table, evaluate_cab, gates_for
@@ -247,6 +247,7 @@ def _configure_li(p: argparse.ArgumentParser) -> None:
     "matters more), with a bootstrap interval over scenes",
     _configure_li,
     table=True,
+    profile=True,
 )
 def language_ignorance_cmd(args: argparse.Namespace) -> int:
     from dataclasses import asdict
@@ -294,6 +295,7 @@ def _configure_latency(p: argparse.ArgumentParser) -> None:
     "nominal validation episodes, on this machine",
     _configure_latency,
     table=True,
+    profile=True,
 )
 def latency_cmd(args: argparse.Namespace) -> int:
     from progal.evaluation.evaluator import build_agent
@@ -362,6 +364,7 @@ def _configure_retrieval(p: argparse.ArgumentParser) -> None:
     "(marginal negatives; in-scene hard negatives apart)",
     _configure_retrieval,
     table=True,
+    profile=True,
 )
 def retrieval_cmd(args: argparse.Namespace) -> int:
     from progal.evaluation.retrieval import retrieval_rows
@@ -394,6 +397,7 @@ def _configure_probes(p: argparse.ArgumentParser) -> None:
     "scenes, beside the original task",
     _configure_probes,
     table=True,
+    profile=True,
 )
 def language_probes_cmd(args: argparse.Namespace) -> int:
     from progal.evaluation.evaluator import build_agent
@@ -423,12 +427,11 @@ BENCH_HELP = (
 
 
 def _configure_bench(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--out", type=Path, help="default: results/<profile>/bench/bench.json")
     p.add_argument("--quick", action="store_true", help="few samples and episodes (1-2 minutes)")
 
 
-@command("bench", BENCH_HELP, _configure_bench, table=True)
+@command("bench", BENCH_HELP, _configure_bench, table=True, profile=True)
 def bench_cmd(args: argparse.Namespace) -> int:
     """Measure on this machine (:mod:`progal.evaluation.bench` says what each number
     means) and write the document atomically; ``--json`` prints its rows."""

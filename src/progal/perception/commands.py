@@ -86,7 +86,7 @@ def _configure_error(p: argparse.ArgumentParser) -> None:
     p.add_argument("--suite", default="all", help="a suite, a comma list, or 'all'")
     p.add_argument("--episodes", type=int, default=20, help="episodes per suite")
     p.add_argument("--frames", type=int, default=1, help="frames per episode (expert steps)")
-    p.add_argument("--seed-offset", type=int, default=0)
+    p.add_argument("--seed-offset", type=int, default=0, help="the first scene seed")
 
 
 @command("gsm-error", "GSM 3-D centroid error (mm) and colour/size accuracy on nominal scenes",
@@ -126,12 +126,8 @@ def alignment_accuracy_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
-def _configure_pretrain(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
-
-
 @command("pretrain-backbone", "pretrain the shared visual backbone on the profile's demo frames "
-         "(dense labels of every object; resumes)", _configure_pretrain)  # fmt: skip
+         "(dense labels of every object; resumes)", profile=True)  # fmt: skip
 def pretrain_backbone_cmd(args: argparse.Namespace) -> int:
     """Writes ``results/<profile>/checkpoints/backbone/``: ``backbone.pt`` (the weights with
     their config and provenance), ``train_state.pt`` (resume), ``pretrain.json`` (frames,
@@ -182,7 +178,6 @@ def pretrain_backbone_cmd(args: argparse.Namespace) -> int:
 
 
 def _configure_detector_eval(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--backbone", help="a backbone.pt (default: the profile's pretrained one)")
     p.add_argument("--perturbation", help="a perturbation NAME:LEVEL, e.g. sensor/gaussian:5")
     p.add_argument("--suite", default="all", help="a suite, a comma list, or 'all'")
@@ -193,7 +188,8 @@ def _configure_detector_eval(p: argparse.ArgumentParser) -> None:
 
 
 @command("detector-eval", "learned against oracle detector on validation scenes: precision, "
-         "recall, attributes, centroid error", _configure_detector_eval, table=True)  # fmt: skip
+         "recall, attributes, centroid error", _configure_detector_eval, table=True,
+         profile=True)  # fmt: skip
 def detector_eval_cmd(args: argparse.Namespace) -> int:
     from pathlib import Path
 

@@ -26,12 +26,12 @@ if TYPE_CHECKING:
 
 def _configure_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a variant name (progal variants lists them)")
-    p.add_argument("--seed", type=non_negative_int, required=True)
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--seed", type=non_negative_int, required=True, help="the training seed")
     p.add_argument("--steps", type=positive_int, help="override the profile's train.steps")
 
 
-@command("train", "train one variant and seed on the profile's demos (resumes)", _configure_train)
+@command("train", "train one variant and seed on the profile's demos (resumes)", _configure_train,
+         profile=True)  # fmt: skip
 def train_cmd(args: argparse.Namespace) -> int:
     """A swept variant trains with its sweep's selected lr, width, chunk and number of steps
     (``results/<profile>/sweep/<variant>/best.json``, :mod:`progal.training.sweep`), a
@@ -64,7 +64,6 @@ def train_cmd(args: argparse.Namespace) -> int:
 def _configure_arrays(p: argparse.ArgumentParser) -> None:
     from progal.perception.features import DETECTOR_KINDS
 
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument(
         "--detector",
         default="learned",
@@ -74,7 +73,7 @@ def _configure_arrays(p: argparse.ArgumentParser) -> None:
 
 
 @command("arrays", "build the profile's training arrays from its demos (GSM on every frame)",
-         _configure_arrays)  # fmt: skip
+         _configure_arrays, profile=True)  # fmt: skip
 def arrays_cmd(args: argparse.Namespace) -> int:
     import torch
 
@@ -93,10 +92,9 @@ def arrays_cmd(args: argparse.Namespace) -> int:
 def _configure_rollout(p: argparse.ArgumentParser) -> None:
     from progal.envs.episode import suite_list
 
-    p.add_argument("--variant", required=True)
+    p.add_argument("--variant", required=True, help="a variant of the profile (its checkpoint)")
     p.add_argument("--seed", type=non_negative_int, default=0,
                    help="training seed (picks the checkpoint)")  # fmt: skip
-    p.add_argument("--profile", default="default")
     p.add_argument("--checkpoint", help="a policy.pt (default: the profile's for variant/seed)")
     p.add_argument("--suite", type=suite_list, default="all",
                    help="spatial, object, goal, long, a comma list of them, or all")  # fmt: skip
@@ -115,7 +113,7 @@ def _configure_rollout(p: argparse.ArgumentParser) -> None:
 
 
 @command("rollout", "closed-loop nominal rollouts of a trained policy, success per suite",
-         _configure_rollout, table=True)  # fmt: skip
+         _configure_rollout, table=True, profile=True)  # fmt: skip
 def rollout_cmd(args: argparse.Namespace) -> int:
     from progal.envs.episode import SUITE_NAMES
 
@@ -135,7 +133,6 @@ def rollout_cmd(args: argparse.Namespace) -> int:
 
 def _configure_nominal(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", default="progal", help="a variant, or 'all' (the profile's)")
-    p.add_argument("--profile", default="default")
 
 
 def pooled_nominal(profile, variant: str) -> dict[str, dict]:
@@ -145,7 +142,7 @@ def pooled_nominal(profile, variant: str) -> dict[str, dict]:
 
 
 @command("nominal", "nominal success per suite pooled over the profile's seeds (reads rollouts)",
-         _configure_nominal, table=True)  # fmt: skip
+         _configure_nominal, table=True, profile=True)  # fmt: skip
 def nominal_cmd(args: argparse.Namespace) -> int:
     """Pool the per-seed rollout files: for one variant, a row per suite with the per-seed
     counts; for ``--variant all``, a row per variant of the profile with every suite's rate
@@ -176,10 +173,6 @@ def nominal_cmd(args: argparse.Namespace) -> int:
                      "per seed": cell.get("per_seed", {})})  # fmt: skip
     print_table(rows, as_json=args.json, title=f"{args.variant}, profile {profile.name}, nominal")
     return 0
-
-
-def _configure_summary(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", default="default")
 
 
 def training_summary(profile) -> list[dict]:
@@ -229,7 +222,7 @@ def training_summary(profile) -> list[dict]:
 
 
 @command("train-summary", "demos, gradient steps and training seconds of every variant and seed",
-         _configure_summary, table=True)  # fmt: skip
+         table=True, profile=True)  # fmt: skip
 def train_summary_cmd(args: argparse.Namespace) -> int:
     """Print :func:`training_summary` for a profile (reads ``train.json`` and ``best.json``)."""
     profile = load_profile(args.profile)
@@ -242,7 +235,6 @@ def train_summary_cmd(args: argparse.Namespace) -> int:
 
 
 def _configure_bench(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", default="default", help="profile name or YAML path (its arrays)")
     p.add_argument("--variants", default="all", help="comma-separated variants (default: all)")
     p.add_argument("--steps", type=positive_int, default=20,
                    help="timed steps per variant (after 3 warm)")  # fmt: skip
@@ -251,7 +243,8 @@ def _configure_bench(p: argparse.ArgumentParser) -> None:
 
 
 @command("train-bench", "time training steps per variant on the profile's arrays (budgeting)",
-         _configure_bench, table=True)  # fmt: skip
+         _configure_bench, table=True,
+         profile="profile name or YAML path (its arrays)")  # fmt: skip
 def train_bench_cmd(args: argparse.Namespace) -> int:
     """Milliseconds per optimiser step (forward, backward, AdamW) at the profile's batch size,
     on the real training arrays, with the threads ``progal train`` uses; and what the profile's
@@ -307,7 +300,6 @@ def predicted_first_actions(policy: torch.nn.Module, batch: dict[str, torch.Tens
 
 def _configure_fit(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True, help="a policy.pt")
-    p.add_argument("--profile", default="default", help="profile whose training arrays to read")
     p.add_argument("--rows", type=positive_int, default=3000, help="random rows (seeded)")
     p.add_argument("--split", choices=("train", "validation"), default="train",
                    help="the training arrays, or the sweep's held-out validation demos "
@@ -315,7 +307,7 @@ def _configure_fit(p: argparse.ArgumentParser) -> None:
 
 
 @command("action-fit", "how well a policy fits demo actions, training or held-out (R^2 per dim)",
-         _configure_fit, table=True)  # fmt: skip
+         _configure_fit, table=True, profile="profile whose training arrays to read")  # fmt: skip
 def action_fit_cmd(args: argparse.Namespace) -> int:
     """R^2 (sklearn ``r2_score``) and mean absolute error of the first predicted action against
     the demonstrations' action, per action dimension, on ``--rows`` random rows of the

@@ -53,7 +53,6 @@ def plateau_dir(profile: Profile, variant: str, point: str, fraction: float, cap
 
 def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a swept variant (the profile's sweep)")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--point", help="a grid point (default: the selected one, else the base)")
     p.add_argument(
         "--demos-fraction",
@@ -67,7 +66,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
 
 
 @command("plateau-curve", "a swept variant's validation success against steps past the cap "
-         "and against demos (a record, never a selection)", _configure, table=True)  # fmt: skip
+         "and against demos (a record, never a selection)", _configure, table=True,
+         profile=True)  # fmt: skip
 def plateau_curve_cmd(args: argparse.Namespace) -> int:
     from progal.training.sweep import grid, learning_curve, parse_point, sweep_dir
     from progal.utils.io import read_json

@@ -136,11 +136,10 @@ def selected(profile: Profile, variant: str) -> dict | None:
 def _configure_point(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a swept variant (the profile's sweep)")
     p.add_argument("--point", required=True, help="a grid point, e.g. lr0.001_w128_c1")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
 
 
 @command("sweep-point", "train one sweep point to the cap and score its learning-curve "
-         "snapshots on validation scenes", _configure_point, table=True)  # fmt: skip
+         "snapshots on validation scenes", _configure_point, table=True, profile=True)  # fmt: skip
 def sweep_point_cmd(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     if args.variant not in profile.sweep.variants:
@@ -215,12 +214,11 @@ def ablation_point(profile: Profile) -> str:
 
 def _configure_ablation(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a variant of the full model (ProgalConfig)")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--point", help="the full model's grid point (default: its selected one)")
 
 
 @command("ablation-curve", "an ablation's own learning curve on validation scenes, at the full "
-         "model's hyperparameters", _configure_ablation, table=True)  # fmt: skip
+         "model's hyperparameters", _configure_ablation, table=True, profile=True)  # fmt: skip
 def ablation_curve_cmd(args: argparse.Namespace) -> int:
     """Each ablation gets its budget from its own validation curve (the same snapshots as the
     full model's sweep), so that none is judged at a step count tuned for another."""
@@ -261,12 +259,8 @@ def load_validation_arrays(profile: Profile) -> dict:
     return torch.load(vpath, weights_only=False)
 
 
-def _configure_validation(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", default="default")
-
-
 @command("sweep-validation", "expert demos on the sweep's validation scenes, and their arrays",
-         _configure_validation, table=True)  # fmt: skip
+         table=True, profile=True)  # fmt: skip
 def sweep_validation_cmd(args: argparse.Namespace) -> int:
     """Record the scripted expert on exactly the validation scenes the sweep rolls out on
     (``episodes_per_suite`` seeds per suite from VALIDATION_SEED_BASE + 10,000 x sweep seed),
@@ -345,7 +339,6 @@ def recorded_row(row: dict) -> dict:
 
 def _configure_select(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a swept variant")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--show", action="store_true",
                    help="print the recorded best.json table and write nothing (rewriting "
                         "best.json makes the workflow retrain the variant's seeds)")  # fmt: skip
@@ -364,7 +357,7 @@ def select(rows: list[dict], budget: int) -> dict:
 
 
 @command("sweep-select", "pick a variant's (point, steps) from its learning curves (best.json)",
-         _configure_select, table=True)  # fmt: skip
+         _configure_select, table=True, profile=True)  # fmt: skip
 def sweep_select_cmd(args: argparse.Namespace) -> int:
     """Score every snapshot of every sweep point of ``--variant`` on the validation demos,
     select one (:func:`select`) and write ``best.json`` with the table; ``--show`` only

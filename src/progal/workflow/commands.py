@@ -61,13 +61,13 @@ def profile(args: argparse.Namespace) -> int:
 
 def _configure_notebook(p: argparse.ArgumentParser) -> None:
     p.add_argument("id", help="a table or figure id (progal targets lists them)")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
 
 
 @command(
     "notebook",
     "execute one target's notebook with papermill on the profile's results",
     _configure_notebook,
+    profile=True,
 )
 def notebook(args: argparse.Namespace) -> int:
     """jupytext source -> executed notebook under ``results/<profile>/notebooks/``; its
@@ -128,7 +128,6 @@ def run_notebook(target, profile):  # -> Path
 
 
 def _configure_manifest(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--write", action="store_true", help="also write <results>/manifest.json")
 
 
@@ -138,6 +137,7 @@ def _configure_manifest(p: argparse.ArgumentParser) -> None:
     "benchmark files (the budget, read from a file)",
     _configure_manifest,
     table=True,
+    profile=True,
 )
 def manifest(args: argparse.Namespace) -> int:
     from progal.utils.io import atomic_write_json
