@@ -135,6 +135,7 @@ def test_rollout_files_are_byte_identical_and_keep_timings_apart(tmp_path, monke
     import progal.evaluation.agents as agents
     import progal.evaluation.rollout as rollout
     from progal.evaluation.nominal import rollout_suites
+    from progal.utils.tables import json_value
 
     ckpt = _policy_checkpoint(tmp_path / "policy.pt")
     clock = iter(range(1, 100))
@@ -149,9 +150,12 @@ def test_rollout_files_are_byte_identical_and_keep_timings_apart(tmp_path, monke
     profile = load_profile("smoke")
     files = []
     for run in ("a", "b"):
-        rollout_suites(profile, "progal", 0, ckpt, ("object",), 2, out=tmp_path / run)
+        rows = rollout_suites(profile, "progal", 0, ckpt, ("object",), 2, out=tmp_path / run)
         files.append((tmp_path / run / "object.json").read_bytes())
     assert files[0] == files[1]
+    pooled = json_value(rows)[-1]  # the table's "all" row, as --json prints it: typed
+    assert pooled["suite"] == "all"
+    assert (pooled["success"]["successes"], pooled["success"]["n"]) == (1, 2)
     assert "wall_s" not in files[0].decode()
     timing = json.loads((tmp_path / "b" / "object.timing.json").read_text())
     assert timing["wall_s"] == [3.0, 4.0] and timing["latency_ms"] == [{}, {}]

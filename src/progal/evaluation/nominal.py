@@ -52,7 +52,7 @@ def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episode
         rate = wilson(sum(r.success for r in results), len(results))
         total_s, total_n = total_s + rate.successes, total_n + rate.n
         outcomes = {o: sum(r.outcome == o for r in results) for o in OUTCOMES}
-        rows.append({"suite": suite, "success % [Wilson 95%]": rate, **outcomes})
+        rows.append({"suite": suite, "success": rate, **outcomes})
         if out is not None:  # the result (same seed -> same bytes) and, apart, its timing
             episodes_ = [r.result_dict() for r in results]
             atomic_write_json(out / f"{suite}.json", {
@@ -64,7 +64,7 @@ def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episode
                 "latency_ms": [r.extra.get("latency_ms", {}) for r in results]})  # fmt: skip
     mean = wilson(total_s, total_n)
     pooled = {o: sum(r[o] for r in rows) for o in OUTCOMES}
-    rows.append({"suite": "all", "success % [Wilson 95%]": mean, **pooled})
+    rows.append({"suite": "all", "success": mean, **pooled})
     return rows
 
 

@@ -127,7 +127,8 @@ def rollout_cmd(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     rows = rollout_suites(profile, args.variant, args.seed, ckpt, suites, episodes, out=out,
                           execute=args.execute, split=args.split)  # fmt: skip
-    print_table(rows, as_json=args.json)
+    print_table(rows, as_json=args.json, title=f"{args.variant} seed {args.seed}, {args.split} "
+                "scenes: success % [Wilson 95%]")  # fmt: skip
     return 0
 
 
@@ -169,9 +170,10 @@ def nominal_cmd(args: argparse.Namespace) -> int:
     rows = []
     for suite, cell in pooled.items():
         seeds = len(cell["per_seed"]) if "per_seed" in cell else len(cell["seeds"])
-        rows.append({"suite": suite, "seeds": seeds, "success % [Wilson 95%]": cell["rate"],
+        rows.append({"suite": suite, "seeds": seeds, "success": cell["rate"],
                      "per seed": cell.get("per_seed", {})})  # fmt: skip
-    print_table(rows, as_json=args.json, title=f"{args.variant}, profile {profile.name}, nominal")
+    print_table(rows, as_json=args.json, title=f"{args.variant}, profile {profile.name}, nominal "
+                "success % [Wilson 95%]")  # fmt: skip
     return 0
 
 

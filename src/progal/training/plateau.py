@@ -92,6 +92,6 @@ def plateau_curve_cmd(args: argparse.Namespace) -> int:
                           steps=plateau_steps(profile, cap),
                           demos_fraction=args.demos_fraction)  # fmt: skip
     title = (f"{args.variant} {point}, {args.demos_fraction:.0%} of the demos, cap {cap}, "
-             f"validation scenes")  # fmt: skip
+             f"validation scenes: success % [Wilson 95%]")  # fmt: skip
     print_table(rows, as_json=args.json, title=title)
     return 0

@@ -147,7 +147,8 @@ def sweep_point_cmd(args: argparse.Namespace) -> int:
     lr, width, chunk = parse_point(profile, args.variant, args.point)
     out = sweep_dir(profile, args.variant) / args.point
     rows = learning_curve(profile, args.variant, args.point, lr, width, chunk, out)
-    print_table(rows, as_json=args.json, title=f"{args.variant} {args.point}, validation scenes")
+    print_table(rows, as_json=args.json, title=f"{args.variant} {args.point}, validation scenes: "
+                "success % [Wilson 95%]")  # fmt: skip
     return 0
 
 
@@ -235,7 +236,8 @@ def ablation_curve_cmd(args: argparse.Namespace) -> int:
     lr, width, chunk = parse_point(profile, "progal", point)
     out = profile.results_dir / "ablations" / args.variant / point
     rows = learning_curve(profile, args.variant, point, lr, width, chunk, out)
-    print_table(rows, as_json=args.json, title=f"{args.variant} at {point}, validation scenes")
+    print_table(rows, as_json=args.json, title=f"{args.variant} at {point}, validation scenes: "
+                "success % [Wilson 95%]")  # fmt: skip
     return 0
 
 
