@@ -3,9 +3,10 @@
 Subcommands are contributed by the stage modules listed in ``COMMAND_MODULES``; each
 module calls :func:`progal.command_registry.command` to register a function and its argument
 setup, so a new stage adds its command without touching this file's logic. Every command that
-prints a table takes ``--json`` and prints the same rows as JSON. This module is the top of the
-import layers: it imports the stage modules (by name, when it builds the parser), and they
-import only the registry, never this module.
+prints a table takes ``--json`` and prints the same rows as typed JSON (numbers as numbers, a
+rate as its count, rate and interval fields: :mod:`progal.utils.tables`). This module is the
+top of the import layers: it imports the stage modules (by name, when it builds the parser),
+and they import only the registry, never this module.
 
 Errors have one exit path (:func:`main`): a bad argument or a bad input file is one line on
 stderr naming the input and the fix, exit status 2, no traceback, and nothing written.
@@ -18,7 +19,7 @@ import importlib
 import os
 import sys
 
-from progal.command_registry import COMMANDS
+from progal.command_registry import COMMANDS, shared_flags
 
 COMMAND_MODULES = [
     "progal.doctor",
@@ -52,13 +53,15 @@ def build_parser() -> argparse.ArgumentParser:
     for module in COMMAND_MODULES:
         importlib.import_module(module)
     parser = _Parser(prog="progal", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    sub = parser.add_subparsers(
+        dest="command", metavar="COMMAND", required=True, help="a stage (COMMAND --help: its flags)"
+    )
     for cmd in COMMANDS.values():
-        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        p = sub.add_parser(
+            cmd.name, help=cmd.help, description=cmd.help, parents=[shared_flags(cmd)]
+        )
         if cmd.configure:
             cmd.configure(p)
-        if cmd.table:
-            p.add_argument("--json", action="store_true", help="print the table as JSON")
         p.set_defaults(_command=cmd)
     return parser
 

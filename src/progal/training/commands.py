@@ -26,12 +26,12 @@ if TYPE_CHECKING:
 
 def _configure_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a variant name (progal variants lists them)")
-    p.add_argument("--seed", type=non_negative_int, required=True)
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
+    p.add_argument("--seed", type=non_negative_int, required=True, help="the training seed")
     p.add_argument("--steps", type=positive_int, help="override the profile's train.steps")
 
 
-@command("train", "train one variant and seed on the profile's demos (resumes)", _configure_train)
+@command("train", "train one variant and seed on the profile's demos (resumes)", _configure_train,
+         profile=True)  # fmt: skip
 def train_cmd(args: argparse.Namespace) -> int:
     """A swept variant trains with its sweep's selected lr, width, chunk and number of steps
     (``results/<profile>/sweep/<variant>/best.json``, :mod:`progal.training.sweep`), a
@@ -64,7 +64,6 @@ def train_cmd(args: argparse.Namespace) -> int:
 def _configure_arrays(p: argparse.ArgumentParser) -> None:
     from progal.perception.features import DETECTOR_KINDS
 
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument(
         "--detector",
         default="learned",
@@ -74,7 +73,7 @@ def _configure_arrays(p: argparse.ArgumentParser) -> None:
 
 
 @command("arrays", "build the profile's training arrays from its demos (GSM on every frame)",
-         _configure_arrays)  # fmt: skip
+         _configure_arrays, profile=True)  # fmt: skip
 def arrays_cmd(args: argparse.Namespace) -> int:
     import torch
 
@@ -93,10 +92,9 @@ def arrays_cmd(args: argparse.Namespace) -> int:
 def _configure_rollout(p: argparse.ArgumentParser) -> None:
     from progal.envs.episode import suite_list
 
-    p.add_argument("--variant", required=True)
+    p.add_argument("--variant", required=True, help="a variant of the profile (its checkpoint)")
     p.add_argument("--seed", type=non_negative_int, default=0,
                    help="training seed (picks the checkpoint)")  # fmt: skip
-    p.add_argument("--profile", default="default")
     p.add_argument("--checkpoint", help="a policy.pt (default: the profile's for variant/seed)")
     p.add_argument("--suite", type=suite_list, default="all",
                    help="spatial, object, goal, long, a comma list of them, or all")  # fmt: skip
@@ -115,7 +113,7 @@ def _configure_rollout(p: argparse.ArgumentParser) -> None:
 
 
 @command("rollout", "closed-loop nominal rollouts of a trained policy, success per suite",
-         _configure_rollout, table=True)  # fmt: skip
+         _configure_rollout, table=True, profile=True)  # fmt: skip
 def rollout_cmd(args: argparse.Namespace) -> int:
     from progal.envs.episode import SUITE_NAMES
 
@@ -129,13 +127,13 @@ def rollout_cmd(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     rows = rollout_suites(profile, args.variant, args.seed, ckpt, suites, episodes, out=out,
                           execute=args.execute, split=args.split)  # fmt: skip
-    print_table(rows, as_json=args.json)
+    print_table(rows, as_json=args.json, title=f"{args.variant} seed {args.seed}, {args.split} "
+                "scenes: success % [Wilson 95%]")  # fmt: skip
     return 0
 
 
 def _configure_nominal(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", default="progal", help="a variant, or 'all' (the profile's)")
-    p.add_argument("--profile", default="default")
 
 
 def pooled_nominal(profile, variant: str) -> dict[str, dict]:
@@ -145,11 +143,11 @@ def pooled_nominal(profile, variant: str) -> dict[str, dict]:
 
 
 @command("nominal", "nominal success per suite pooled over the profile's seeds (reads rollouts)",
-         _configure_nominal, table=True)  # fmt: skip
+         _configure_nominal, table=True, profile=True)  # fmt: skip
 def nominal_cmd(args: argparse.Namespace) -> int:
     """Pool the per-seed rollout files: for one variant, a row per suite with the per-seed
     counts; for ``--variant all``, a row per variant of the profile with every suite's rate
-    and Wilson 95% interval. Variants without rollouts are listed as such."""
+    and Wilson 95% interval. A variant without rollouts is a row of no seeds and no rates."""
     from progal.envs.episode import SUITE_NAMES
 
     profile = load_profile(args.profile)
@@ -157,11 +155,10 @@ def nominal_cmd(args: argparse.Namespace) -> int:
         rows = []
         for variant in profile.variants:
             pooled = pooled_nominal(profile, variant)
-            row = {"variant": variant, "seeds": ",".join(map(str, pooled.get("all", {}).get(
-                "seeds", []))) or "none yet"}  # fmt: skip
+            row = {"variant": variant, "seeds": pooled.get("all", {}).get("seeds", [])}
             for suite in (*SUITE_NAMES, "all"):
                 cell = pooled.get(suite)
-                row[suite] = f"{cell['successes']}/{cell['n']} {cell['rate']}" if cell else "-"
+                row[suite] = cell["rate"] if cell else None
             rows.append(row)
         print_table(rows, as_json=args.json,
                     title=f"nominal success % [Wilson 95%], profile {profile.name}")  # fmt: skip
@@ -172,16 +169,12 @@ def nominal_cmd(args: argparse.Namespace) -> int:
         raise FileNotFoundError(f"no rollouts under {root}: run the rollout_nominal rule first")
     rows = []
     for suite, cell in pooled.items():
-        per_seed = ", ".join(cell.get("per_seed", {}).values())
         seeds = len(cell["per_seed"]) if "per_seed" in cell else len(cell["seeds"])
-        rows.append({"suite": suite, "seeds": seeds, "success": f"{cell['successes']}/{cell['n']}",
-                     "rate % [Wilson 95%]": str(cell["rate"]), "per seed": per_seed})  # fmt: skip
-    print_table(rows, as_json=args.json, title=f"{args.variant}, profile {profile.name}, nominal")
+        rows.append({"suite": suite, "seeds": seeds, "success": cell["rate"],
+                     "per seed": cell.get("per_seed", {})})  # fmt: skip
+    print_table(rows, as_json=args.json, title=f"{args.variant}, profile {profile.name}, nominal "
+                "success % [Wilson 95%]")  # fmt: skip
     return 0
-
-
-def _configure_summary(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", default="default")
 
 
 def training_summary(profile) -> list[dict]:
@@ -205,16 +198,15 @@ def training_summary(profile) -> list[dict]:
             continue
         runs = {seed: read_json(f) for seed in profile.seeds
                 if (f := run_dir(profile, variant, seed) / "train.json").exists()}  # fmt: skip
-        row = {"variant": variant, "seeds": ",".join(map(str, runs)) or "none yet"}
+        row = {"variant": variant, "seeds": list(runs)}
         first = next(iter(runs.values()), None)
         if first is not None and "demos" not in first and fallback is None:
             fallback = demo_count(profile)
-        row["demos"] = first.get("demos", fallback) if first else "-"
-        row["frames"] = first["samples"] if first else "-"
-        row["steps x batch"] = f"{first['steps']} x {first['batch_size']}" if first else "-"
-        row["train s per seed"] = (
-            " / ".join(f"{r['train_seconds']:.0f}" for r in runs.values()) or "-"
-        )
+        row["demos"] = first.get("demos", fallback) if first else None
+        row["frames"] = first["samples"] if first else None
+        row["steps"] = first["steps"] if first else None
+        row["batch"] = first["batch_size"] if first else None
+        row["train s per seed"] = {seed: round(r["train_seconds"]) for seed, r in runs.items()}
         sdir = sweep_dir(profile, variant)
         if variant in profile.sweep.variants and sdir.exists():
             if (sdir / "best.json").exists():
@@ -226,13 +218,13 @@ def training_summary(profile) -> list[dict]:
                 points, secs = len(done), sum(t["train_seconds"] for t in done)
             row["sweep points"], row["sweep train s"] = points, round(secs)
         else:
-            row["sweep points"], row["sweep train s"] = "-", "-"
+            row["sweep points"], row["sweep train s"] = None, None
         rows.append(row)
     return rows
 
 
 @command("train-summary", "demos, gradient steps and training seconds of every variant and seed",
-         _configure_summary, table=True)  # fmt: skip
+         table=True, profile=True)  # fmt: skip
 def train_summary_cmd(args: argparse.Namespace) -> int:
     """Print :func:`training_summary` for a profile (reads ``train.json`` and ``best.json``)."""
     profile = load_profile(args.profile)
@@ -245,7 +237,6 @@ def train_summary_cmd(args: argparse.Namespace) -> int:
 
 
 def _configure_bench(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", default="default", help="profile name or YAML path (its arrays)")
     p.add_argument("--variants", default="all", help="comma-separated variants (default: all)")
     p.add_argument("--steps", type=positive_int, default=20,
                    help="timed steps per variant (after 3 warm)")  # fmt: skip
@@ -254,7 +245,8 @@ def _configure_bench(p: argparse.ArgumentParser) -> None:
 
 
 @command("train-bench", "time training steps per variant on the profile's arrays (budgeting)",
-         _configure_bench, table=True)  # fmt: skip
+         _configure_bench, table=True,
+         profile="profile name or YAML path (its arrays)")  # fmt: skip
 def train_bench_cmd(args: argparse.Namespace) -> int:
     """Milliseconds per optimiser step (forward, backward, AdamW) at the profile's batch size,
     on the real training arrays, with the threads ``progal train`` uses; and what the profile's
@@ -310,7 +302,6 @@ def predicted_first_actions(policy: torch.nn.Module, batch: dict[str, torch.Tens
 
 def _configure_fit(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True, help="a policy.pt")
-    p.add_argument("--profile", default="default", help="profile whose training arrays to read")
     p.add_argument("--rows", type=positive_int, default=3000, help="random rows (seeded)")
     p.add_argument("--split", choices=("train", "validation"), default="train",
                    help="the training arrays, or the sweep's held-out validation demos "
@@ -318,7 +309,7 @@ def _configure_fit(p: argparse.ArgumentParser) -> None:
 
 
 @command("action-fit", "how well a policy fits demo actions, training or held-out (R^2 per dim)",
-         _configure_fit, table=True)  # fmt: skip
+         _configure_fit, table=True, profile="profile whose training arrays to read")  # fmt: skip
 def action_fit_cmd(args: argparse.Namespace) -> int:
     """R^2 (sklearn ``r2_score``) and mean absolute error of the first predicted action against
     the demonstrations' action, per action dimension, on ``--rows`` random rows of the

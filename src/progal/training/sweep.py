@@ -38,7 +38,7 @@ from pathlib import Path
 from progal.command_registry import command
 from progal.config import ConfigError, Profile, load_profile, repo_relative
 from progal.utils.io import atomic_write_json, read_json
-from progal.utils.tables import print_table
+from progal.utils.tables import Count, print_table
 
 POINT_RE = re.compile(r"^lr(?P<lr>[0-9.e+-]+)_w(?P<width>\d+)_c(?P<chunk>\d+)$")
 
@@ -136,11 +136,10 @@ def selected(profile: Profile, variant: str) -> dict | None:
 def _configure_point(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a swept variant (the profile's sweep)")
     p.add_argument("--point", required=True, help="a grid point, e.g. lr0.001_w128_c1")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
 
 
 @command("sweep-point", "train one sweep point to the cap and score its learning-curve "
-         "snapshots on validation scenes", _configure_point, table=True)  # fmt: skip
+         "snapshots on validation scenes", _configure_point, table=True, profile=True)  # fmt: skip
 def sweep_point_cmd(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     if args.variant not in profile.sweep.variants:
@@ -148,7 +147,8 @@ def sweep_point_cmd(args: argparse.Namespace) -> int:
     lr, width, chunk = parse_point(profile, args.variant, args.point)
     out = sweep_dir(profile, args.variant) / args.point
     rows = learning_curve(profile, args.variant, args.point, lr, width, chunk, out)
-    print_table(rows, as_json=args.json, title=f"{args.variant} {args.point}, validation scenes")
+    print_table(rows, as_json=args.json, title=f"{args.variant} {args.point}, validation scenes: "
+                "success % [Wilson 95%]")  # fmt: skip
     return 0
 
 
@@ -215,12 +215,11 @@ def ablation_point(profile: Profile) -> str:
 
 def _configure_ablation(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a variant of the full model (ProgalConfig)")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--point", help="the full model's grid point (default: its selected one)")
 
 
 @command("ablation-curve", "an ablation's own learning curve on validation scenes, at the full "
-         "model's hyperparameters", _configure_ablation, table=True)  # fmt: skip
+         "model's hyperparameters", _configure_ablation, table=True, profile=True)  # fmt: skip
 def ablation_curve_cmd(args: argparse.Namespace) -> int:
     """Each ablation gets its budget from its own validation curve (the same snapshots as the
     full model's sweep), so that none is judged at a step count tuned for another."""
@@ -237,7 +236,8 @@ def ablation_curve_cmd(args: argparse.Namespace) -> int:
     lr, width, chunk = parse_point(profile, "progal", point)
     out = profile.results_dir / "ablations" / args.variant / point
     rows = learning_curve(profile, args.variant, point, lr, width, chunk, out)
-    print_table(rows, as_json=args.json, title=f"{args.variant} at {point}, validation scenes")
+    print_table(rows, as_json=args.json, title=f"{args.variant} at {point}, validation scenes: "
+                "success % [Wilson 95%]")  # fmt: skip
     return 0
 
 
@@ -261,12 +261,8 @@ def load_validation_arrays(profile: Profile) -> dict:
     return torch.load(vpath, weights_only=False)
 
 
-def _configure_validation(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", default="default")
-
-
 @command("sweep-validation", "expert demos on the sweep's validation scenes, and their arrays",
-         _configure_validation, table=True)  # fmt: skip
+         table=True, profile=True)  # fmt: skip
 def sweep_validation_cmd(args: argparse.Namespace) -> int:
     """Record the scripted expert on exactly the validation scenes the sweep rolls out on
     (``episodes_per_suite`` seeds per suite from VALIDATION_SEED_BASE + 10,000 x sweep seed),
@@ -331,9 +327,20 @@ TABLE_COLUMNS = ("point", "lr", "width", "chunk", "steps", "validation success",
                  "validation loss", "train s", "selected")  # fmt: skip
 
 
+def recorded_row(row: dict) -> dict:
+    """A row of ``best.json``'s table as ``sweep-select`` prints it: the columns of
+    :data:`TABLE_COLUMNS` (None where the file has none), its ``validation success`` (recorded
+    as the text ``5/10``, the format every best.json has) a :class:`Count` again."""
+    out = {k: row.get(k) for k in TABLE_COLUMNS}
+    score = out["validation success"]
+    if isinstance(score, str) and score.count("/") == 1:
+        successes, n = score.split("/")
+        out["validation success"] = Count(int(successes), int(n))
+    return out
+
+
 def _configure_select(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a swept variant")
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--show", action="store_true",
                    help="print the recorded best.json table and write nothing (rewriting "
                         "best.json makes the workflow retrain the variant's seeds)")  # fmt: skip
@@ -352,7 +359,7 @@ def select(rows: list[dict], budget: int) -> dict:
 
 
 @command("sweep-select", "pick a variant's (point, steps) from its learning curves (best.json)",
-         _configure_select, table=True)  # fmt: skip
+         _configure_select, table=True, profile=True)  # fmt: skip
 def sweep_select_cmd(args: argparse.Namespace) -> int:
     """Score every snapshot of every sweep point of ``--variant`` on the validation demos,
     select one (:func:`select`) and write ``best.json`` with the table; ``--show`` only
@@ -368,7 +375,7 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
             raise ConfigError(f"{path} does not exist: run 'progal sweep-select --variant "
                               f"{args.variant} --profile {profile.name}' first")  # fmt: skip
         best = read_json(path)
-        rows = [{k: row.get(k, "") for k in TABLE_COLUMNS} for row in best["table"]]
+        rows = [recorded_row(row) for row in best["table"]]
         print_table(rows, as_json=args.json,
                     title=f"{args.variant} sweep, profile {profile.name}, recorded in "
                     f"{repo_relative(path)} (cap {best['budget_steps']} steps)")  # fmt: skip
@@ -393,13 +400,14 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     best = select(rows, profile.train.steps)
     table = [{"point": r["point"], "lr": r["lr"], "width": r["width"], "chunk": r["chunk"],
               "steps": r["steps"],
-              "validation success": f"{r['validation_successes']}/{r['validation_episodes']}",
+              "validation success": Count(r["validation_successes"], r["validation_episodes"]),
               "validation loss": round(r["validation_loss"], 4), "train s": r["train_seconds"],
               "selected": "yes" if r is best else ""} for r in rows]  # fmt: skip
+    recorded = [{**t, "validation success": t["validation success"].text()} for t in table]
     atomic_write_json(root / "best.json", {
         "variant": args.variant, "point": best["point"], "lr": best["lr"],
         "width": best["width"], "chunk": best["chunk"], "steps": best["steps"],
-        "budget_steps": cap, "table": table})  # fmt: skip
+        "budget_steps": cap, "table": recorded})  # fmt: skip
     print_table(table, as_json=args.json, title=f"{args.variant} sweep, profile {profile.name}: "
                 f"{demo_count(profile)} demos ({rows[0]['samples']} frames), batch "
                 f"{rows[0]['batch_size']}, seed {profile.sweep.seed}, "
