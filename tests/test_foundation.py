@@ -2,18 +2,28 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import subprocess
 import sys
+from importlib import resources
 
 import pytest
 
 import progal
 from progal.cli import COMMANDS, build_parser, main
-from progal.config import ConfigError, available_profiles, load_profile, profile_from_dict
+from progal.config import (
+    ConfigError,
+    available_profiles,
+    load_profile,
+    profile_from_dict,
+    profile_schema,
+    schema_disagreements,
+)
 from progal.utils.io import CorruptResultError, atomic_write_json, atomic_write_text, read_json
 from progal.workflow.targets import TARGETS, UnknownTargetError, get_target
 
+SCHEMA = resources.files("progal.workflow").joinpath("config.schema.yaml")
 SUBPACKAGES = [
     "envs",
     "perception",
@@ -78,6 +88,41 @@ def test_bad_values_raise(patch: dict, match: str) -> None:
 def test_unknown_profile_lists_choices() -> None:
     with pytest.raises(ConfigError, match="smoke"):
         load_profile("no-such-profile")
+
+
+def test_schema_defaults_are_the_dataclasses() -> None:
+    """Every key and default of the committed schema is a field and default of the
+    dataclasses (the source of truth), and the other way round."""
+    assert schema_disagreements() == []
+
+
+def test_schema_disagreements_names_each_kind() -> None:
+    schema = copy.deepcopy(profile_schema())
+    train = schema["properties"]["train"]["properties"]
+    train["lr"]["default"] = "1e-3"  # YAML 1.1 reads 1e-3 (no dot) as a string
+    del train["log_every"]
+    train["stepz"] = {"type": "integer"}
+    del schema["properties"]["render"]["default"]
+    schema["required"].remove("device")
+    problems = "\n".join(schema_disagreements(schema))
+    for expected in (
+        'train.lr: schema default "1e-3", TrainConfig has 0.001',
+        "train.log_every: a field of TrainConfig, not in the schema",
+        "train.stepz: in the schema, not a field of TrainConfig",
+        "render: schema default null, a section's is {}",
+        "(top level): schema requires",
+    ):
+        assert expected in problems
+
+
+def test_snakemake_fills_a_profile_as_the_dataclasses_do() -> None:
+    """The Snakefile's ``validate`` fills absent keys (whole sections too) from the schema's
+    defaults: a minimal profile reads the same in the rules as in the Python commands."""
+    from snakemake.utils import validate
+
+    data = {**_base(), "train": {"steps": 1000}}  # >= warmup_steps, which steps would clamp
+    validate(data, str(SCHEMA))
+    assert data == json.loads(json.dumps(profile_from_dict(copy.deepcopy(data)).to_dict()))
 
 
 def test_atomic_write_keeps_old_file_on_failure(tmp_path) -> None:

@@ -1,9 +1,12 @@
 """Typed run profiles (``configs/<name>.yaml``), validated on construction.
 
-A profile is checked twice: against the JSON schema ``workflow/config.schema.yaml`` (unknown
+A profile is checked twice: against the JSON schema ``progal/workflow/config.schema.yaml`` (unknown
 keys, types, ranges; the same schema the Snakefile validates with) and by the dataclasses'
-``__post_init__`` (combinations). Every results directory gets the resolved profile and the
-git commit beside it (:func:`write_run_record`), so a number can be traced to its run.
+``__post_init__`` (combinations). The dataclasses hold every default; the schema repeats them
+(the Snakefile fills a profile's absent keys from the schema) and :func:`schema_disagreements`
+says where the two differ, which a test keeps empty. Every results directory gets the resolved
+profile and the git commit beside it (:func:`write_run_record`), so a number can be traced to
+its run.
 
 Layering: this module is on the floor (with :mod:`progal.errors` and :mod:`progal.utils`), since
 every stage reads its section of a profile. Its one import from above is lazy and one-way: a
@@ -278,6 +281,71 @@ def profile_schema() -> dict[str, Any]:
     import yaml
 
     return yaml.safe_load(text)
+
+
+def schema_disagreements(schema: dict[str, Any] | None = None) -> list[str]:
+    """Where the profile schema and the dataclasses disagree; empty when they agree.
+
+    The dataclasses are the source of truth for every default: the schema repeats them
+    because the Snakefile's ``validate`` fills a profile's absent keys from the schema's
+    ``default``s, so its rules read the same values as the Python commands. Walked from
+    :class:`Profile` down (``schema`` defaults to the committed one), one line for each:
+
+    * a key in the schema's ``properties`` that is no field, or a field with no key;
+    * a field without a default that is not ``required`` (or the other way round);
+    * a field with a default whose schema ``default`` is absent or differs (compared as
+      JSON, so ``1`` for ``1.0`` or ``"1e-3"`` for ``0.001`` counts);
+    * a section (a dataclass field) whose ``default`` is not ``{}``: its own keys'
+      defaults fill it, as :class:`Profile` fills an absent section.
+    """
+    import json
+
+    schema = profile_schema() if schema is None else schema
+    problems: list[str] = []
+
+    def walk(cls: type, node: dict[str, Any], where: str) -> None:
+        props = node.get("properties", {})
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        for key in sorted(props.keys() - fields.keys()):
+            problems.append(f"{where}{key}: in the schema, not a field of {cls.__name__}")
+        for key in sorted(fields.keys() - props.keys()):
+            problems.append(f"{where}{key}: a field of {cls.__name__}, not in the schema")
+        required = {
+            name
+            for name, f in fields.items()
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        }
+        if set(node.get("required", [])) != required:
+            problems.append(
+                f"{where or '(top level)'}: schema requires {sorted(node.get('required', []))}, "
+                f"{cls.__name__} has no default for {sorted(required)}"
+            )
+        for name in sorted(fields.keys() & props.keys()):
+            f, sub, path = fields[name], props[name], f"{where}{name}"
+            if name in required:
+                if "default" in sub:
+                    problems.append(f"{path}: a schema default for a required field")
+                continue
+            value = f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
+            if dataclasses.is_dataclass(value):
+                if sub.get("default") != {}:
+                    problems.append(
+                        f"{path}: schema default {json.dumps(sub.get('default'))}, a "
+                        "section's is {} (its keys' defaults fill it)"
+                    )
+                walk(type(value), sub, f"{path}.")
+                continue
+            expected = json.dumps(list(value) if isinstance(value, tuple) else value)
+            if "default" not in sub:
+                problems.append(f"{path}: no schema default ({cls.__name__} has {expected})")
+            elif json.dumps(sub["default"]) != expected:
+                problems.append(
+                    f"{path}: schema default {json.dumps(sub['default'])}, "
+                    f"{cls.__name__} has {expected}"
+                )
+
+    walk(Profile, schema, "")
+    return problems
 
 
 def validate_profile_dict(data: Any, source: str = "<profile>") -> None:

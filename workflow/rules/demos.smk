@@ -13,10 +13,10 @@ rule record_demos:
         out=f"{RESULTS}/demos",
         episodes=config["demos"]["episodes_per_suite"],
         resolution=config["render"]["resolution"],
-        workers=config["demos"].get("workers", 1),
-        noise_fraction=config["demos"].get("noise_fraction", 0.5),
-        noise_std=config["demos"].get("noise_std", 0.06),
-    threads: config["demos"].get("workers", 1)
+        workers=config["demos"]["workers"],
+        noise_fraction=config["demos"]["noise_fraction"],
+        noise_std=config["demos"]["noise_std"],
+    threads: config["demos"]["workers"]
     log:
         f"{LOGS}/record_demos/{{suite}}.log",
     benchmark:

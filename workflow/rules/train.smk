@@ -41,8 +41,8 @@ def variant_arrays(wc):
     return expand(rules.build_arrays.output, detector=detector)
 
 
-SWEEP = config.get("sweep", {})
-SWEPT = SWEEP.get("variants", [])
+SWEEP = config["sweep"]  # the Snakefile's validate fills absent keys from the schema's defaults
+SWEPT = SWEEP["variants"]
 
 
 def sweep_grid(variant):

@@ -3,6 +3,9 @@ title: progal profile
 description: >
   One profile (configs/<name>.yaml) fixes every size of a run of the workflow. The same
   schema validates the profile in Python (progal.config.load_profile) and in the Snakefile.
+  Every default is the dataclass's in progal.config, repeated here because the Snakefile's
+  validate fills a profile's absent keys from them; progal.config.schema_disagreements (and
+  its test) fails on any default or key that differs.
 type: object
 additionalProperties: false
 required: [name, seeds, cores, device]
@@ -14,6 +17,7 @@ properties:
       Profile name; results go to results/<name>/, so a plain name (no '/', no '..').
   description:
     type: string
+    default: ""
     description: What the profile is for, and what it costs.
   seeds:
     type: array
@@ -37,6 +41,7 @@ properties:
     description: Torch and render device; auto takes CUDA when present.
   render:
     type: object
+    default: {}
     additionalProperties: false
     properties:
       resolution:
@@ -47,6 +52,7 @@ properties:
         description: Square camera resolution in pixels.
   demos:
     type: object
+    default: {}
     additionalProperties: false
     properties:
       episodes_per_suite:
@@ -75,6 +81,7 @@ properties:
         description: "Std of the DART noise on the position actions (0.05-0.08 suits; 0.15 is too much)."
   train:
     type: object
+    default: {}
     additionalProperties: false
     properties:
       steps:
@@ -118,29 +125,33 @@ properties:
           each loss term over those steps, the lr, the training seconds); 6000 steps give 120.
   backbone:
     type: object
+    default: {}
     additionalProperties: false
     description: >
       Pretraining of the shared visual backbone on the profile's demo frames
-      (progal.perception.backbone.BackboneConfig, whose docstring gives each key's meaning
-      and default; the dataclass checks the ranges).
+      (progal.config.BackboneConfig, whose docstring gives each key's meaning;
+      the dataclass checks the ranges).
     properties:
-      channels: {type: array, items: {type: integer, minimum: 4}, minItems: 3, maxItems: 3}
-      steps: {type: integer, minimum: 1}
-      batch_size: {type: integer, minimum: 1}
-      crop: {type: integer, minimum: 16}
-      lr: {type: number, exclusiveMinimum: 0}
-      frame_stride: {type: integer, minimum: 1}
-      max_frames: {type: integer, minimum: 1}
-      centre_sigma: {type: number, exclusiveMinimum: 0}
-      min_pixels: {type: integer, minimum: 1}
-      brightness: {type: number, minimum: 0, exclusiveMaximum: 1}
-      contrast: {type: number, minimum: 0, exclusiveMaximum: 1}
-      saturation: {type: number, minimum: 0, exclusiveMaximum: 1}
-      noise_std: {type: number, minimum: 0, maximum: 0.5}
-      centre_weight: {type: number, minimum: 0}
-      seed: {type: integer, minimum: 0}
+      channels:
+        {type: array, items: {type: integer, minimum: 4}, minItems: 3, maxItems: 3,
+         default: [16, 32, 64]}
+      steps: {type: integer, minimum: 1, default: 3000}
+      batch_size: {type: integer, minimum: 1, default: 16}
+      crop: {type: integer, minimum: 16, default: 64}
+      lr: {type: number, exclusiveMinimum: 0, default: 0.003}
+      frame_stride: {type: integer, minimum: 1, default: 4}
+      max_frames: {type: integer, minimum: 1, default: 6000}
+      centre_sigma: {type: number, exclusiveMinimum: 0, default: 1.5}
+      min_pixels: {type: integer, minimum: 1, default: 15}
+      brightness: {type: number, minimum: 0, exclusiveMaximum: 1, default: 0.4}
+      contrast: {type: number, minimum: 0, exclusiveMaximum: 1, default: 0.4}
+      saturation: {type: number, minimum: 0, exclusiveMaximum: 1, default: 0.4}
+      noise_std: {type: number, minimum: 0, maximum: 0.5, default: 0.03}
+      centre_weight: {type: number, minimum: 0, default: 1.0}
+      seed: {type: integer, minimum: 0, default: 0}
   eval:
     type: object
+    default: {}
     additionalProperties: false
     properties:
       episodes_per_cell:
@@ -192,6 +203,7 @@ properties:
         description: CAB instructions per split, evenly spaced (0 = every instruction).
   sweep:
     type: object
+    default: {}
     additionalProperties: false
     description: >
       The recorded tuning on validation scenes (progal.config.SweepConfig): around the first
