@@ -222,16 +222,25 @@ def test_stage_times_from_benchmark_files(tmp_path) -> None:
     assert rows["[total]"]["wall_s"] == 45.0 and rows["[total]"]["cpu_s"] == 80.0
 
 
+def _imported_after(statement: str, modules: tuple[str, ...]) -> list[str]:
+    """Which of ``modules`` a fresh interpreter has imported after running ``statement``."""
+    code = (
+        f"import sys; {statement}; "
+        f"print(','.join(m for m in {modules!r} if m in sys.modules), file=sys.stderr)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return [m for m in out.stderr.strip().split(",") if m]
+
+
 def test_the_command_line_starts_without_heavy_imports() -> None:
     """`progal --help` builds every subcommand's parser without importing torch, sklearn or the
     config validators (heavy imports live inside the commands): it starts in well under 1 s."""
-    import subprocess
-    import sys
+    heavy = ("torch", "sklearn", "jsonschema", "scipy", "pandas")
+    assert _imported_after("import progal.cli as c; c.build_parser()", heavy) == []
 
-    code = (
-        "import sys, progal.cli as c; c.build_parser(); "
-        "print(','.join(m for m in ('torch', 'sklearn', 'jsonschema', 'scipy', 'pandas') "
-        "if m in sys.modules))"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == ""
+
+def test_reading_a_profile_imports_neither_torch_nor_the_iri_grammar() -> None:
+    """`progal profile default` validates and prints a profile without torch, and without the
+    grammar jsonschema's optional IRI checker builds on import (about 1 s): it starts fast."""
+    statement = "from progal.cli import main; main(['profile', 'default'])"
+    assert _imported_after(statement, ("torch", "sklearn", "rfc3987_syntax")) == []

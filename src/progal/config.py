@@ -21,6 +21,7 @@ import dataclasses
 import platform
 import re
 import subprocess
+import sys
 from dataclasses import dataclass, field
 from functools import cache
 from importlib import resources
@@ -283,6 +284,26 @@ def profile_schema() -> dict[str, Any]:
     return yaml.safe_load(text)
 
 
+@cache
+def _jsonschema() -> Any:
+    """``jsonschema``, imported without its optional IRI ``format`` checker.
+
+    That checker's package (``rfc3987_syntax``) builds a parser grammar when it is imported,
+    about 1 s of every command that reads a profile, for a ``format`` this schema never uses
+    (nor is a format checker ever passed). Blocked for this import only: later imports of the
+    package elsewhere in the process still work.
+    """
+    blocked = "rfc3987_syntax" not in sys.modules
+    if blocked:
+        sys.modules["rfc3987_syntax"] = None  # type: ignore[assignment]  # import -> ImportError
+    try:
+        import jsonschema
+    finally:
+        if blocked and sys.modules.get("rfc3987_syntax", 0) is None:
+            del sys.modules["rfc3987_syntax"]
+    return jsonschema
+
+
 def schema_disagreements(schema: dict[str, Any] | None = None) -> list[str]:
     """Where the profile schema and the dataclasses disagree; empty when they agree.
 
@@ -352,9 +373,7 @@ def validate_profile_dict(data: Any, source: str = "<profile>") -> None:
     """Raise :class:`ConfigError` naming the first bad key, with the valid ones."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: a profile is a mapping of keys, got {type(data).__name__}")
-    import jsonschema
-
-    validator = jsonschema.Draft202012Validator(profile_schema())
+    validator = _jsonschema().Draft202012Validator(profile_schema())
     errors = sorted(validator.iter_errors(data), key=lambda e: list(e.absolute_path))
     if not errors:
         return
