@@ -29,6 +29,9 @@ from progal.perception.alignment import (
 from progal.perception.dataset import build_training_arrays
 from progal.perception.features import ENTITY_FEATURE_DIM
 
+#: Fixtures that build SAPIEN scenes: the tests using them are marked render (conftest).
+RENDER_FIXTURES = ("demo_files",)
+
 
 @pytest.fixture(scope="module")
 def demo_files(tmp_path_factory) -> list[Path]:

@@ -81,7 +81,12 @@ def test_bench_document_records_machine_load_weights_and_commit(bench) -> None:
     assert not list(out.parent.glob(".*.part"))  # written atomically
 
 
-@pytest.mark.parametrize("name", [*TRAINED, "base_vla"])
+@pytest.mark.parametrize(
+    "name",
+    # base_oft's one step on image tokens takes about 7 s on the two-core CPU
+    [pytest.param(n, marks=pytest.mark.slow) if n == "base_oft" else n for n in TRAINED]
+    + ["base_vla"],
+)
 def test_synthetic_rows_train_the_policies(name: str) -> None:
     """The training rows have the keys and shapes each policy reads: one step runs."""
     cfg = variant_config(name)

@@ -101,6 +101,7 @@ def test_scenes_have_collisions_and_are_valid_episodes(data):
             )
 
 
+@pytest.mark.render
 def test_a_test_scene_runs_in_the_env(data):
     import gymnasium as gym
 

@@ -50,6 +50,7 @@ def test_cab_splits_and_the_test_split_needs_final() -> None:
         evaluate_cab(object(), "test")
 
 
+@pytest.mark.render
 def test_a_real_cab_row(tiny_backbone) -> None:
     """The real scene and agent path (untrained oracle-perception policy, no rollout)."""
     from progal.evaluation.agents import make_agent

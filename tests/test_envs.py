@@ -108,6 +108,7 @@ def test_bad_arguments_raise_clear_errors() -> None:
 
 
 # ------------------------------------------------------------------------ envs
+@pytest.mark.render
 @pytest.mark.parametrize("suite", list(SUITES))
 def test_expert_solves_and_labels_success(suite: str) -> None:
     env = _make(suite)
@@ -154,6 +155,7 @@ def test_seeded_reset_reproduces_image_observations(suite: str) -> None:
         env.close()
 
 
+@pytest.mark.render
 @pytest.mark.parametrize("obs_mode", ["state", "state_dict"])
 def test_state_observation_shapes(obs_mode: str) -> None:
     env = _make("long", obs_mode)
@@ -171,6 +173,7 @@ def test_state_observation_shapes(obs_mode: str) -> None:
         env.close()
 
 
+@pytest.mark.render
 def test_unseeded_resets_give_new_episodes_that_replay() -> None:
     env = _make("long")
     try:
@@ -184,6 +187,7 @@ def test_unseeded_resets_give_new_episodes_that_replay() -> None:
         env.close()
 
 
+@pytest.mark.render
 def test_reset_with_episode_option_realises_the_spec() -> None:
     base = sample_episode("object", 11)
     moved = dataclasses.replace(base.objects[0], x=base.objects[0].x + 0.01)
@@ -202,6 +206,7 @@ def test_reset_with_episode_option_realises_the_spec() -> None:
         env.close()
 
 
+@pytest.mark.render
 def test_outcome_labels() -> None:
     import torch
     from mani_skill.utils.structs.pose import Pose
@@ -350,6 +355,7 @@ def test_demos_are_written_atomically_and_resume(tmp_path) -> None:
     assert (tmp_path / shard).read_bytes() == (tmp_path / "again" / shard).read_bytes()
 
 
+@pytest.mark.render
 def test_panda_lite_draws_collision_meshes() -> None:
     from progal.envs.robot import PandaLite, lite_urdf_path
 

@@ -86,6 +86,7 @@ def test_load_policy_errors() -> None:
             load_policy(spec)
 
 
+@pytest.mark.render
 def test_the_expert_through_the_protocol(tmp_path: Path, capsys) -> None:
     """`progal eval --policy ...:ExpertPolicy` runs the real closed loop; a rerun adds nothing."""
     from progal.cli import main

@@ -39,6 +39,7 @@ def test_subgoal_chunk_is_cut_at_the_end_and_holds_the_gripper() -> None:
     np.testing.assert_array_equal(subgoal_chunk(acts, 0, 5, 3), acts[:3])
 
 
+@pytest.mark.render
 @pytest.mark.parametrize("suite", ["spatial", "long"])
 def test_rollouts_run_to_the_suite_step_limit(suite: str) -> None:
     """A policy that never finishes runs until the suite's own limit (Long: 400), which the

@@ -107,6 +107,10 @@ _SCENE = EpisodeSpec(
 )
 
 
+#: Fixtures that build SAPIEN scenes: the tests using them are marked render (conftest).
+RENDER_FIXTURES = ("scenes",)
+
+
 @pytest.fixture(scope="module")
 def scenes() -> list[tuple]:
     """(env entities, frame, nominal calib, privileged state) for 3 object-suite seeds and the

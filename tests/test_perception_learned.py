@@ -35,6 +35,10 @@ from progal.training.trainer import train
 CFG = BackboneConfig(channels=(8, 8, 16), steps=4, batch_size=4, crop=32, frame_stride=8)
 
 
+#: Fixtures that build SAPIEN scenes: the tests using them are marked render (conftest).
+RENDER_FIXTURES = ("shard",)
+
+
 @pytest.fixture(scope="module")
 def shard(tmp_path_factory):
     out = tmp_path_factory.mktemp("demos")

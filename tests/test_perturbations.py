@@ -222,6 +222,10 @@ def test_distractors_add_level_objects_without_overlap_or_ambiguity(level):
 
 
 # ---- in the env ------------------------------------------------------------------------
+#: Fixtures that build SAPIEN scenes: the tests using them are marked render (conftest).
+RENDER_FIXTURES = ("env",)
+
+
 @pytest.fixture(scope="module")
 def env():
     import gymnasium as gym

@@ -32,6 +32,7 @@ def test_pickcube_renders_rgbd_on_the_cpu() -> None:
 
 
 @pytest.mark.parametrize("profile", ["smoke", "default", "paper"])
+@pytest.mark.slow  # a Snakemake dry run: 15-20 s
 def test_workflow_dry_run(profile: str, repo_root) -> None:
     snakemake = SNAKEMAKE
     out = subprocess.run(
@@ -54,6 +55,7 @@ def test_workflow_dry_run(profile: str, repo_root) -> None:
     assert out.returncode == 0, out.stdout + out.stderr
 
 
+@pytest.mark.slow  # a Snakemake dry run: 15-20 s
 def test_the_final_evaluation_is_part_of_the_dag(repo_root) -> None:
     """`all` reaches every rule of evaluate.smk (a forced dry run lists every job)."""
     cmd = [SNAKEMAKE, "-s", "workflow/Snakefile", "--configfile", "configs/smoke.yaml",
@@ -66,6 +68,7 @@ def test_the_final_evaluation_is_part_of_the_dag(repo_root) -> None:
         assert f"rule {rule}:" in text, f"{rule} missing from the smoke DAG"
 
 
+@pytest.mark.slow  # a Snakemake dry run: 15-20 s
 def test_the_perturbation_notebooks_run_after_the_perturbation_evaluation(repo_root) -> None:
     """A notebook run before eval_perturbations would report rows on their way as missing."""
     cmd = [SNAKEMAKE, "-s", "workflow/Snakefile", "--configfile", "configs/smoke.yaml",
@@ -82,6 +85,7 @@ def test_the_perturbation_notebooks_run_after_the_perturbation_evaluation(repo_r
     [("figure_risk_coverage", ("eval_cab",)), ("table_latency", ("eval_latency",)),
      ("table_retrieval", ("eval_retrieval", "eval_language_ignorance"))],
 )  # fmt: skip
+@pytest.mark.slow  # a Snakemake dry run: 15-20 s
 def test_a_notebook_waits_for_the_evaluation_it_reads(target: str, reads, repo_root) -> None:
     """Each evaluation notebook's rule has the evaluation's outputs as inputs (a forced dry
     run of the notebook's rule alone lists the evaluation's jobs), so the workflow never
@@ -106,6 +110,7 @@ def test_evaluation_plan_names_registered_variants_only() -> None:
         evaluated("nominal_only", ["progal"])
 
 
+@pytest.mark.slow  # a Snakemake dry run: 15-20 s
 def test_slurm_profile_dry_run(repo_root) -> None:
     out = subprocess.run(
         [

@@ -103,6 +103,7 @@ def test_negative_controls(rows):
     assert null and all(r.passes for r in null)
 
 
+@pytest.mark.slow
 def test_permutation_test_size_and_power():
     perm = validate(ns=(500,), seed=0, only=["permutation"], perm_replicates=10, n_perm=49)
     by = {r.dataset: r for r in perm}
@@ -110,6 +111,7 @@ def test_permutation_test_size_and_power():
     assert by["ci-mixed-alt"].passes and by["ci-mixed-alt"].estimate >= 0.8
 
 
+@pytest.mark.slow
 def test_single_sample_intervals_cover_the_truth():
     cov = interval_coverage(ns=(500,), replicates=10, seed=0)
     assert len(cov) == 3

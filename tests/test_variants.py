@@ -35,6 +35,10 @@ SETTINGS = DemoSettings(resolution=64, noise_fraction=0.0)
 PROGAL = [n for n in VARIANTS if isinstance(VARIANTS[n](), ProgalConfig)]
 
 
+#: Fixtures that build SAPIEN scenes: the tests using them are marked render (conftest).
+RENDER_FIXTURES = ("demo",)
+
+
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory, tiny_backbone):
     out = tmp_path_factory.mktemp("demos")
