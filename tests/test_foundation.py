@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import copy
 import inspect
 import io
 import json
@@ -11,16 +12,25 @@ import re
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
+from importlib import resources
 from pathlib import Path
 
 import pytest
 
 import progal
 from progal.cli import COMMANDS, build_parser, main
-from progal.config import ConfigError, available_profiles, load_profile, profile_from_dict
+from progal.config import (
+    ConfigError,
+    available_profiles,
+    load_profile,
+    profile_from_dict,
+    profile_schema,
+    schema_disagreements,
+)
 from progal.utils.io import CorruptResultError, atomic_write_json, atomic_write_text, read_json
 from progal.workflow.targets import TARGETS, UnknownTargetError, get_target
 
+SCHEMA = resources.files("progal.workflow").joinpath("config.schema.yaml")
 SUBPACKAGES = [
     "envs",
     "perception",
@@ -85,6 +95,41 @@ def test_bad_values_raise(patch: dict, match: str) -> None:
 def test_unknown_profile_lists_choices() -> None:
     with pytest.raises(ConfigError, match="smoke"):
         load_profile("no-such-profile")
+
+
+def test_schema_defaults_are_the_dataclasses() -> None:
+    """Every key and default of the committed schema is a field and default of the
+    dataclasses (the source of truth), and the other way round."""
+    assert schema_disagreements() == []
+
+
+def test_schema_disagreements_names_each_kind() -> None:
+    schema = copy.deepcopy(profile_schema())
+    train = schema["properties"]["train"]["properties"]
+    train["lr"]["default"] = "1e-3"  # YAML 1.1 reads 1e-3 (no dot) as a string
+    del train["log_every"]
+    train["stepz"] = {"type": "integer"}
+    del schema["properties"]["render"]["default"]
+    schema["required"].remove("device")
+    problems = "\n".join(schema_disagreements(schema))
+    for expected in (
+        'train.lr: schema default "1e-3", TrainConfig has 0.001',
+        "train.log_every: a field of TrainConfig, not in the schema",
+        "train.stepz: in the schema, not a field of TrainConfig",
+        "render: schema default null, a section's is {}",
+        "(top level): schema requires",
+    ):
+        assert expected in problems
+
+
+def test_snakemake_fills_a_profile_as_the_dataclasses_do() -> None:
+    """The Snakefile's ``validate`` fills absent keys (whole sections too) from the schema's
+    defaults: a minimal profile reads the same in the rules as in the Python commands."""
+    from snakemake.utils import validate
+
+    data = {**_base(), "train": {"steps": 1000}}  # >= warmup_steps, which steps would clamp
+    validate(data, str(SCHEMA))
+    assert data == json.loads(json.dumps(profile_from_dict(copy.deepcopy(data)).to_dict()))
 
 
 def test_atomic_write_keeps_old_file_on_failure(tmp_path) -> None:
@@ -310,16 +355,25 @@ def test_stage_times_from_benchmark_files(tmp_path) -> None:
     assert rows["[total]"]["wall_s"] == 45.0 and rows["[total]"]["cpu_s"] == 80.0
 
 
+def _imported_after(statement: str, modules: tuple[str, ...]) -> list[str]:
+    """Which of ``modules`` a fresh interpreter has imported after running ``statement``."""
+    code = (
+        f"import sys; {statement}; "
+        f"print(','.join(m for m in {modules!r} if m in sys.modules), file=sys.stderr)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return [m for m in out.stderr.strip().split(",") if m]
+
+
 def test_the_command_line_starts_without_heavy_imports() -> None:
     """`progal --help` builds every subcommand's parser without importing torch, sklearn or the
     config validators (heavy imports live inside the commands): it starts in well under 1 s."""
-    import subprocess
-    import sys
+    heavy = ("torch", "sklearn", "jsonschema", "scipy", "pandas")
+    assert _imported_after("import progal.cli as c; c.build_parser()", heavy) == []
 
-    code = (
-        "import sys, progal.cli as c; c.build_parser(); "
-        "print(','.join(m for m in ('torch', 'sklearn', 'jsonschema', 'scipy', 'pandas') "
-        "if m in sys.modules))"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == ""
+
+def test_reading_a_profile_imports_neither_torch_nor_the_iri_grammar() -> None:
+    """`progal profile default` validates and prints a profile without torch, and without the
+    grammar jsonschema's optional IRI checker builds on import (about 1 s): it starts fast."""
+    statement = "from progal.cli import main; main(['profile', 'default'])"
+    assert _imported_after(statement, ("torch", "sklearn", "rfc3987_syntax")) == []
