@@ -418,3 +418,54 @@ def test_baselines_drop_only_padding_keys(name: str) -> None:
         one = {k: v[1:2] for k, v in batch.items()}  # row 1 alone: a shorter table width
         alone, _, _ = policy.backbone(one)
     assert torch.allclose(full[1:2], alone, atol=1e-5)
+
+
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_predict_chunk_is_what_each_policy_class_decodes_and_acts_on(name: str) -> None:
+    """``Policy.predict_chunk`` replaced a per-class branch in the stages above models/: it
+    returns exactly what that branch computed (pi_fast's chunk, Base OFT's regressed chunk,
+    Base VLA's greedy bins as a one-step chunk), and ``select_action`` acts on the same chunk."""
+    from progal.models.baselines import from_bins
+
+    policy = _make(name).eval()
+    cfg = policy.config
+    batch = _batch(cfg)
+    with torch.no_grad():
+        chunk = policy.predict_chunk(batch)
+        if isinstance(cfg, ProgalConfig):
+            expected = policy.model(batch)[0]
+        elif cfg.policy == "base_vla":
+            expected = from_bins(policy.logits(batch).argmax(-1))[:, None]
+        else:
+            expected = policy.predict(batch)
+    assert torch.equal(chunk, expected) and chunk.shape[0] == 3 and chunk.shape[-1] == 7
+    labels = ("actions", "positive", "positive_uv")
+    obs = {k: v[0] for k, v in batch.items() if k not in labels}
+    assert torch.allclose(policy.select_action(obs)["action_chunk"], chunk[0], atol=1e-6)
+
+
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_prepare_sets_the_table_and_fits_statistics_only_when_asked(name: str) -> None:
+    """``Policy.prepare``: the instruction table always (where a policy has one), the input
+    statistics only with ``fit_stats`` (training; an evaluation keeps the checkpoint's), the
+    same statistics the per-class calls set (q_t for the baselines, L for ProGAL)."""
+    policy = make_policy(variant_config(name))
+    g = torch.Generator().manual_seed(0)
+    n = 10
+    arrays = {
+        "q": torch.randn(n, 9, generator=g) * 0.1 + 0.5,
+        "instruction_emb": torch.randn(n, 384, generator=g) * 0.03,
+        "instructions": ["pick up the red mug", "put the block on the blue plate"],
+    }
+    before = {k: v.clone() for k, v in policy.state_dict().items()}
+    policy.prepare(arrays, fit_stats=False)
+    assert all(torch.equal(before[k], v) for k, v in policy.state_dict().items())
+    policy.prepare(arrays, fit_stats=True)
+    reference = make_policy(variant_config(name))
+    if isinstance(policy.config, MonolithicConfig):
+        assert policy.backbone.instr_tok.shape[0] == 2
+        reference.set_input_stats(arrays["q"])
+    else:
+        reference.model.set_input_stats(arrays["instruction_emb"])
+    stats = {k: v for k, v in reference.state_dict().items() if "mean" in k or "std" in k}
+    assert stats and all(torch.equal(policy.state_dict()[k], v) for k, v in stats.items())

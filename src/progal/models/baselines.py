@@ -35,11 +35,15 @@ after 6000 (``progal action-fit``), 0/40 validation success at each.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from progal.models.configuration import MonolithicConfig
+from progal.models.policy import Policy
 from progal.models.vision import (
     AttnBlock,
     PatchEncoder,
@@ -166,7 +170,26 @@ class _Backbone(nn.Module):
         return self.norm(x[:, -self.queries.shape[1] :]), maps, p
 
 
-class BaseVLA(nn.Module):
+class _Monolithic(Policy):
+    """What the two baselines share around :class:`_Backbone`: its instruction table and
+    proprio statistics, set from the training arrays."""
+
+    backbone: _Backbone
+
+    def set_instructions(self, texts: list[str]) -> None:
+        self.backbone.set_instructions(texts)
+
+    def set_input_stats(self, proprio: torch.Tensor) -> None:
+        self.backbone.set_input_stats(proprio)
+
+    def prepare(self, arrays: Mapping[str, Any], *, fit_stats: bool) -> None:
+        """The arrays' instruction table, and (``fit_stats``) the statistics of their q_t."""
+        self.set_instructions(arrays["instructions"])
+        if fit_stats:
+            self.set_input_stats(arrays["q"])
+
+
+class BaseVLA(_Monolithic):
     """OpenVLA stand-in: 7 action dimensions x 256 bins, cross-entropy."""
 
     def __init__(self, cfg: MonolithicConfig) -> None:
@@ -175,15 +198,13 @@ class BaseVLA(nn.Module):
         self.backbone = _Backbone(cfg, ACTION_DIM, film=False)
         self.head = nn.Linear(cfg.dim, N_BINS)
 
-    def set_instructions(self, texts: list[str]) -> None:
-        self.backbone.set_instructions(texts)
-
-    def set_input_stats(self, proprio: torch.Tensor) -> None:
-        self.backbone.set_input_stats(proprio)
-
     def logits(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         out, _, _ = self.backbone(batch)
         return self.head(out)  # (B, 7, 256)
+
+    def predict_chunk(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The greedy action tokens of each row, decoded: a (B, 1, 7) chunk."""
+        return from_bins(self.logits(batch).argmax(-1))[:, None]
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
         logits = self.logits(batch)
@@ -222,7 +243,7 @@ class BaseVLA(nn.Module):
         return (cover * att[:, None]).sum(-1)
 
 
-class BaseOFT(nn.Module):
+class BaseOFT(_Monolithic):
     """OpenVLA-OFT+ stand-in: parallel continuous action chunk (L1), FiLM, proprio."""
 
     def __init__(self, cfg: MonolithicConfig) -> None:
@@ -233,15 +254,13 @@ class BaseOFT(nn.Module):
             nn.Linear(cfg.dim, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, ACTION_DIM)
         )
 
-    def set_instructions(self, texts: list[str]) -> None:
-        self.backbone.set_instructions(texts)
-
-    def set_input_stats(self, proprio: torch.Tensor) -> None:
-        self.backbone.set_input_stats(proprio)
-
     def predict(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         out, _, _ = self.backbone(batch)
         return torch.tanh(self.head(out))  # (B, chunk, 7) in the controller's [-1, 1]
+
+    def predict_chunk(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The regressed chunk (B, chunk, 7) of each row."""
+        return self.predict(batch)
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
         target = batch["actions"][:, : self.cfg.chunk]

@@ -166,6 +166,40 @@ class ProgalConfig:
             keys = (*keys, "phase")
         return (*keys, "positive_uv") if self.key_source == "patches" else keys
 
+    @property
+    def input_renames(self) -> dict[str, str]:
+        """Array key -> batch key where the network names an input otherwise: none."""
+        return {}
+
+    @property
+    def width(self) -> int:
+        """The network's width on the sweep's width axis: the SACA/entity width ``d``."""
+        return self.d
+
+    @property
+    def sweep_axes(self) -> tuple[str, ...]:
+        """The axes besides lr that a sweep varies (:func:`progal.training.sweep.axes`):
+        none; width and chunk hold their registered values."""
+        return ()
+
+    def point_overrides(self, width: int, chunk: int) -> dict[str, Any]:
+        """The config overrides of a sweep grid point of this width and chunk: none, as
+        neither is swept for the full model and its ablations (:attr:`sweep_axes`)."""
+        return {}
+
+    @property
+    def of_full_model(self) -> bool:
+        """Whether this is the full model or one of its ablations: such a variant, if not
+        swept itself, trains at the full model's selected point, and has an ablation curve
+        (:mod:`progal.training.sweep`)."""
+        return True
+
+    @property
+    def agent(self) -> str:
+        """The test-time agent that runs this variant (``progal.evaluation.agents.AGENTS``):
+        pi_slow -> GSM -> SACA -> pi_fast."""
+        return "progal"
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
@@ -222,6 +256,47 @@ class MonolithicConfig:
             )
         if self.chunk < 1:
             raise ConfigError(f"MonolithicConfig.chunk={self.chunk!r} must be >= 1")
+
+    @property
+    def input_keys(self) -> tuple[str, ...]:
+        """The training-array keys this baseline reads (``progal.training.data.policy_inputs``):
+        the frame (backbone tokens or pixels), q_t, the instruction's index, the actions, and
+        for ``oracle_maps`` the oracle's pooled maps."""
+        image = "tokens" if self.encoder == "backbone" else "rgb"
+        extra = ("oracle_maps",) if self.oracle_maps else ()
+        return (image, "q", "instr_id", "actions", *extra)
+
+    @property
+    def input_renames(self) -> dict[str, str]:
+        """Array key -> batch key where the network names an input otherwise: q_t is the
+        baselines' ``proprio``."""
+        return {"q": "proprio"}
+
+    @property
+    def width(self) -> int:
+        """The network's width on the sweep's width axis: the transformer width ``dim``."""
+        return self.dim
+
+    @property
+    def sweep_axes(self) -> tuple[str, ...]:
+        """The axes besides lr that a sweep varies (:func:`progal.training.sweep.axes`): the
+        width, and for the Base VLA the chunk (1 is OpenVLA's own)."""
+        return ("width", "chunk") if self.policy == "base_vla" else ("width",)
+
+    def point_overrides(self, width: int, chunk: int) -> dict[str, Any]:
+        """The config overrides of a sweep grid point of this width and chunk."""
+        return {"dim": width, "chunk": chunk}
+
+    @property
+    def of_full_model(self) -> bool:
+        """Whether this is the full model or one of its ablations: a baseline is neither."""
+        return False
+
+    @property
+    def agent(self) -> str:
+        """The test-time agent that runs this variant (``progal.evaluation.agents.AGENTS``):
+        frame, instruction tokens and q_t straight into the network."""
+        return "monolithic"
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -45,7 +45,9 @@ with L_total = L_action + lambda L_GAC, and ``select_action(obs) -> (K, 7)``.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -53,6 +55,7 @@ from torch import nn
 
 from progal.envs.vocabulary import ACTIONS, COLOURS, RELATIONS, SIZES, SubGoal
 from progal.models.configuration import PHASES, ProgalConfig, VariantConfig
+from progal.models.policy import Policy
 from progal.models.vision import PatchEncoder, TokenProjector, image_input
 from progal.perception.features import (
     ENTITY_CATEGORIES,
@@ -579,7 +582,7 @@ class ProgalModel(nn.Module):
         return self.pi_fast(**inputs), out, q
 
 
-class ProgalPolicy(nn.Module):
+class ProgalPolicy(Policy):
     """The public policy: ``forward(batch) -> (loss, loss_dict)``, ``select_action(obs)``.
 
     Batch keys (``ProgalConfig.input_keys``): ``template_tokens`` (B, 8) long,
@@ -594,6 +597,17 @@ class ProgalPolicy(nn.Module):
         super().__init__()
         self.config = cfg
         self.model = ProgalModel(cfg)
+
+    def prepare(self, arrays: Mapping[str, Any], *, fit_stats: bool) -> None:
+        """The statistics of L (``fit_stats``, :meth:`ProgalModel.set_input_stats`) from every
+        row of ``arrays``, before the rows without a perceived entity are dropped; no
+        instruction table (each row carries its own L)."""
+        if fit_stats:
+            self.model.set_input_stats(arrays["instruction_emb"])
+
+    def predict_chunk(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """pi_fast's chunk (B, K, 7) of each row."""
+        return self.model(batch)[0]
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
         pred, out, q = self.model(batch)
@@ -654,16 +668,16 @@ class ProgalPolicy(nn.Module):
         }
 
 
-def _policies() -> dict[str, type[nn.Module]]:
+def _policies() -> dict[str, type[Policy]]:
     from progal.models.baselines import BaseOFT, BaseVLA
 
     return {"progal": ProgalPolicy, "base_vla": BaseVLA, "base_oft": BaseOFT}
 
 
-POLICIES: dict[str, type[nn.Module]] = _policies()
+POLICIES: dict[str, type[Policy]] = _policies()
 
 
-def make_policy(cfg: VariantConfig) -> nn.Module:
+def make_policy(cfg: VariantConfig) -> Policy:
     if cfg.policy not in POLICIES:
         from progal.config import ConfigError
 
