@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from progal.evaluation.rollout import AgentStep
-from progal.models.configuration import PHASES, MonolithicConfig, ProgalConfig
+from progal.models.configuration import PHASES
 
 
 def proprio(obs: dict[str, Any]) -> np.ndarray:
@@ -97,7 +97,7 @@ class ProgalAgent:
     ) -> None:
         from progal.planning.planner import default_planner
 
-        if not isinstance(policy.config, ProgalConfig):
+        if policy.config.agent != "progal":
             raise TypeError(f"{name}: not a ProGAL policy ({type(policy.config).__name__})")
         self.policy = policy.eval()
         self.name = name
@@ -205,9 +205,16 @@ class MonolithicAgent:
     actions; ``base_oft_oracle`` also reads the oracle's pooled class masks and depth."""
 
     def __init__(
-        self, policy: torch.nn.Module, name: str, backbone: str | Path | None = None
+        self,
+        policy: torch.nn.Module,
+        name: str,
+        backbone: str | Path | None = None,
+        *,
+        recalibrated: bool = False,
     ) -> None:
-        if not isinstance(policy.config, MonolithicConfig):
+        """``recalibrated`` is accepted as :class:`ProgalAgent` takes it (:func:`make_agent`
+        builds either alike) and has no effect: the image baselines read no calibration."""
+        if policy.config.agent != "monolithic":
             raise TypeError(f"{name}: not a monolithic policy")
         self.policy = policy.eval()
         self.name = name
@@ -253,8 +260,13 @@ def make_agent(
     recalibrated: bool = False,
     backbone: str | Path | None = None,
 ):
-    """The agent class a policy's config calls for; ``backbone``: the pretrained backbone the
-    learned detector reads through (the profile's)."""
-    if isinstance(policy.config, ProgalConfig):
-        return ProgalAgent(policy, name, recalibrated, backbone)
-    return MonolithicAgent(policy, name, backbone)
+    """The agent class a policy's config calls for (its ``agent``, :data:`AGENTS`);
+    ``backbone``: the pretrained backbone the learned detector reads through (the profile's)."""
+    return AGENTS[policy.config.agent](policy, name, recalibrated=recalibrated, backbone=backbone)
+
+
+#: The agent class of each config's ``agent`` (``ProgalConfig.agent``, ``MonolithicConfig.agent``).
+AGENTS: dict[str, type[ProgalAgent] | type[MonolithicAgent]] = {
+    "progal": ProgalAgent,
+    "monolithic": MonolithicAgent,
+}

@@ -424,7 +424,6 @@ def synthetic_rows(cfg: Any, n: int, n_entities: int, seed: int = 0) -> dict[str
     ``n_entities`` valid entities of its 16 slots."""
     import torch
 
-    from progal.models.configuration import MonolithicConfig
     from progal.models.modeling import TEMPLATE_FIELDS
     from progal.perception.backbone import ORACLE_DIM, TOKEN_GRID
     from progal.perception.dataset import MAX_ENTITIES
@@ -433,7 +432,7 @@ def synthetic_rows(cfg: Any, n: int, n_entities: int, seed: int = 0) -> dict[str
     g = torch.Generator().manual_seed(seed)
     actions = torch.rand(n, cfg.chunk, 7, generator=g) * 2 - 1
     tokens = torch.randn(n, TOKEN_GRID**2, cfg.token_dim, generator=g).half()
-    if isinstance(cfg, MonolithicConfig):
+    if "instr_id" in cfg.input_keys:  # the image baselines' rows: an instruction table's index
         rows = {"tokens": tokens, "proprio": torch.randn(n, cfg.proprio_dim, generator=g),
                 "instr_id": torch.zeros(n, dtype=torch.long), "actions": actions}  # fmt: skip
         if cfg.oracle_maps:
@@ -482,8 +481,7 @@ def train_rows(
             cfg = variant_config(name, token_dim=net.token_dim)
             seed_everything(0)
             policy = make_policy(cfg)
-            if hasattr(policy, "set_instructions"):
-                policy.set_instructions([scene["instruction"]])
+            policy.set_instructions([scene["instruction"]])  # a no-op where rows carry L
             data = synthetic_rows(cfg, 4 * b, scene["n_entities"])
             steps = timed_steps(policy, batches(data, b, 0), profile.train.lr, settings.train_steps)
             rows.add("train", name, b / statistics.median(steps), "samples/s", n=len(steps),

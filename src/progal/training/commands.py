@@ -23,6 +23,8 @@ from progal.utils.tables import print_table
 if TYPE_CHECKING:
     import torch
 
+    from progal.models.policy import Policy
+
 
 def _configure_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a variant name (progal variants lists them)")
@@ -261,7 +263,7 @@ def train_bench_cmd(args: argparse.Namespace) -> int:
     step budget then costs per (variant, seed). Measure here before changing a budget."""
     import torch
 
-    from progal.models.configuration import VARIANTS, MonolithicConfig, trained_as, variant_config
+    from progal.models.configuration import VARIANTS, trained_as, variant_config
     from progal.models.modeling import make_policy
     from progal.training.data import policy_inputs, training_arrays
     from progal.training.trainer import batches, seed_everything, timed_steps
@@ -275,12 +277,11 @@ def train_bench_cmd(args: argparse.Namespace) -> int:
         if trained_as(name) != name:
             continue
         cfg = variant_config(name)
-        if isinstance(cfg, MonolithicConfig) and args.width:
-            cfg = variant_config(name, dim=args.width)
+        if args.width:  # the baselines' width: a variant that sweeps none overrides nothing
+            cfg = variant_config(name, **cfg.point_overrides(args.width, cfg.chunk))
         seed_everything(0)
         policy = make_policy(cfg)
-        if isinstance(cfg, MonolithicConfig):
-            policy.set_instructions(arrays["instructions"])
+        policy.prepare(arrays, fit_stats=False)
         it = batches(policy_inputs(arrays, cfg), profile.train.batch_size, 0)
         ms = sum(timed_steps(policy, it, profile.train.lr, args.steps)) / args.steps * 1e3
         budget = round(ms * profile.train.steps / 6e4, 1)
@@ -295,17 +296,11 @@ def train_bench_cmd(args: argparse.Namespace) -> int:
 ACTION_NAMES = ("dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper")
 
 
-def predicted_first_actions(policy: torch.nn.Module, batch: dict[str, torch.Tensor]):
+def predicted_first_actions(policy: Policy, batch: dict[str, torch.Tensor]) -> torch.Tensor:
     """The first action of each row's predicted chunk, (B, 7), whatever the policy class:
-    pi_fast's chunk (ProGAL variants), Base OFT's regressed chunk, Base VLA's greedy bins."""
-    from progal.models.baselines import from_bins
-    from progal.models.configuration import ProgalConfig
-
-    if isinstance(policy.config, ProgalConfig):
-        return policy.model(batch)[0][:, 0]
-    if hasattr(policy, "logits"):
-        return from_bins(policy.logits(batch).argmax(-1))
-    return policy.predict(batch)[:, 0]
+    pi_fast's chunk (ProGAL variants), Base OFT's regressed chunk, Base VLA's greedy bins
+    (:meth:`progal.models.policy.Policy.predict_chunk`)."""
+    return policy.predict_chunk(batch)[:, 0]
 
 
 def _configure_fit(p: argparse.ArgumentParser) -> None:
@@ -336,7 +331,6 @@ def action_fit_cmd(args: argparse.Namespace) -> int:
     from sklearn.metrics import mean_absolute_error, r2_score
 
     from progal.models.checkpoint import load_checkpoint
-    from progal.models.configuration import MonolithicConfig
     from progal.training.data import policy_inputs, training_arrays
     from progal.training.sweep import load_validation_arrays
 
@@ -347,8 +341,7 @@ def action_fit_cmd(args: argparse.Namespace) -> int:
     policy.eval()
     train = args.split == "train"
     arrays = training_arrays(profile, chunk=CHUNK) if train else load_validation_arrays(profile)
-    if isinstance(policy.config, MonolithicConfig):
-        policy.set_instructions(arrays["instructions"])
+    policy.prepare(arrays, fit_stats=False)  # the checkpoint's own input statistics
     data = policy_inputs(arrays, policy.config)
     n = len(data["actions"])
     rows = torch.randperm(n, generator=torch.Generator().manual_seed(0))[: args.rows]

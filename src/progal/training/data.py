@@ -19,7 +19,7 @@ import torch
 
 from progal.config import ConfigError, Profile, repo_relative
 from progal.envs.episode import SUITE_NAMES
-from progal.models.configuration import MonolithicConfig, VariantConfig
+from progal.models.configuration import VariantConfig
 from progal.utils.io import atomic_save
 
 # 4: tokens with the sub-cell centre channels; 3: one cache per detector;
@@ -163,15 +163,10 @@ def episode_subset(arrays: dict[str, Any], fraction: float, seed: int = 0) -> di
 
 
 def policy_inputs(arrays: dict[str, Any], cfg: VariantConfig) -> dict[str, torch.Tensor]:
-    """The tensors variant ``cfg`` trains on (all rows; the trainer batches them): the image
-    baselines' keys, or ``ProgalConfig.input_keys`` (``no_gsm`` reads frames, not E_t)."""
-    image_policy = isinstance(cfg, MonolithicConfig)
-    if image_policy:
-        image = "tokens" if cfg.encoder == "backbone" else "rgb"
-        extra = ("oracle_maps",) if cfg.oracle_maps else ()
-        keys = (image, "q", "instr_id", "actions", *extra)
-    else:
-        keys = cfg.input_keys
+    """The tensors variant ``cfg`` trains on (all rows; the trainer batches them): the
+    config's ``input_keys`` (``no_gsm`` reads frames, not E_t), named as its network reads
+    them (``input_renames``: the image baselines' q_t is ``proprio``)."""
+    keys = cfg.input_keys
     if "phase" in keys and "phase" not in arrays:
         arrays = {**arrays, "phase": phase_index(arrays)}
     missing = [k for k in keys if k not in arrays]
@@ -189,6 +184,6 @@ def policy_inputs(arrays: dict[str, Any], cfg: VariantConfig) -> dict[str, torch
         from progal.models.vision import resize_frames
 
         data["rgb"] = resize_frames(data["rgb"], cfg.image_size)
-    if image_policy:
-        data["proprio"] = data.pop("q")
+    for key, name in cfg.input_renames.items():
+        data[name] = data.pop(key)
     return data

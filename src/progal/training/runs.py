@@ -41,7 +41,7 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
     import torch
 
     from progal.models.checkpoint import save_checkpoint
-    from progal.models.configuration import MonolithicConfig, detector_of, variant_config
+    from progal.models.configuration import detector_of, variant_config
     from progal.models.modeling import make_policy
     from progal.training.data import episode_subset, policy_inputs, training_arrays
     from progal.training.trainer import seed_everything, train
@@ -57,11 +57,7 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
     data = policy_inputs(arrays, cfg)
     seed_everything(seed)
     policy = make_policy(cfg)
-    if isinstance(cfg, MonolithicConfig):
-        policy.set_instructions(arrays["instructions"])
-        policy.set_input_stats(data["proprio"])  # saved with the weights: rollouts reuse them
-    else:  # the statistics of L, saved with the weights (ProgalModel.set_input_stats)
-        policy.model.set_input_stats(arrays["instruction_emb"])
+    policy.prepare(arrays, fit_stats=True)  # statistics saved with the weights: rollouts reuse them
     meta = {"config": cfg.to_dict(), "name": f"{variant}/seed{seed}",
             "train": dataclasses.asdict(tcfg), "data": arrays["source"]}  # fmt: skip
     t0 = time.perf_counter()

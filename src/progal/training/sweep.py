@@ -48,15 +48,16 @@ def point_name(lr: float, width: int, chunk: int) -> str:
 
 
 def axes(profile: Profile, variant: str) -> dict[str, tuple]:
-    """The axes swept for ``variant``: lr always; width for the image baselines; chunk for
-    Base VLA. An axis a variant does not sweep holds its registered value."""
-    from progal.models.configuration import MonolithicConfig, variant_config
+    """The axes swept for ``variant``: lr always, and its config's ``sweep_axes`` (width for
+    the image baselines; chunk for Base VLA). An axis a variant does not sweep holds its
+    registered value."""
+    from progal.models.configuration import variant_config
 
     sw, cfg = profile.sweep, variant_config(variant)
-    image = isinstance(cfg, MonolithicConfig)
+    swept = cfg.sweep_axes
     return {"lr": sw.lr,
-            "width": sw.width if image else (getattr(cfg, "dim", cfg.d),),
-            "chunk": sw.chunk if image and cfg.policy == "base_vla" else (cfg.chunk,)}  # fmt: skip
+            "width": sw.width if "width" in swept else (cfg.width,),
+            "chunk": sw.chunk if "chunk" in swept else (cfg.chunk,)}  # fmt: skip
 
 
 def curve(profile: Profile) -> tuple[int, ...]:
@@ -90,13 +91,9 @@ def parse_point(profile: Profile, variant: str, name: str) -> tuple[float, int, 
 
 def point_overrides(variant: str, width: int, chunk: int) -> dict:
     """The config overrides of a point (image baselines: width and chunk)."""
-    from progal.models.configuration import MonolithicConfig, variant_config
+    from progal.models.configuration import variant_config
 
-    return (
-        {"dim": width, "chunk": chunk}
-        if isinstance(variant_config(variant), MonolithicConfig)
-        else {}
-    )
+    return variant_config(variant).point_overrides(width, chunk)
 
 
 def sweep_dir(profile: Profile, variant: str) -> Path:
@@ -108,12 +105,12 @@ def selected(profile: Profile, variant: str) -> dict | None:
     for a variant of the full model that is not swept, the full model's lr and steps; None
     when nothing is swept for it (then the profile's ``train`` section applies). A clear error
     when the sweep should have run and has not."""
-    from progal.models.configuration import ProgalConfig, variant_config
+    from progal.models.configuration import variant_config
 
     swept = profile.sweep.variants
     source = variant
     if variant not in swept:
-        if not (isinstance(variant_config(variant), ProgalConfig) and "progal" in swept):
+        if not (variant_config(variant).of_full_model and "progal" in swept):
             return None
         source = "progal"
     path = sweep_dir(profile, source) / "best.json"
@@ -224,10 +221,10 @@ def _configure_ablation(p: argparse.ArgumentParser) -> None:
 def ablation_curve_cmd(args: argparse.Namespace) -> int:
     """Each ablation gets its budget from its own validation curve (the same snapshots as the
     full model's sweep), so that none is judged at a step count tuned for another."""
-    from progal.models.configuration import SHARED_NETWORK, ProgalConfig, variant_config
+    from progal.models.configuration import SHARED_NETWORK, variant_config
 
     profile = load_profile(args.profile)
-    if not isinstance(variant_config(args.variant), ProgalConfig):
+    if not variant_config(args.variant).of_full_model:
         raise ConfigError(f"{args.variant} is not a variant of the full model: sweep it instead")
     if args.variant in SHARED_NETWORK:
         raise ConfigError(
@@ -311,12 +308,10 @@ def validation_loss(policy, arrays: dict, batch: int = 256) -> float:
     the 256 bins) averaged over every row of the validation demos, in eval mode."""
     import torch
 
-    from progal.models.configuration import MonolithicConfig
     from progal.training.data import policy_inputs
 
     policy.eval()
-    if isinstance(policy.config, MonolithicConfig):
-        policy.set_instructions(arrays["instructions"])
+    policy.prepare(arrays, fit_stats=False)  # the checkpoint's own input statistics
     data = policy_inputs(arrays, policy.config)
     n = len(data["actions"])
     total = 0.0
