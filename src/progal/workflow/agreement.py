@@ -106,13 +106,12 @@ def agreement(run_dir: Path, committed_dir: Path) -> list[dict[str, Any]]:
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", default="default", help="profile name or YAML path")
     p.add_argument("--run", help="the run's results folder (default: runs/<profile name>)")
     p.add_argument("--committed", help="the committed results (default: results/<profile name>)")
 
 
 @command("agreement", "compare a reproduction's tables with the committed ones, cell by cell "
-         "within stated tolerances", _configure, table=True)  # fmt: skip
+         "within stated tolerances", _configure, table=True, profile=True)  # fmt: skip
 def agreement_cmd(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     run = Path(args.run) if args.run else REPO_ROOT / "runs" / profile.name
