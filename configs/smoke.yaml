@@ -14,3 +14,6 @@ eval: {episodes_per_cell: 1, perturbation_episodes: 1, breakdown_episodes: 1, re
 backbone: {steps: 4, max_frames: 32, channels: [8, 8, 16]}
 sweep: {variants: [progal, base_vla, base_oft], lr: [0.001], width: [32], chunk: [1],
   curve: [2, 4], episodes_per_suite: 1}
+# The theory checks at toy size (their verdicts mean nothing here; the code paths run).
+theory: {sample_sizes: [200], replicates: 3, infonce_trials: 500, bound_trials: 2, power_replicates: 10,
+  lipschitz_scenes: 1, boot: 100}

@@ -190,6 +190,42 @@ class BackboneConfig:
 
 
 @dataclass(frozen=True)
+class TheoryConfig:
+    """The sizes of the theory checks the workflow runs (:mod:`progal.theory`; section 4 and
+    the supplement), each written to ``results/<profile>/theory/<check>.json``.
+
+    Args:
+        sample_sizes: ``validate``: the sample sizes the estimators are validated at (those
+            of the checks on trained models).
+        replicates: ``validate``: independent draws per (estimator, data set, n).
+        infonce_trials: ``infonce``: queries per row of the synthetic InfoNCE check.
+        bound_trials: ``bound``: negative-set draws per validation frame.
+        power_replicates: ``bottleneck``: synthetic-control replicates per effect size (the
+            conditional-independence test's power).
+        lipschitz_scenes: ``lipschitz``: validation scenes under each camera shift.
+        boot: ``selective``: bootstrap resamples of the records.
+    """
+
+    sample_sizes: tuple[int, ...] = (500, 2000)
+    replicates: int = 30
+    infonce_trials: int = 20000
+    bound_trials: int = 20
+    power_replicates: int = 200
+    lipschitz_scenes: int = 10
+    boot: int = 2000
+
+    def __post_init__(self) -> None:
+        sizes = tuple(self.sample_sizes)
+        if not sizes or any(int(n) < 10 for n in sizes):
+            raise ConfigError(f"theory.sample_sizes={list(sizes)!r}: sizes of 10 or more")
+        object.__setattr__(self, "sample_sizes", sizes)
+        for name in ("replicates", "infonce_trials", "bound_trials", "power_replicates",
+                     "lipschitz_scenes", "boot"):  # fmt: skip
+            if getattr(self, name) < 1:
+                raise ConfigError(f"theory.{name}={getattr(self, name)!r}: give 1 or more")
+
+
+@dataclass(frozen=True)
 class SweepConfig:
     """The recorded tuning of the trained variants on validation scenes: hyperparameters and
     the training budget (:mod:`progal.training.sweep`).
@@ -264,6 +300,7 @@ class Profile:
     eval: EvalConfig = field(default_factory=EvalConfig)
     sweep: SweepConfig = field(default_factory=SweepConfig)
     backbone: BackboneConfig = field(default_factory=BackboneConfig)
+    theory: TheoryConfig = field(default_factory=TheoryConfig)
 
     def __post_init__(self) -> None:
         from progal.models.configuration import VARIANTS

@@ -36,8 +36,8 @@ NOTEBOOK_INPUTS.update({
     + [f for f in _LI if f.split("/")[-2] in _CONDITIONED],
     "latency": expand(rules.eval_latency.output, variant=evaluated("latency", VARIANTS)),
     # Lambda per instruction type (progal.theory.language) reads the final evaluation's files
-    "theory": [f for f in _LI if f.split("/")[-2] in ("progal", "base_vla", "no_gac",
-                                                       "lang_to_fast")],
+    "theory": THEORY_OUTPUTS
+    + [f for f in _LI if f.split("/")[-2] in ("progal", "base_vla", "no_gac", "lang_to_fast")],
 })
 
 for _target in REPORT_TARGETS:

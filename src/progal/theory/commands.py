@@ -127,6 +127,12 @@ def _configure(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--scenes", type=int, default=10, help="lipschitz: validation scenes")
     p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="exit 0 whatever the verdicts (the workflow: a check that fails is a result, "
+        "recorded in its file); without it a failed verdict exits 1",
+    )
+    p.add_argument(
         "--sub",
         default="viewpoint",
         choices=("viewpoint", "distance", "rotation", "fov"),
@@ -142,6 +148,11 @@ def _configure(p: argparse.ArgumentParser) -> None:
     table=True,
 )
 def theory(args: argparse.Namespace) -> int:
+    status = _theory(args)
+    return 0 if args.report_only else status
+
+
+def _theory(args: argparse.Namespace) -> int:
     if args.check == "validate":
         from progal.theory.validation import validate
 

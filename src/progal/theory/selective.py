@@ -254,9 +254,10 @@ def find_inputs(root: Path) -> dict[str, list[Path]]:
         ]
         if CAB_FILE.search(p.name)
     ]
-    rollouts = [
-        p for p in root.glob("rollouts/*/seed*/*.json") if not p.name.endswith(".timing.json")
-    ]
+    from progal.envs.episode import SUITE_NAMES
+
+    # the per-suite episode files (nominal.json beside them is the rollout job's table)
+    rollouts = [p for p in root.glob("rollouts/*/seed*/*.json") if p.stem in SUITE_NAMES]
     sweep = [p for p in [*root.glob("sweep/*/*/s*/*.json"), *root.glob("ablations/*/*/s*/*.json")]
              if "history" not in p.relative_to(root).parts and _final_snapshot(p)]  # fmt: skip
     return {"cab": sorted(cab), "rollouts": sorted(rollouts), "sweep": sorted(sweep)}

@@ -201,6 +201,26 @@ properties:
         minimum: 0
         default: 0
         description: CAB instructions per split, evenly spaced (0 = every instruction).
+  theory:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: >
+      The sizes of the theory checks (progal.config.TheoryConfig; progal theory CHECK): the
+      estimators' validation, the synthetic InfoNCE check, the bound and the bottleneck test on
+      trained checkpoints, the Lipschitz fit, and selective prediction's bootstrap.
+    properties:
+      sample_sizes:
+        type: array
+        items: {type: integer, minimum: 10}
+        minItems: 1
+        default: [500, 2000]
+      replicates: {type: integer, minimum: 1, default: 30}
+      infonce_trials: {type: integer, minimum: 1, default: 20000}
+      bound_trials: {type: integer, minimum: 1, default: 20}
+      power_replicates: {type: integer, minimum: 1, default: 200}
+      lipschitz_scenes: {type: integer, minimum: 1, default: 10}
+      boot: {type: integer, minimum: 1, default: 2000}
   sweep:
     type: object
     default: {}
