@@ -73,6 +73,7 @@ def test_reset_replans_and_validates() -> None:
     assert finger_opening([0.0] * 7 + [0.02, 0.02]) == pytest.approx(0.04)
 
 
+@pytest.mark.render
 @pytest.mark.slow
 def test_boundaries_match_a_recorded_expert_demo() -> None:
     """On a real DART-noise expert episode, scheduler boundary = demo boundary + 1 (module doc)."""
