@@ -38,6 +38,8 @@ def _configure_expert(p: argparse.ArgumentParser) -> None:
     table=True,
 )
 def expert_bench(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
     from progal.envs.demos import DemoSettings, make_demo_env, run_expert_episode
 
     settings = DemoSettings(
@@ -48,7 +50,8 @@ def expert_bench(args: argparse.Namespace) -> int:
         env = make_demo_env(suite, settings, obs_mode="state_dict")
         by_cat: dict[str, list[dict]] = defaultdict(list)
         t0 = time.perf_counter()
-        for seed in range(args.seed_offset, args.seed_offset + args.episodes):
+        seeds = range(args.seed_offset, args.seed_offset + args.episodes)
+        for seed in tqdm(seeds, desc=f"expert {suite}", unit="episode", leave=False):
             r = run_expert_episode(env, seed, settings, record=False)
             by_cat[r["category"]].append(r)
         wall = time.perf_counter() - t0

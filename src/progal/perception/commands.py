@@ -24,6 +24,7 @@ def measure_gsm(suites: list[str], episodes: int, frames: int, seed_offset: int 
     expert, so the arm moves into view). Only entities detected in the frame are scored.
     """
     import gymnasium as gym
+    from tqdm import tqdm
 
     from progal.envs.expert import ScriptedExpert
     from progal.envs.tasks import env_id
@@ -40,7 +41,8 @@ def measure_gsm(suites: list[str], episodes: int, frames: int, seed_offset: int 
     for suite in suites:
         env = gym.make(env_id(suite), obs_mode="rgb+depth+segmentation", render_backend="cpu")
         u = env.unwrapped
-        for seed in range(seed_offset, seed_offset + episodes):
+        seeds = range(seed_offset, seed_offset + episodes)
+        for seed in tqdm(seeds, desc=f"gsm-error {suite}", unit="episode", leave=False):
             obs, _ = env.reset(seed=seed)
             gsm = GroundedStateModule(SimDetector(labels_from_env(env)))
             gsm.reset(seed)

@@ -115,7 +115,10 @@ def build_training_arrays(
         from progal.perception.backbone import load_backbone
 
         net = load_backbone(backbone)
-    for ep, (meta, traj) in enumerate(iter_demo_files(demo_paths)):
+    from tqdm import tqdm
+
+    episodes = tqdm(iter_demo_files(demo_paths), desc="training arrays", unit="episode")
+    for ep, (meta, traj) in enumerate(episodes):
         shared: list = []  # the learned detector's pass also gives the frames' tokens
         share = net is not None and detector == "learned"
         states = track_demo(meta, traj, config, noise, detector, backbone,

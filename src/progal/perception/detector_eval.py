@@ -110,6 +110,7 @@ def evaluate_detectors(
     """Per detector name, the pooled lists of :func:`score_frame` over the validation frames,
     plus ``ms`` per frame. Every detector sees the same frames."""
     import gymnasium as gym
+    from tqdm import tqdm
 
     import progal.envs.tasks  # noqa: F401  (registers the suites)
     from progal.envs.expert import ScriptedExpert
@@ -124,7 +125,8 @@ def evaluate_detectors(
                        camera_resolution=resolution, perturbation=perturbation)  # fmt: skip
         u = env.unwrapped
         try:
-            for seed in range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + episodes):
+            seeds = range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + episodes)
+            for seed in tqdm(seeds, desc=f"detector-eval {suite}", unit="scene", leave=False):
                 obs, _ = env.reset(seed=seed)
                 expert = ScriptedExpert(env)
                 for f in range(frames):
