@@ -184,7 +184,7 @@ lock_hint() {
   # Snakemake refuses to start while a killed run's lock remains: say the one command that clears it
   local code=$?
   if [ -n "$(ls -A .snakemake/locks 2>/dev/null)" ] && ! pgrep -f "snakemake --snakefile workflow/Snakefile" >/dev/null; then
-    say "a stopped run left the workflow locked: ./reproduce.sh unlock --profile $PROFILE, then rerun"
+    say "a stopped run left the workflow locked: rerun ./reproduce.sh --profile $PROFILE (it clears a lock when nothing runs here; finished jobs are kept)"
   fi
   exit "$code"
 }
@@ -218,6 +218,9 @@ snakemake_run() {
     kill -0 "$pid" 2>/dev/null || break
   done
   trap - INT TERM
+  # a Snakemake killed by SIGKILL leaves its jobs running in its group: stop them now (the
+  # record stays for the next run only when this script is killed too)
+  progal workflow-reap >/dev/null || true
   rm -f .snakemake/progal-run.pgid
   return "$rc"
 }
