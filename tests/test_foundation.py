@@ -377,3 +377,20 @@ def test_reading_a_profile_imports_neither_torch_nor_the_iri_grammar() -> None:
     grammar jsonschema's optional IRI checker builds on import (about 1 s): it starts fast."""
     statement = "from progal.cli import main; main(['profile', 'default'])"
     assert _imported_after(statement, ("torch", "sklearn", "rfc3987_syntax")) == []
+
+
+def test_readme_maps_every_built_target_to_its_notebook() -> None:
+    """README's 'From a paper table to the code' lists every built target with its notebook,
+    so the chain id -> notebook -> rule -> command -> module is written down for each."""
+    from progal.config import REPO_ROOT
+    from progal.workflow.targets import TARGETS
+
+    readme = (REPO_ROOT / "README.md").read_text()
+    section = readme.split("## From a paper table to the code that makes it", 1)[1]
+    section = section.split("\n## ", 1)[0]
+    for target in TARGETS.values():
+        if target.built:
+            row = next((ln for ln in section.splitlines() if ln.startswith(f"| `{target.id}` |")),
+                       None)  # fmt: skip
+            assert row is not None, f"README's table lacks target {target.id}"
+            assert f"`{target.stem}.py`" in row, f"{target.id}: README names another notebook"
