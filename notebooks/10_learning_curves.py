@@ -105,7 +105,9 @@ if not curves.empty:
         ax.set_xlabel("training steps")
         ax.set_ylabel("validation success (Wilson 95%)")
         points = ", ".join(sorted(set(part.point)))
-        ax.set_title("sweep points" if source == "sweep" else f"ablations at {points}")
+        titles = {"sweep": "sweep points", "ablation": f"ablations at {points}",
+                  "plateau": "plateau records (past the cap; a fraction of the demos)"}  # fmt: skip
+        ax.set_title(titles[source])
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1, 1))
     save(fig, "validation_curves")
     plt.show()

@@ -3,7 +3,9 @@
 - :func:`validation_curves`: a row per snapshot of every ``point.json`` of a profile (the
   sweep's points, ``sweep/<variant>/<point>/``, and the ablations' own curves at the full
   model's point, ``ablations/<variant>/<point>/``; the superseded runs under ``history/`` are
-  one level deeper and left out), with the Wilson 95% interval of its validation success.
+  one level deeper and left out), and the plateau records, ``plateau/<variant>/<run>/``
+  (``progal plateau-curve``: past the cap, or on a fraction of the demos; a record, never a
+  selection), with the Wilson 95% interval of its validation success.
 - :func:`loss_curves`: a row per (logged step, loss term) of every ``losses.jsonl``
   (:class:`progal.training.trainer.LossLog`) beside those points and the checkpoints.
 
@@ -16,13 +18,18 @@ from pathlib import Path
 from typing import Any
 
 #: Where the points lie under a profile's results directory: (source, glob).
-POINT_GLOBS = (("sweep", "sweep/*/*/point.json"), ("ablation", "ablations/*/*/point.json"))
+POINT_GLOBS = (
+    ("sweep", "sweep/*/*/point.json"),
+    ("ablation", "ablations/*/*/point.json"),
+    ("plateau", "plateau/*/*/point.json"),
+)
 #: The superseded runs kept for the record (``history/README.md``), not drawn.
 HISTORY_GLOBS = ("sweep/history/*/*/point.json", "ablations/history/*/*/point.json")
 #: Where the loss logs lie: the sweep's and ablations' points, the seeds, the backbone.
 LOSS_GLOBS = (
     "sweep/*/*/losses.jsonl",
     "ablations/*/*/losses.jsonl",
+    "plateau/*/*/losses.jsonl",
     "checkpoints/*/*/losses.jsonl",
     "checkpoints/*/losses.jsonl",
 )
@@ -53,7 +60,10 @@ def validation_curves(results_dir: str | Path) -> list[dict[str, Any]]:
         for snap in point["curve"]:
             rate = wilson(snap["validation_successes"], snap["validation_episodes"])
             rows.append({
-                "source": source, "variant": point["variant"], "point": point["point"],
+                # a plateau run is named by its folder (point, demos fraction, cap)
+                "source": source, "variant": point["variant"],
+                "point": path.parent.name if source == "plateau" else point["point"],
+                "demos_fraction": point.get("demos_fraction", 1.0),
                 "lr": point["lr"], "width": point["width"], "chunk": point["chunk"],
                 "steps": snap["steps"], "successes": rate.successes, "episodes": rate.n,
                 "rate": snap["validation_rate"], "wilson_low": rate.low,
