@@ -80,8 +80,11 @@ if not curves.empty:
         part = curves[curves.source == source]
         groups = list(part.groupby(["variant", "point"], sort=False))
         if source == "ablation":  # the full model's sweep curve at the ablations' point
-            full = curves[(curves.source == "sweep") & (curves.variant == "progal")
-                          & curves.point.isin(part.point)]  # fmt: skip
+            full = curves[
+                (curves.source == "sweep")
+                & (curves.variant == "progal")
+                & curves.point.isin(part.point)
+            ]
             groups = [(("progal (sweep)", p), rows) for p, rows in full.groupby("point")] + groups
         for i, ((variant, point), rows) in enumerate(groups):
             dodge = 2 ** (0.04 * (i - (len(groups) - 1) / 2))  # side by side on the log axis
@@ -105,8 +108,11 @@ if not curves.empty:
         ax.set_xlabel("training steps")
         ax.set_ylabel("validation success (Wilson 95%)")
         points = ", ".join(sorted(set(part.point)))
-        titles = {"sweep": "sweep points", "ablation": f"ablations at {points}",
-                  "plateau": "plateau records (past the cap; a fraction of the demos)"}  # fmt: skip
+        titles = {
+            "sweep": "sweep points",
+            "ablation": f"ablations at {points}",
+            "plateau": "plateau records (past the cap; a fraction of the demos)",
+        }
         ax.set_title(titles[source])
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1, 1))
     save(fig, "validation_curves")
@@ -151,8 +157,11 @@ else:
     plt.show()
     last = losses.sort_values("step").groupby(["run", "term"]).tail(1)
     summary = last.pivot(index="run", columns="term", values="value").reset_index()
-    logged = lr.groupby("run").agg(rows=("step", "size"), last_step=("step", "max"),
-                                   train_s=("seconds", "max")).reset_index()  # fmt: skip
+    logged = (
+        lr.groupby("run")
+        .agg(rows=("step", "size"), last_step=("step", "max"), train_s=("seconds", "max"))
+        .reset_index()
+    )
     summary = logged.merge(summary, on="run")
     summary.to_csv(out / "loss_summary.csv", index=False)
     display(summary)
@@ -178,7 +187,8 @@ if not curves.empty:
         ],
     )[[*KEYS, "lr", "width", "chunk", "steps", "success", "rate", "wilson95", *suites, "file"]]
     table.to_csv(out / "validation_curves.csv", index=False)
-    table.drop(columns="file").to_latex(out / "validation_curves.tex", index=False,
-                                        float_format="%.3f")  # fmt: skip
+    table.drop(columns="file").to_latex(
+        out / "validation_curves.tex", index=False, float_format="%.3f"
+    )
     with pd.option_context("display.max_rows", None, "display.width", 200):
         display(table)

@@ -67,8 +67,10 @@ if not evaluated:
         "eval_perturbations and rollout_nominal rules write them). The table below holds the "
         "paper's rows and a 'not evaluated' row per variant; no figure is drawn."
     )
-print("other row folders of the benchmark, not in these tables:",
-      ", ".join(rb.other_variants(results_dir)) or "none")  # fmt: skip
+print(
+    "other row folders of the benchmark, not in these tables:",
+    ", ".join(rb.other_variants(results_dir)) or "none",
+)
 
 # %% [markdown]
 # ## The table: success % [Wilson 95%] successes/episodes

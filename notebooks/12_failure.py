@@ -86,8 +86,12 @@ else:
 # %%
 if evaluated:
     cells = pd.DataFrame([r for r in records if r["status"] != rb.NOT_EVALUATED])
-    bars = cells.pivot_table(index=["episodes", "variant"], columns="column", values="rate",
-                             sort=False).fillna(0) * 100  # fmt: skip
+    bars = (
+        cells.pivot_table(
+            index=["episodes", "variant"], columns="column", values="rate", sort=False
+        ).fillna(0)
+        * 100
+    )
     reported = rb.reported_values(R.FAILURE)
     for name in R.rows(R.FAILURE):
         bars.loc[("reported (paper)", name), :] = [reported.get((name, c), 0) for c in bars]
@@ -96,8 +100,10 @@ if evaluated:
     bars[order].iloc[::-1].plot.barh(stacked=True, ax=ax, width=0.7)
     oracle = {v: " (oracle perception)" for v in evaluated if rb.label(v) == rb.ORACLE}
     n = cells.groupby(["episodes", "variant"]).n.first().to_dict()
-    names = [f"{e}: {v}{oracle.get(v, '')}" + (f" (n={n[e, v]})" if (e, v) in n else "")
-             for e, v in bars.index[::-1]]  # fmt: skip
+    names = [
+        f"{e}: {v}{oracle.get(v, '')}" + (f" (n={n[e, v]})" if (e, v) in n else "")
+        for e, v in bars.index[::-1]
+    ]
     ax.set_yticklabels(names)
     ax.set_xlabel("% of episodes")
     ax.set_ylabel("")

@@ -55,8 +55,7 @@ if not evaluated:
 
 # %%
 if evaluated:
-    fig, axes = plt.subplots(len(SUITE_NAMES), 1, figsize=(11, 3.2 * len(SUITE_NAMES)),
-                             sharex=True)  # fmt: skip
+    fig, axes = plt.subplots(len(SUITE_NAMES), 1, figsize=(11, 3.2 * len(SUITE_NAMES)), sharex=True)
     for ax, suite in zip(axes, SUITE_NAMES, strict=True):
         rb.draw_bars(ax, [r for r in records if r["suite"] == suite], COLUMNS, variants=evaluated)
         ax.set_title(f"{suite} suite")

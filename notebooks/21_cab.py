@@ -116,17 +116,31 @@ with pd.option_context("display.max_columns", None, "display.width", 250):
 # ## Every seed's numbers, as the files hold them
 
 # %%
-keep = ["variant", "gate", "seed", "status", "scored_on", "n", "n_ambiguous", "aupr_chance",
-        *CAB_COLUMNS, "threshold", "clarified_ambiguous", "unambiguous_done",
-        "planner_refusals", "file"]  # fmt: skip
+keep = [
+    "variant",
+    "gate",
+    "seed",
+    "status",
+    "scored_on",
+    "n",
+    "n_ambiguous",
+    "aupr_chance",
+    *CAB_COLUMNS,
+    "threshold",
+    "clarified_ambiguous",
+    "unambiguous_done",
+    "planner_refusals",
+    "file",
+]
 seeds_table = per_seed.reindex(columns=keep)
 write_table(seeds_table, out_dir, "cab_per_seed")
 write_table(summary, out_dir, "cab_summary")
 missing = seeds_table[seeds_table.status != EVALUATED]
-print(f"{len(missing)} (variant, seed, gate) rows not evaluated:",
-      "; ".join(sorted(set(missing.status))) or "none")  # fmt: skip
-with pd.option_context("display.max_rows", None, "display.max_columns", None,
-                       "display.width", 250):  # fmt: skip
+print(
+    f"{len(missing)} (variant, seed, gate) rows not evaluated:",
+    "; ".join(sorted(set(missing.status))) or "none",
+)
+with pd.option_context("display.max_rows", None, "display.max_columns", None, "display.width", 250):
     display(seeds_table[seeds_table.status == EVALUATED])
 
 # %% [markdown]

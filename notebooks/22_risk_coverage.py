@@ -47,9 +47,12 @@ variants = EVALUATIONS["cab"]
 curves = pd.DataFrame(cab_curves(results_dir, variants, want))
 drawn = set(curves.variant) if len(curves) else set()
 root = Path(results_dir)
-status = {v: "curves from the rows" if v in drawn else
-          want.status(v, root / "eval" / "cab" / v / f"seed{want.seeds[0]}_val.json", root)
-          for v in variants}  # fmt: skip
+status = {
+    v: "curves from the rows"
+    if v in drawn
+    else want.status(v, root / "eval" / "cab" / v / f"seed{want.seeds[0]}_val.json", root)
+    for v in variants
+}
 for v in variants:
     print(f"{v}: {status[v]}")
 
@@ -67,18 +70,30 @@ styles = ["-", "--", ":", "-."]
 for ax, variant in zip(axes[0], variants, strict=True):
     part = curves[curves.variant == variant] if len(curves) else curves
     if part.empty:
-        ax.text(0.5, 0.5, textwrap.fill(status[variant], 30), ha="center", va="center",
-                transform=ax.transAxes, fontsize=8)  # fmt: skip
+        ax.text(
+            0.5,
+            0.5,
+            textwrap.fill(status[variant], 30),
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+            fontsize=8,
+        )
     for i, seed in enumerate(sorted(set(part.seed)) if len(part) else []):
         for _, row in part[part.seed == seed].iterrows():
             oracle = row.gate == "oracle"
             label = row.gate if oracle else f"{row.gate}{' (paper row)' if row.paper_row else ''}"
             # the risk at coverage c_i holds on (c_{i-1}, c_i]: the area drawn is the AURC
             coverage, risk = [0.0, *row.coverage], [row.risk[0], *row.risk]
-            ax.step(coverage, risk, where="pre",
-                    color="grey" if oracle else colours.get(row.gate),
-                    ls="--" if oracle else styles[i % len(styles)], lw=1 if oracle else 1.5,
-                    label=f"{label}, seed {seed}")  # fmt: skip
+            ax.step(
+                coverage,
+                risk,
+                where="pre",
+                color="grey" if oracle else colours.get(row.gate),
+                ls="--" if oracle else styles[i % len(styles)],
+                lw=1 if oracle else 1.5,
+                label=f"{label}, seed {seed}",
+            )
     splits = ", ".join(sorted(set(part.split))) if len(part) else "-"
     ax.set_title(f"{variant} (CAB {splits})")
     ax.set_xlim(0, 1.02)
@@ -113,8 +128,11 @@ else:
     print(f"largest |AURC of the drawn curve - AURC in the metrics file|: {worst:.2e}")
     display(areas)
 write_table(areas, out_dir, "risk_coverage_aurc")
-points = (curves.explode(["coverage", "risk"])[["variant", "seed", "gate", "split", "coverage",
-                                                "risk"]] if len(curves) else areas)  # fmt: skip
+points = (
+    curves.explode(["coverage", "risk"])[["variant", "seed", "gate", "split", "coverage", "risk"]]
+    if len(curves)
+    else areas
+)
 points.to_csv(f"{out_dir}/risk_coverage_points.csv", index=False)
 
 # %% [markdown]

@@ -55,8 +55,10 @@ out_dir = "results/default/retrieval"
 want = expected(results_dir)
 variants = list(dict.fromkeys([*EVALUATIONS["retrieval"], *EVALUATIONS["language_ignorance"]]))
 retrieval = pd.DataFrame(retrieval_rows(results_dir, EVALUATIONS["retrieval"], want))
-li_read = {split: li_files(results_dir, EVALUATIONS["language_ignorance"], split, want)
-           for split in ("evaluation", "validation")}  # fmt: skip
+li_read = {
+    split: li_files(results_dir, EVALUATIONS["language_ignorance"], split, want)
+    for split in ("evaluation", "validation")
+}
 li = {split: li_pooled(files) for split, files in li_read.items()}
 core = pd.DataFrame(core_table(retrieval.to_dict("records"), li["evaluation"], variants))
 display(core[["variant", "paper_row", "retrieval", "language ignorance"]])
@@ -77,10 +79,12 @@ ours = pd.DataFrame(
         "paper_row": core.paper_row,
         "retrieval (validation frames)": core.retrieval,
         "LI (evaluation scenes)": core["language ignorance"],
-        **{c: [fmt(r[c], r[f"{c} low"], r[f"{c} high"], 2) for _, r in core.iterrows()]
-           for c in CELLS},
+        **{
+            c: [fmt(r[c], r[f"{c} low"], r[f"{c} high"], 2) for _, r in core.iterrows()]
+            for c in CELLS
+        },
     }
-)  # fmt: skip
+)
 paper = pd.DataFrame(reported_rows(R.CORE)).assign(paper_row=lambda d: d.row)
 for c in CELLS:
     paper[c] = paper[c].map(lambda v: f"{v:g}")
@@ -117,8 +121,22 @@ if files.empty:
 else:
     detail = files.astype({"n": int, "k": int, "queries": int}).assign(
         recall_wilson95=lambda d: [fmt(r.recall, r.low, r.high) for r in d.itertuples()]
-    )[["variant", "checkpoint", "split", "negatives", "n", "k", "queries", "recall", "low",
-       "high", "recall_wilson95", "file"]]  # fmt: skip
+    )[
+        [
+            "variant",
+            "checkpoint",
+            "split",
+            "negatives",
+            "n",
+            "k",
+            "queries",
+            "recall",
+            "low",
+            "high",
+            "recall_wilson95",
+            "file",
+        ]
+    ]
     with pd.option_context("display.max_rows", None, "display.width", 250):
         display(detail)
 write_table(detail, out_dir, "retrieval_files")
@@ -130,8 +148,9 @@ if len(marginal):
     for (variant, checkpoint), rows in marginal[marginal.k == 1].groupby(["variant", "checkpoint"]):
         rows = rows.sort_values("n")
         err = [rows.recall - rows.low, rows.high - rows.recall]
-        ax.errorbar(rows.n, rows.recall, yerr=err, marker="o",
-                    capsize=3, label=f"{variant} ({checkpoint})")  # fmt: skip
+        ax.errorbar(
+            rows.n, rows.recall, yerr=err, marker="o", capsize=3, label=f"{variant} ({checkpoint})"
+        )
         ax.plot(rows.n, 1 / rows.n, "k:", lw=1)
     ax.set_xscale("log", base=2)
     ax.set_xticks([8, 16, 32], ["8", "16", "32"])
@@ -152,13 +171,16 @@ if len(marginal):
 # ## Language ignorance, every seed and split
 
 # %%
-per_seed = pd.DataFrame([{"scenes of": split, **r} for split, files in li_read.items()
-                         for r in li_per_seed(files)])  # fmt: skip
+per_seed = pd.DataFrame(
+    [{"scenes of": split, **r} for split, files in li_read.items() for r in li_per_seed(files)]
+)
 per_seed = per_seed.astype({c: "Int64" for c in ("scenes", "k") if c in per_seed})
 found = per_seed[per_seed.status == EVALUATED]
 for split, files in li_read.items():
-    print(f"{split} scenes: {sum(doc is not None for _, _, _, doc, _ in files)} of "
-          f"{len(files)} (variant, seed) files")  # fmt: skip
+    print(
+        f"{split} scenes: {sum(doc is not None for _, _, _, doc, _ in files)} of "
+        f"{len(files)} (variant, seed) files"
+    )
 if len(found):
     with pd.option_context("display.max_rows", None, "display.width", 250):
         display(found)

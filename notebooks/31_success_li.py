@@ -62,15 +62,17 @@ success = pd.DataFrame(nominal_success(results_dir, variants, want)).reindex(
 )
 curves = pd.DataFrame(validation_success(results_dir, variants))
 lam = pd.DataFrame(li_pooled(li_files(results_dir, variants, "evaluation", want))).reindex(
-    columns=["variant", "status", "split", "seeds", "type", "scenes", "k", "lambda", "low",
-             "high"])  # fmt: skip
+    columns=["variant", "status", "split", "seeds", "type", "scenes", "k", "lambda", "low", "high"]
+)
 measured = lam.dropna(subset=["lambda"])
 for v in variants:
     s = success[success.variant == v].status.iloc[0]
     c = f"{(curves.variant == v).sum()} snapshots" if len(curves) else "none"
     li = lam[lam.variant == v].status.iloc[0]
-    print(f"{v} (pi_fast on {SUCCESS_LI_VARIANTS[v]}): final rollouts: {s}; validation curve: "
-          f"{c}; Lambda: {li}")  # fmt: skip
+    print(
+        f"{v} (pi_fast on {SUCCESS_LI_VARIANTS[v]}): final rollouts: {s}; validation curve: "
+        f"{c}; Lambda: {li}"
+    )
 
 # %% [markdown]
 # ## The table
@@ -83,25 +85,32 @@ for v in variants:
     row["success, evaluation scenes (Wilson 95%)"] = (
         f"{int(s.successes)}/{int(s.n)} {fmt(s.rate, s.low, s.high)} "
         f"(seeds {s.seeds}; split {s.split})"
-        if s.status == EVALUATED else s.status
-    )  # fmt: skip
+        if s.status == EVALUATED
+        else s.status
+    )
     mine = curves[curves.variant == v] if len(curves) else curves
     if len(mine):
         last = mine.sort_values("steps").groupby("point").tail(1)
         row["success, validation scenes, last snapshot (Wilson 95%)"] = "; ".join(
             f"{r.successes}/{r.episodes} {fmt(r.rate, r.wilson_low, r.wilson_high)} "
-            f"({r.point}, {r.steps} steps)" for r in last.itertuples()
-        )  # fmt: skip
+            f"({r.point}, {r.steps} steps)"
+            for r in last.itertuples()
+        )
     else:
         row["success, validation scenes, last snapshot (Wilson 95%)"] = (
-            f"no ablation curve yet (no ablations/{v}/<point>/point.json)")  # fmt: skip
+            f"no ablation curve yet (no ablations/{v}/<point>/point.json)"
+        )
     for kind in TYPES:
         hit = measured[(measured.variant == v) & (measured.type == kind)]
         row[f"Lambda {kind}, evaluation scenes (bootstrap 95%)"] = (
             fmt(hit["lambda"].iloc[0], hit.low.iloc[0], hit.high.iloc[0])
-            if len(hit) else (f"no {kind} probes in the files" if v in set(measured.variant)
-                              else lam[lam.variant == v].status.iloc[0])
-        )  # fmt: skip
+            if len(hit)
+            else (
+                f"no {kind} probes in the files"
+                if v in set(measured.variant)
+                else lam[lam.variant == v].status.iloc[0]
+            )
+        )
     rows.append(row)
 table = pd.DataFrame(rows)
 write_table(table, out_dir, "success_li")
@@ -131,14 +140,26 @@ done = success[success.status == EVALUATED]
 if len(done):
     idx = [variants.index(v) for v in done.variant]
     err = np.array([done.rate - done.low, done.high - done.rate], float)
-    ax.errorbar(np.array(idx) - 0.1, done.rate.to_numpy(float), yerr=err, fmt="o", capsize=4,
-                label="evaluation scenes (final rollouts)")  # fmt: skip
+    ax.errorbar(
+        np.array(idx) - 0.1,
+        done.rate.to_numpy(float),
+        yerr=err,
+        fmt="o",
+        capsize=4,
+        label="evaluation scenes (final rollouts)",
+    )
 if len(curves):
     last = curves.sort_values("steps").groupby(["variant", "point"]).tail(1)
     idx = [variants.index(v) for v in last.variant]
     err = np.array([last.rate - last.wilson_low, last.wilson_high - last.rate])
-    ax.errorbar(np.array(idx) + 0.1, last.rate.to_numpy(), yerr=err, fmt="s", capsize=4,
-                label="validation scenes (ablation curve, last snapshot)")  # fmt: skip
+    ax.errorbar(
+        np.array(idx) + 0.1,
+        last.rate.to_numpy(),
+        yerr=err,
+        fmt="s",
+        capsize=4,
+        label="validation scenes (ablation curve, last snapshot)",
+    )
 drawn = set(done.variant) | (set(curves.variant) if len(curves) else set())
 for i, v in enumerate(variants):
     if v not in drawn:
@@ -172,8 +193,14 @@ ax = axes[2]
 if len(curves):
     for (v, point), rows_ in curves.groupby(["variant", "point"]):
         err = np.array([rows_.rate - rows_.wilson_low, rows_.wilson_high - rows_.rate])
-        ax.errorbar(rows_.steps.to_numpy(), rows_.rate.to_numpy(), yerr=err, marker="o",
-                    capsize=3, label=f"{v} {point}")  # fmt: skip
+        ax.errorbar(
+            rows_.steps.to_numpy(),
+            rows_.rate.to_numpy(),
+            yerr=err,
+            marker="o",
+            capsize=3,
+            label=f"{v} {point}",
+        )
     steps = sorted(set(curves.steps))
     ax.set_xscale("log", base=2)
     ax.set_xticks(steps, [str(s) for s in steps])

@@ -46,13 +46,29 @@ out_dir = "results/default/latency"
 # %%
 want = expected(results_dir)
 rows = pd.DataFrame(latency_rows(results_dir, want=want)).reindex(
-    columns=["variant", "status", "component", "value", "unit", "paper_column", "episodes",
-             "machine", "file"])  # fmt: skip
+    columns=[
+        "variant",
+        "status",
+        "component",
+        "value",
+        "unit",
+        "paper_column",
+        "episodes",
+        "machine",
+        "file",
+    ]
+)
 done = rows[rows.status == EVALUATED]
 for variant, part in rows.groupby("variant", sort=False):
     s = part.status.iloc[0]
-    print(f"{variant}: " + (f"{int(part.episodes.iloc[0])} episodes on {part.machine.iloc[0]}"
-                            if s == EVALUATED else s))  # fmt: skip
+    print(
+        f"{variant}: "
+        + (
+            f"{int(part.episodes.iloc[0])} episodes on {part.machine.iloc[0]}"
+            if s == EVALUATED
+            else s
+        )
+    )
 
 # %% [markdown]
 # ## The table
@@ -72,17 +88,19 @@ for variant in dict.fromkeys(rows.variant):
     mine = done[done.variant == variant].set_index("component").value
     status = rows[rows.variant == variant].status.iloc[0]
     table[f"{variant} (ours)"] = [
-        f"{mine[c]:.2f}" if c in mine.index and pd.notna(mine[c]) else
-        ("-" if status == EVALUATED else "not evaluated yet") for c in components
-    ]  # fmt: skip
+        f"{mine[c]:.2f}"
+        if c in mine.index and pd.notna(mine[c])
+        else ("-" if status == EVALUATED else "not evaluated yet")
+        for c in components
+    ]
 table["paper column"] = [LATENCY_PAPER_COLUMNS.get(c, "") for c in components]
 table["reported mean (paper)"] = [
     f"{fps:g}" if col == "FPS" else (f"{paper[('mean', col)]:g}" if col else "")
     for col in table["paper column"]
-]  # fmt: skip
+]
 table["reported sd (paper)"] = [
     f"{paper[('sd', col)]:g}" if ("sd", col) in paper else "" for col in table["paper column"]
-]  # fmt: skip
+]
 write_table(table, out_dir, "latency")
 with pd.option_context("display.width", 250):
     display(table)
@@ -106,8 +124,15 @@ if len(ms):
     parts = [c for c in wide.columns if c not in ("agent", "render")]
     wide[parts].plot.barh(stacked=True, ax=ax)
     if "agent" in wide:
-        ax.scatter(wide["agent"], range(len(wide)), color="k", marker="|", s=300, zorder=3,
-                   label="agent (whole call)")  # fmt: skip
+        ax.scatter(
+            wide["agent"],
+            range(len(wide)),
+            color="k",
+            marker="|",
+            s=300,
+            zorder=3,
+            label="agent (whole call)",
+        )
     ax.set_xlabel("ms per frame (mean)")
     ax.set_title(f"latency, {ms.machine.iloc[0]}", fontsize=8)
     ax.legend(fontsize=7)

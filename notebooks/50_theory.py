@@ -154,8 +154,21 @@ if files["lipschitz"]:
 if files["selective"]:
     sel = files["selective"]
     print(sel["rule"])
-    cols = ["records", "split", "score", "n", "errors", "aurc", "aurc_oracle", "aurc_random",
-            "e_aurc", "ci95_lo", "ci95_hi", "verdict", "reaches_oracle"]  # fmt: skip
+    cols = [
+        "records",
+        "split",
+        "score",
+        "n",
+        "errors",
+        "aurc",
+        "aurc_oracle",
+        "aurc_random",
+        "e_aurc",
+        "ci95_lo",
+        "ci95_hi",
+        "verdict",
+        "reaches_oracle",
+    ]
     show("selective", pd.DataFrame(sel["rows"])[cols])
     rows = sel["rows"]
     fig, axes = plt.subplots(1, len(rows), figsize=(4.2 * len(rows), 3.5), squeeze=False)
@@ -203,8 +216,9 @@ verdicts = lambda_verdicts(pooled)
 if verdicts:
     show("lambda_verdicts", pd.DataFrame(verdicts))
 else:
-    print("no language-ignorance file evaluated yet:",
-          sorted({r.get("status", "") for r in pooled}))  # fmt: skip
+    print(
+        "no language-ignorance file evaluated yet:", sorted({r.get("status", "") for r in pooled})
+    )
 if "lambda" in lam:
     done = lam.dropna(subset=["lambda"])
     kinds = list(dict.fromkeys(done["type"]))

@@ -39,8 +39,12 @@ def demo_files(tmp_path_factory) -> list[Path]:
     paths = []
     settings = DemoSettings(noise_fraction=1.0)  # DART noise: executed != clean actions
     for suite in ("spatial", "long"):
-        env = gym.make(env_id(suite), obs_mode="rgb+depth+segmentation", render_backend="cpu",
-                       max_episode_steps=MAX_EPISODE_STEPS[suite])  # fmt: skip
+        env = gym.make(
+            env_id(suite),
+            obs_mode="rgb+depth+segmentation",
+            render_backend="cpu",
+            max_episode_steps=MAX_EPISODE_STEPS[suite],
+        )
         (out / suite).mkdir()
         rec = write_shard(suite, 0, [0], out / suite, settings, env=env)
         env.close()

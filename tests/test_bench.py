@@ -18,16 +18,28 @@ from progal.models.modeling import make_policy
 #: Every (group, metric) a bench document has (the per-model rows: the components of the
 #: agent's own timing, then the stack and its amortised overhead).
 EXPECTED = {
-    *(("env", m) for m in ("state_step", "physics", "render", "transfer", "observe",
-                           "rendered_step", "env_build")),
+    *(
+        ("env", m)
+        for m in (
+            "state_step",
+            "physics",
+            "render",
+            "transfer",
+            "observe",
+            "rendered_step",
+            "env_build",
+        )
+    ),
     *(("progal", m) for m in ("detector", "gsm", "saca", "pi_fast", "n_entities")),
     *((b, m) for b in ("base_vla", "base_oft") for m in ("backbone", "policy")),
     *((m, k) for m in MODELS for k in ("stack", "steps_per_frame", "amortised_overhead")),
     *(("train", m) for m in TRAINED),
-    ("eval", "workers_1"), ("eval", "workers_2"), ("eval", "episode"),
+    ("eval", "workers_1"),
+    ("eval", "workers_2"),
+    ("eval", "episode"),
     ("demos", "episode"),
     ("memory", "peak_rss"),
-}  # fmt: skip
+}
 
 
 @pytest.fixture(scope="module")

@@ -14,12 +14,30 @@ def _point(root, where: str, variant: str, counts: list[tuple[int, int, int]]) -
     """A point.json with one snapshot per (steps, successes, episodes)."""
     path = root / where / "point.json"
     path.parent.mkdir(parents=True)
-    curve = [{"steps": s, "validation_successes": k, "validation_episodes": n,
-              "validation_rate": k / n, "per_suite": {"spatial": k, "goal": 0}}
-             for s, k, n in counts]  # fmt: skip
+    curve = [
+        {
+            "steps": s,
+            "validation_successes": k,
+            "validation_episodes": n,
+            "validation_rate": k / n,
+            "per_suite": {"spatial": k, "goal": 0},
+        }
+        for s, k, n in counts
+    ]
     point = where.rsplit("/", 1)[-1]
-    path.write_text(json.dumps({"variant": variant, "point": point, "lr": 1e-3, "width": 128,
-                                "chunk": 8, "seed": 0, "curve": curve}))  # fmt: skip
+    path.write_text(
+        json.dumps(
+            {
+                "variant": variant,
+                "point": point,
+                "lr": 1e-3,
+                "width": 128,
+                "chunk": 8,
+                "seed": 0,
+                "curve": curve,
+            }
+        )
+    )
 
 
 def test_validation_curves_read_every_point_with_wilson_intervals(tmp_path) -> None:
@@ -47,8 +65,16 @@ def test_no_result_files_give_no_rows(tmp_path) -> None:
 def test_loss_curves_read_every_log_in_step_order(tmp_path) -> None:
     log = tmp_path / "checkpoints" / "progal" / "seed0" / "losses.jsonl"
     log.parent.mkdir(parents=True)
-    rows = [{"step": s, "window": 5, "lr": 0.1, "seconds": s / 10,
-             "losses": {"l_action": 1 / s, "l_gac": 2 / s}} for s in (10, 5)]  # fmt: skip
+    rows = [
+        {
+            "step": s,
+            "window": 5,
+            "lr": 0.1,
+            "seconds": s / 10,
+            "losses": {"l_action": 1 / s, "l_gac": 2 / s},
+        }
+        for s in (10, 5)
+    ]
     log.write_text("".join(json.dumps(r) + "\n" for r in rows) + '{"step": 1')  # a torn line
     out = loss_curves(tmp_path)
     assert [(r["run"], r["step"], r["term"]) for r in out] == [

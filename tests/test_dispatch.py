@@ -65,9 +65,10 @@ def type_checks(tree: ast.AST, classes: frozenset[str]) -> list[ast.AST]:
                 found.append(node)
         elif isinstance(node, ast.Compare):
             typed = [
-                n for n in (node.left, *node.comparators)
+                n
+                for n in (node.left, *node.comparators)
                 if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "type"
-            ]  # fmt: skip
+            ]
             if typed and any(_mentions(n, classes) for n in (node.left, *node.comparators)):
                 found.append(node)
     return found

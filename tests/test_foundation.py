@@ -262,8 +262,10 @@ def test_table_json_is_typed() -> None:
     from progal.evaluation.metrics import wilson
     from progal.utils.tables import Count, print_table
 
-    rows = [{"suite": "all", "success": wilson(7, 10), "per seed": {0: Count(3, 5)}, "s": 1.5},
-            {"suite": "none", "success": None, "per seed": {}, "s": None}]  # fmt: skip
+    rows = [
+        {"suite": "all", "success": wilson(7, 10), "per seed": {0: Count(3, 5)}, "s": 1.5},
+        {"suite": "none", "success": None, "per seed": {}, "s": None},
+    ]
     out = io.StringIO()
     print_table(rows, as_json=True, stream=out)
     first, second = json.loads(out.getvalue())
@@ -390,7 +392,8 @@ def test_readme_maps_every_built_target_to_its_notebook() -> None:
     section = section.split("\n## ", 1)[0]
     for target in TARGETS.values():
         if target.built:
-            row = next((ln for ln in section.splitlines() if ln.startswith(f"| `{target.id}` |")),
-                       None)  # fmt: skip
+            row = next(
+                (ln for ln in section.splitlines() if ln.startswith(f"| `{target.id}` |")), None
+            )
             assert row is not None, f"README's table lacks target {target.id}"
             assert f"`{target.stem}.py`" in row, f"{target.id}: README names another notebook"

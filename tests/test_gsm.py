@@ -120,8 +120,16 @@ def scenes() -> list[tuple]:
     for seed, spec in ((0, None), (1, None), (2, None), (3, _SCENE)):
         obs, _ = env.reset(seed=seed, options={"episode": spec} if spec else {})
         u = env.unwrapped
-        out.append((u.entities(), labels_from_env(env), Frame.from_obs(obs),
-                    u.policy_camera_params(), u.privileged_state(), u.episode))  # fmt: skip
+        out.append(
+            (
+                u.entities(),
+                labels_from_env(env),
+                Frame.from_obs(obs),
+                u.policy_camera_params(),
+                u.privileged_state(),
+                u.episode,
+            )
+        )
     env.close()
     return out
 
@@ -157,14 +165,18 @@ def test_noise_knobs_do_what_they_say(scenes) -> None:
         extra = out[len(clean) :]
         assert all(d.confidence < 0.8 for d in extra)
         if kind == "relabel":
-            assert all(any((d.mask == c.mask).all() and d.category != c.category for c in clean)
-                       for d in extra)  # fmt: skip
+            assert all(
+                any((d.mask == c.mask).all() and d.category != c.category for c in clean)
+                for d in extra
+            )
     conf = [
         d.confidence for d in SimDetector(labels, DetectorNoise(confidence_std=0.2)).detect(frame)
     ]
     assert len(set(conf)) > 1 and all(0.05 <= c <= 1.0 for c in conf)
-    halves = [len(SimDetector(labels, DetectorNoise(miss_prob=0.5), seed=s).detect(frame))
-              for s in range(20)]  # fmt: skip
+    halves = [
+        len(SimDetector(labels, DetectorNoise(miss_prob=0.5), seed=s).detect(frame))
+        for s in range(20)
+    ]
     assert 0 < np.mean(halves) < len(clean)
     a = SimDetector(labels, DetectorNoise(miss_prob=0.5, confidence_std=0.1), seed=7)
     b = SimDetector(labels, DetectorNoise(miss_prob=0.5, confidence_std=0.1), seed=7)
@@ -223,8 +235,12 @@ def test_corrected_centroid_removes_most_of_the_surface_bias(scenes) -> None:
         for e in entities:
             if e.role != "object":
                 continue
-            pts = backproject(frame.depth, calib["intrinsic_cv"], calib["extrinsic_cv"],
-                              frame.segmentation == e.segmentation_id)  # fmt: skip
+            pts = backproject(
+                frame.depth,
+                calib["intrinsic_cv"],
+                calib["extrinsic_cv"],
+                frame.segmentation == e.segmentation_id,
+            )
             true = priv["object_poses"][e.index][:3]
             c, _ = corrected_centroid(pts, camera_position(calib["extrinsic_cv"]))
             raw.append(np.linalg.norm(pts.mean(0) - true))

@@ -45,7 +45,7 @@ def _batch(cfg, b: int = 3, n: int = 5, seed: int = 0) -> dict[str, torch.Tensor
         # no_gsm reads the frame's tokens, and its GAC positive is the patch holding e+
         **images,
         "positive_uv": torch.tensor([[0.3, 0.6], [-1.0, -1.0], [0.9, 0.1]][:b]),
-    }  # fmt: skip
+    }
 
 
 def _make(name: str) -> torch.nn.Module:
@@ -371,12 +371,15 @@ def test_train_variant_sets_proprio_stats_from_the_training_arrays(monkeypatch, 
 
     g = torch.Generator().manual_seed(0)
     n, cfg = 12, variant_config("base_oft")
-    arrays = {"tokens": torch.randn(n, TOKEN_GRID**2, cfg.token_dim, generator=g).half(),
-              "q": torch.randn(n, 9, generator=g) * 0.1 + 0.5,
-              "instr_id": torch.zeros(n, dtype=torch.long),
-              "actions": torch.rand(n, 8, 7, generator=g) * 2 - 1,
-              "episode": torch.zeros(n, dtype=torch.long),
-              "instructions": ["pick up the red mug"], "source": "{}"}  # fmt: skip
+    arrays = {
+        "tokens": torch.randn(n, TOKEN_GRID**2, cfg.token_dim, generator=g).half(),
+        "q": torch.randn(n, 9, generator=g) * 0.1 + 0.5,
+        "instr_id": torch.zeros(n, dtype=torch.long),
+        "actions": torch.rand(n, 8, 7, generator=g) * 2 - 1,
+        "episode": torch.zeros(n, dtype=torch.long),
+        "instructions": ["pick up the red mug"],
+        "source": "{}",
+    }
     monkeypatch.setattr(data_mod, "training_arrays", lambda *a, **k: arrays)
     profile = load_profile("smoke")
     tcfg = TrainConfig(steps=2, batch_size=4, warmup_steps=1)

@@ -75,8 +75,9 @@ def test_pretraining_runs_resumes_exactly_and_round_trips(shard, tmp_path) -> No
     frames = pretraining_frames([shard], CFG)
     assert frames["rgb"].dtype == torch.uint8 and frames["class"].shape == frames["depth"].shape
     assert (frames["class"] > 0).any(), "no object pixels in the frames"
-    tcfg = TrainConfig(steps=CFG.steps, batch_size=CFG.batch_size, lr=CFG.lr, warmup_steps=1,
-                       checkpoint_every=2)  # fmt: skip
+    tcfg = TrainConfig(
+        steps=CFG.steps, batch_size=CFG.batch_size, lr=CFG.lr, warmup_steps=1, checkpoint_every=2
+    )
     meta = {"config": CFG.to_dict(), "name": "backbone"}
 
     def run(path, stop_at=None):
@@ -110,8 +111,13 @@ def test_learned_detector_reads_pixels_only(shard, tiny_backbone) -> None:
 
 def check_pixels_only(det, meta, traj, tiny_backbone) -> None:
     frame = Frame.from_demo(traj, 0)
-    scrambled = Frame(frame.rgb, frame.depth, np.random.default_rng(0).permutation(
-        frame.segmentation.ravel()).reshape(frame.segmentation.shape))  # fmt: skip
+    scrambled = Frame(
+        frame.rgb,
+        frame.depth,
+        np.random.default_rng(0)
+        .permutation(frame.segmentation.ravel())
+        .reshape(frame.segmentation.shape),
+    )
     a, b = det.detect(frame), det.detect(scrambled)
     assert [(d.category, d.box) for d in a] == [(d.category, d.box) for d in b]
     for d in a:
@@ -166,8 +172,11 @@ def test_touching_instances_are_split_at_their_centre_peaks() -> None:
             ctr[0, 0, 7, 5] = ctr[0, 0, 7, 10] = 5.0
             return {"class": cls, "centre": ctr}
 
-    frame = Frame(np.zeros((16, 16, 3), np.uint8), np.full((16, 16), 800, np.int16),
-                  np.zeros((16, 16), np.int32))  # fmt: skip
+    frame = Frame(
+        np.zeros((16, 16, 3), np.uint8),
+        np.full((16, 16), 800, np.int16),
+        np.zeros((16, 16), np.int32),
+    )
     dets = LearnedDetector(Fixed((4, 4, 4))).detect(frame)
     assert [d.category for d in dets] == ["block", "block"]
     assert dets[0].mask.sum() == dets[1].mask.sum() == 36
@@ -207,8 +216,14 @@ def test_matching_and_frame_score_against_a_hand_made_case() -> None:
     spec = SimpleNamespace(category="block", colour="red", size="small")
     ents = {k: SimpleNamespace(spec=spec) for k in (1, 2, 3)}
     calib = {"intrinsic_cv": np.eye(3), "extrinsic_cv": np.eye(4)[:3]}
-    out = score_frame(dets, Frame(np.zeros((10, 10, 3), np.uint8), np.full((10, 10), 500),
-                                  seg), ents, {k: np.zeros(3) for k in ents}, calib, 4)  # fmt: skip
+    out = score_frame(
+        dets,
+        Frame(np.zeros((10, 10, 3), np.uint8), np.full((10, 10), 500), seg),
+        ents,
+        {k: np.zeros(3) for k in ents},
+        calib,
+        4,
+    )
     # one true positive, one false positive (the duplicate half mask), the tiny one ignored
     assert (out["tp"], out["fp"], out["gt"]) == ([1], [1], [2])
     assert out["category_ok"] == [True]

@@ -135,8 +135,11 @@ def test_motion_kernel_is_a_normalised_line():
 
 
 # ---- language (pure) -------------------------------------------------------------------
-INSTRUCTIONS = [sample_episode(s, seed).instruction for s in ("spatial", "object", "goal", "long")
-                for seed in range(6)] + ["pick up the red one and put it on the plate"]  # fmt: skip
+INSTRUCTIONS = [
+    sample_episode(s, seed).instruction
+    for s in ("spatial", "object", "goal", "long")
+    for seed in range(6)
+] + ["pick up the red one and put it on the plate"]
 
 
 def test_filler_text_has_no_lexicon_or_metadata_word():
@@ -233,8 +236,12 @@ def env():
     import progal.envs.tasks  # noqa: F401
     from progal.envs.tasks import SUITES
 
-    e = gym.make(SUITES["object"], obs_mode="rgb+depth+segmentation", render_backend="cpu",
-                 camera_resolution=64)  # fmt: skip
+    e = gym.make(
+        SUITES["object"],
+        obs_mode="rgb+depth+segmentation",
+        render_backend="cpu",
+        camera_resolution=64,
+    )
     yield e
     e.close()
 

@@ -73,11 +73,26 @@ def test_accuracy_on_generated_wordings() -> None:
 
 @pytest.mark.parametrize(
     ("word", "colour"),
-    [("crimson", "red"), ("scarlet", "red"), ("navy", "blue"), ("azure", "blue"),
-     ("emerald", "green"), ("lime", "green"), ("golden", "yellow"), ("amber", "yellow"),
-     ("navy blue", "blue"), ("reddish", "red"), ("orange", None), ("purple", None),
-     ("cyan", None), ("white", None), ("grey", None), ("black", None), ("spoon", None)],
-)  # fmt: skip
+    [
+        ("crimson", "red"),
+        ("scarlet", "red"),
+        ("navy", "blue"),
+        ("azure", "blue"),
+        ("emerald", "green"),
+        ("lime", "green"),
+        ("golden", "yellow"),
+        ("amber", "yellow"),
+        ("navy blue", "blue"),
+        ("reddish", "red"),
+        ("orange", None),
+        ("purple", None),
+        ("cyan", None),
+        ("white", None),
+        ("grey", None),
+        ("black", None),
+        ("spoon", None),
+    ],
+)
 def test_colour_knowledge(word: str, colour: str | None) -> None:
     reading = colour_of(word)
     assert reading.colour == colour, reading

@@ -102,8 +102,15 @@ def test_a_checkpoint_without_a_hash_still_loads_with_a_warning(tmp_path, capsys
     reads the stored config's name."""
     policy = make_policy(variant_config("progal"))
     old = tmp_path / "old.pt"
-    torch.save({"format": 1, "config": policy.config.to_dict(),
-                "state_dict": policy.state_dict(), "git": {}}, old)  # fmt: skip
+    torch.save(
+        {
+            "format": 1,
+            "config": policy.config.to_dict(),
+            "state_dict": policy.state_dict(),
+            "git": {},
+        },
+        old,
+    )
     loaded, _ = load_checkpoint(old, variant="progal")
     assert "predates content hashes" in capsys.readouterr().err
     for key, value in policy.state_dict().items():
@@ -141,9 +148,23 @@ def test_rollout_files_are_byte_identical_and_keep_timings_apart(tmp_path, monke
     clock = iter(range(1, 100))
 
     def evaluate(agent, suite, episodes, **kwargs):
-        return [rollout.EpisodeResult(suite, i, None, i % 2 == 0, "success", 10, False, None,
-                                      "pick up the mug", "plain", 3, float(next(clock)))
-                for i in range(episodes)]  # fmt: skip
+        return [
+            rollout.EpisodeResult(
+                suite,
+                i,
+                None,
+                i % 2 == 0,
+                "success",
+                10,
+                False,
+                None,
+                "pick up the mug",
+                "plain",
+                3,
+                float(next(clock)),
+            )
+            for i in range(episodes)
+        ]
 
     monkeypatch.setattr(rollout, "evaluate", evaluate)
     monkeypatch.setattr(agents, "make_agent", lambda *a, **k: object())
@@ -192,8 +213,12 @@ def test_a_truncated_demo_file_is_named(tmp_path, record_bytes: bool) -> None:
 
 def test_a_closed_stdout_pipe_exits_quietly() -> None:
     env = {**os.environ, "PYTHONPATH": str(REPO_ROOT / "src")}
-    proc = subprocess.Popen([sys.executable, "-m", "progal", "targets", "--json"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "progal", "targets", "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
     proc.stdout.close()  # the reader went away before the first write (| head)
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 141
@@ -222,8 +247,13 @@ def _parse(*args: str) -> subprocess.CompletedProcess:
     # without the parse-only hook the script would start a real run: fail instead
     assert "PROGAL_REPRODUCE_PARSE_ONLY" in (REPO_ROOT / "reproduce.sh").read_text()
     env = {**os.environ, "PROGAL_REPRODUCE_PARSE_ONLY": "1"}
-    return subprocess.run([str(REPO_ROOT / "reproduce.sh"), *args], capture_output=True,
-                          text=True, env=env, check=False)  # fmt: skip
+    return subprocess.run(
+        [str(REPO_ROOT / "reproduce.sh"), *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=False,
+    )
 
 
 @pytest.mark.parametrize(
@@ -274,9 +304,16 @@ def test_a_table_refuses_rollouts_of_two_checkpoints_or_two_splits(tmp_path) -> 
     from progal.utils.io import atomic_write_json
 
     def write(seed, suite, sha, split="validation"):
-        atomic_write_json(tmp_path / f"seed{seed}" / f"{suite}.json",
-                          {"successes": 1, "n": 2, "checkpoint": f"runs/seed{seed}/policy.pt",
-                           "checkpoint_sha256": sha, "split": split})  # fmt: skip
+        atomic_write_json(
+            tmp_path / f"seed{seed}" / f"{suite}.json",
+            {
+                "successes": 1,
+                "n": 2,
+                "checkpoint": f"runs/seed{seed}/policy.pt",
+                "checkpoint_sha256": sha,
+                "split": split,
+            },
+        )
 
     for suite in ("spatial", "object", "goal", "long"):
         write(0, suite, "a" * 64)
@@ -295,8 +332,9 @@ def _killed_run(tmp_path, leader_lives: bool) -> tuple[subprocess.Popen, int]:
     """A process group like a workflow run's: a job (``progal-job``, a sleep) whose group
     leader (Snakemake's place) exits at once, as after SIGKILL, or stays."""
     script = "(exec -a progal-job sleep 60) & echo $! ; " + ("sleep 60" if leader_lives else "")
-    leader = subprocess.Popen(["bash", "-c", script], stdout=subprocess.PIPE, text=True,
-                              start_new_session=True)  # fmt: skip
+    leader = subprocess.Popen(
+        ["bash", "-c", script], stdout=subprocess.PIPE, text=True, start_new_session=True
+    )
     job = int(leader.stdout.readline())
     (tmp_path / ".snakemake").mkdir(exist_ok=True)
     (tmp_path / ".snakemake" / "progal-run.pgid").write_text(f"{leader.pid}\n")

@@ -58,22 +58,48 @@ def test_workflow_dry_run(profile: str, repo_root) -> None:
 @pytest.mark.slow  # a Snakemake dry run: 15-20 s
 def test_the_final_evaluation_is_part_of_the_dag(repo_root) -> None:
     """`all` reaches every rule of evaluate.smk (a forced dry run lists every job)."""
-    cmd = [SNAKEMAKE, "-s", "workflow/Snakefile", "--configfile", "configs/smoke.yaml",
-           "--cores", "1", "--dry-run", "--forceall"]  # fmt: skip
+    cmd = [
+        SNAKEMAKE,
+        "-s",
+        "workflow/Snakefile",
+        "--configfile",
+        "configs/smoke.yaml",
+        "--cores",
+        "1",
+        "--dry-run",
+        "--forceall",
+    ]
     out = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
     text = out.stdout + out.stderr
-    for rule in ("eval_perturbations", "eval_cab", "eval_language_ignorance",
-                 "eval_retrieval", "eval_latency"):  # fmt: skip
+    for rule in (
+        "eval_perturbations",
+        "eval_cab",
+        "eval_language_ignorance",
+        "eval_retrieval",
+        "eval_latency",
+    ):
         assert f"rule {rule}:" in text, f"{rule} missing from the smoke DAG"
 
 
 @pytest.mark.slow  # a Snakemake dry run: 15-20 s
 def test_the_perturbation_notebooks_run_after_the_perturbation_evaluation(repo_root) -> None:
     """A notebook run before eval_perturbations would report rows on their way as missing."""
-    cmd = [SNAKEMAKE, "-s", "workflow/Snakefile", "--configfile", "configs/smoke.yaml",
-           "--cores", "1", "--dry-run", "--forceall", "--quiet", "rules", "--",
-           "results/smoke/notebooks/10_robustness.ipynb"]  # fmt: skip
+    cmd = [
+        SNAKEMAKE,
+        "-s",
+        "workflow/Snakefile",
+        "--configfile",
+        "configs/smoke.yaml",
+        "--cores",
+        "1",
+        "--dry-run",
+        "--forceall",
+        "--quiet",
+        "rules",
+        "--",
+        "results/smoke/notebooks/10_robustness.ipynb",
+    ]
     out = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
     for rule in ("eval_perturbations", "rollout_nominal", "table_robustness"):
@@ -82,16 +108,29 @@ def test_the_perturbation_notebooks_run_after_the_perturbation_evaluation(repo_r
 
 @pytest.mark.parametrize(
     ("target", "reads"),
-    [("figure_risk_coverage", ("eval_cab",)), ("table_latency", ("eval_latency",)),
-     ("table_retrieval", ("eval_retrieval", "eval_language_ignorance"))],
-)  # fmt: skip
+    [
+        ("figure_risk_coverage", ("eval_cab",)),
+        ("table_latency", ("eval_latency",)),
+        ("table_retrieval", ("eval_retrieval", "eval_language_ignorance")),
+    ],
+)
 @pytest.mark.slow  # a Snakemake dry run: 15-20 s
 def test_a_notebook_waits_for_the_evaluation_it_reads(target: str, reads, repo_root) -> None:
     """Each evaluation notebook's rule has the evaluation's outputs as inputs (a forced dry
     run of the notebook's rule alone lists the evaluation's jobs), so the workflow never
     draws it before its files exist."""
-    cmd = [SNAKEMAKE, "-s", "workflow/Snakefile", "--configfile", "configs/smoke.yaml",
-           "--cores", "1", "--dry-run", "--forceall", target]  # fmt: skip
+    cmd = [
+        SNAKEMAKE,
+        "-s",
+        "workflow/Snakefile",
+        "--configfile",
+        "configs/smoke.yaml",
+        "--cores",
+        "1",
+        "--dry-run",
+        "--forceall",
+        target,
+    ]
     out = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
     for rule in reads:

@@ -153,8 +153,12 @@ def test_the_totals_seed_bootstrap_weighs_episodes_or_dimensions_as_the_totals_d
     tmp_path,
 ) -> None:
     for seed in (0, 1):  # identical seeds: every resample gives the point estimate
-        _rows(tmp_path, "progal", seed, [("camera/fov:5", "goal", 5, [S]),
-                                         ("robot/drift:5", "goal", 5, [F, F, F])])  # fmt: skip
+        _rows(
+            tmp_path,
+            "progal",
+            seed,
+            [("camera/fov:5", "goal", 5, [S]), ("robot/drift:5", "goal", 5, [F, F, F])],
+        )
     records = _by(rb.robustness(tmp_path), variant="progal")
     total = _by(records, column=R.LIBERO_TOTAL)[0]
     mean = _by(records, column=rb.TOTAL_COLUMNS["mean of dimensions"])[0]

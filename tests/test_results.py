@@ -43,17 +43,27 @@ def _write(path, doc) -> None:
 
 
 def _cab_rows(entropy, ambiguous, correct) -> list[dict]:
-    return [{"entropy": e, "margin": 1.0 - e, "n_entities": 5, "n_matches": 2 if a else 1,
-             "ambiguous": a, "planner_refused": False, "correct": c}
-            for e, a, c in zip(entropy, ambiguous, correct, strict=True)]  # fmt: skip
+    return [
+        {
+            "entropy": e,
+            "margin": 1.0 - e,
+            "n_entities": 5,
+            "n_matches": 2 if a else 1,
+            "ambiguous": a,
+            "planner_refused": False,
+            "correct": c,
+        }
+        for e, a, c in zip(entropy, ambiguous, correct, strict=True)
+    ]
 
 
 def _cab_run(root, variant: str, seed: int, shift: float = 0.0) -> None:
     """A cab-eval --final run as the command writes it: val and test rows, the gate table."""
     val = _cab_rows([0.1, 0.2, 0.3, 0.8, 0.9, 1.0], [False] * 3 + [True] * 3, [1, 1, 0, 0, 0, 0])
     ambiguous = [False, False, False, True, True, True, False]
-    test = _cab_rows([0.05, 0.25 + shift, 0.7, 0.4, 0.95, 0.6, 0.15], ambiguous,
-                     [1, 1, 0, 0, 0, 0, 1])  # fmt: skip
+    test = _cab_rows(
+        [0.05, 0.25 + shift, 0.7, 0.4, 0.95, 0.6, 0.15], ambiguous, [1, 1, 0, 0, 0, 0, 1]
+    )
     folder = root / "eval" / "cab" / variant
     ident = {"policy": variant, "checkpoint_sha256": "ab" * 32, "config_hash": "x"}
     _write(folder / f"seed{seed}_val.json", {**ident, "rows": val})
@@ -63,13 +73,19 @@ def _cab_run(root, variant: str, seed: int, shift: float = 0.0) -> None:
 
 
 def test_missing_files_give_not_evaluated_rows_without_numbers(tmp_path) -> None:
-    rows = [*cab_per_seed(tmp_path, want=ANY), *retrieval_rows(tmp_path, want=ANY),
-            *li_per_seed(li_files(tmp_path, want=ANY)), *latency_rows(tmp_path, want=ANY),
-            *li_pooled(li_files(tmp_path, want=ANY)),
-            *nominal_success(tmp_path, ["cond_L"], want=ANY)]  # fmt: skip
-    assert rows and all(r["status"].startswith("not evaluated yet (no eval/")
-                        or r["status"].startswith("not evaluated yet (no rollouts/")
-                        for r in rows)  # fmt: skip
+    rows = [
+        *cab_per_seed(tmp_path, want=ANY),
+        *retrieval_rows(tmp_path, want=ANY),
+        *li_per_seed(li_files(tmp_path, want=ANY)),
+        *latency_rows(tmp_path, want=ANY),
+        *li_pooled(li_files(tmp_path, want=ANY)),
+        *nominal_success(tmp_path, ["cond_L"], want=ANY),
+    ]
+    assert rows and all(
+        r["status"].startswith("not evaluated yet (no eval/")
+        or r["status"].startswith("not evaluated yet (no rollouts/")
+        for r in rows
+    )
     numbers = {*CAB_COLUMNS, "recall", "lambda", "value", "rate"}
     assert not any(numbers & set(r) for r in rows)
     assert cab_curves(tmp_path, want=ANY) == []
@@ -141,11 +157,18 @@ def test_risk_coverage_without_test_rows_is_labelled_val(tmp_path) -> None:
 
 
 def _retrieval_doc(sha: str, recall: float) -> dict:
-    rows = [{"negatives": "marginal", "n": n, "k": k, "queries": 50, "recall": recall}
-            for k, n in ((1, 8), (5, 8), (1, 16), (1, 32))]  # fmt: skip
+    rows = [
+        {"negatives": "marginal", "n": n, "k": k, "queries": 50, "recall": recall}
+        for k, n in ((1, 8), (5, 8), (1, 16), (1, 32))
+    ]
     rows.append({"negatives": "hard (in-scene, N=4)", "n": 4, "k": 1, "queries": 9, "recall": 1.0})
-    return {"policy": "progal", "checkpoint_sha256": sha * 32, "config_hash": "x",
-            "split": "validation", "rows": rows}  # fmt: skip
+    return {
+        "policy": "progal",
+        "checkpoint_sha256": sha * 32,
+        "config_hash": "x",
+        "split": "validation",
+        "rows": rows,
+    }
 
 
 def test_retrieval_reads_own_and_other_checkpoints_with_wilson_over_queries(tmp_path) -> None:
@@ -169,8 +192,12 @@ def test_retrieval_reads_own_and_other_checkpoints_with_wilson_over_queries(tmp_
 def _li_file(root, variant: str, seed: int, classes: list[tuple[str, ...]]) -> dict:
     probes = [SceneProbe("simple", 500_000 + i, ("a", "b"), c) for i, c in enumerate(classes)]
     row = lambda_index(probes, 2)
-    doc = {"policy": variant, "split": "evaluation", "table": [row],
-           "probes": {"simple": [asdict(p) for p in probes]}}  # fmt: skip
+    doc = {
+        "policy": variant,
+        "split": "evaluation",
+        "table": [row],
+        "probes": {"simple": [asdict(p) for p in probes]},
+    }
     _write(root / "eval/language_ignorance/evaluation" / variant / f"seed{seed}.json", doc)
     return row
 
@@ -196,23 +223,39 @@ def test_li_pooled_over_seeds_pools_their_scenes(tmp_path) -> None:
 
 def test_nominal_success_pools_suites_and_seeds_and_names_the_split(tmp_path) -> None:
     for seed, (k, n) in enumerate([(1, 4), (3, 4)]):
-        _write(tmp_path / f"rollouts/cond_L/seed{seed}/object.json",
-               {"variant": "cond_L", "seed": seed, "split": "evaluation", "successes": k,
-                "n": n, "rate": k / n, "episodes": []})  # fmt: skip
+        _write(
+            tmp_path / f"rollouts/cond_L/seed{seed}/object.json",
+            {
+                "variant": "cond_L",
+                "seed": seed,
+                "split": "evaluation",
+                "successes": k,
+                "n": n,
+                "rate": k / n,
+                "episodes": [],
+            },
+        )
     (row,) = nominal_success(tmp_path, ["cond_L"], Expected(None, None, (0, 1)))
     assert (row["successes"], row["n"], row["split"], row["seeds"]) == (4, 8, "evaluation", "0, 1")
     assert (row["low"], row["high"]) == pytest.approx(proportion_confint(4, 8, method="wilson"))
 
 
 def test_latency_rows_name_the_machine_and_the_papers_column(tmp_path) -> None:
-    table = [{"component": "detector", "value": 4.0, "unit": "ms/frame"},
-             {"component": "render", "value": 2.0, "unit": "ms/frame"},
-             {"component": "fps (render + agent)", "value": 50.0, "unit": "frames/s"}]  # fmt: skip
-    _write(tmp_path / "eval/latency/progal.json",
-           {"policy": "progal", "machine": "a CPU", "episodes": 3, "table": table})  # fmt: skip
+    table = [
+        {"component": "detector", "value": 4.0, "unit": "ms/frame"},
+        {"component": "render", "value": 2.0, "unit": "ms/frame"},
+        {"component": "fps (render + agent)", "value": 50.0, "unit": "frames/s"},
+    ]
+    _write(
+        tmp_path / "eval/latency/progal.json",
+        {"policy": "progal", "machine": "a CPU", "episodes": 3, "table": table},
+    )
     rows = latency_rows(tmp_path, ["progal"], ANY)
     assert [(r["component"], r["paper_column"]) for r in rows] == [
-        ("detector", "Detector"), ("render", ""), ("fps (render + agent)", "FPS")]  # fmt: skip
+        ("detector", "Detector"),
+        ("render", ""),
+        ("fps (render + agent)", "FPS"),
+    ]
     assert {r["machine"] for r in rows} == {"a CPU"} and rows[0]["status"] == EVALUATED
 
 

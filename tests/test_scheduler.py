@@ -87,8 +87,9 @@ def test_boundaries_match_a_recorded_expert_demo() -> None:
         env.close()
     assert demo is not None, "the expert failed this episode"
     qpos = demo["arrays"]["obs"]["agent"]["qpos"]
-    s = SubgoalScheduler(["grasp" if t.startswith("grasp") else "place_on"
-                          for t in demo["meta"]["templates"]])  # fmt: skip
+    s = SubgoalScheduler(
+        ["grasp" if t.startswith("grasp") else "place_on" for t in demo["meta"]["templates"]]
+    )
     indices = [s.step(q) for q in qpos]
     expected = [b + 1 for b in demo["meta"]["subgoal_boundaries"]]
     assert len(expected) == 4 and s.boundaries == expected

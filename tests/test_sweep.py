@@ -17,15 +17,26 @@ from progal.training import sweep
 
 
 def _profile(**sweep_section):
-    data = {"name": "t", "seeds": [0], "cores": 1, "device": "cpu",
-            "variants": ["progal", "no_gac", "base_vla", "base_oft"], "train": {"steps": 100},
-            "sweep": {"variants": ["base_oft"], **sweep_section}}  # fmt: skip
+    data = {
+        "name": "t",
+        "seeds": [0],
+        "cores": 1,
+        "device": "cpu",
+        "variants": ["progal", "no_gac", "base_vla", "base_oft"],
+        "train": {"steps": 100},
+        "sweep": {"variants": ["base_oft"], **sweep_section},
+    }
     return profile_from_dict(data)
 
 
 def test_grid_varies_one_axis_at_a_time_around_the_base_point() -> None:
-    p = _profile(variants=["base_vla", "base_oft", "progal"], lr=[0.001, 0.0003],
-                 width=[64, 128], chunk=[1, 8], curve=[25, 50, 100])  # fmt: skip
+    p = _profile(
+        variants=["base_vla", "base_oft", "progal"],
+        lr=[0.001, 0.0003],
+        width=[64, 128],
+        chunk=[1, 8],
+        curve=[25, 50, 100],
+    )
     names = sweep.grid(p, "base_vla")
     assert names == ["lr0.001_w64_c1", "lr0.0003_w64_c1", "lr0.001_w128_c1", "lr0.001_w64_c8"]
     assert all(sweep.parse_point(p, "base_vla", n) for n in names)
@@ -51,13 +62,24 @@ def test_point_off_the_grid_names_the_grid() -> None:
 def _point(
     name: str, rate: float, steps: int, lr: float = 1e-3, width: int = 128, loss: float = 0.1
 ) -> dict:
-    return {"point": name, "validation_rate": rate, "steps": steps, "lr": lr, "width": width,
-            "chunk": 8, "validation_loss": loss}  # fmt: skip
+    return {
+        "point": name,
+        "validation_rate": rate,
+        "steps": steps,
+        "lr": lr,
+        "width": width,
+        "chunk": 8,
+        "validation_loss": loss,
+    }
 
 
 def test_selection_stays_within_the_budget_and_breaks_ties_fixedly() -> None:
-    points = [_point("a", 0.5, 100), _point("b", 0.9, 200), _point("c", 0.5, 50),
-              _point("d", 0.5, 50, lr=3e-4)]  # fmt: skip
+    points = [
+        _point("a", 0.5, 100),
+        _point("b", 0.9, 200),
+        _point("c", 0.5, 50),
+        _point("d", 0.5, 50, lr=3e-4),
+    ]
     assert sweep.select(points, budget=100)["point"] == "d"  # b is over budget; ties: steps, lr
     assert sweep.select(points, budget=200)["point"] == "b"
     with pytest.raises(ConfigError, match="budget"):
@@ -67,16 +89,20 @@ def test_selection_stays_within_the_budget_and_breaks_ties_fixedly() -> None:
 def test_equal_validation_success_goes_to_the_lower_validation_loss() -> None:
     """All-zero validation success (the first default Base OFT sweep) is decided by the loss
     on the validation demos, not by the fixed order alone."""
-    points = [_point("slow", 0.0, 50, lr=3e-4, loss=0.20), _point("fast", 0.0, 50, loss=0.12),
-              _point("long", 0.0, 100, loss=0.09)]  # fmt: skip
+    points = [
+        _point("slow", 0.0, 50, lr=3e-4, loss=0.20),
+        _point("fast", 0.0, 50, loss=0.12),
+        _point("long", 0.0, 100, loss=0.09),
+    ]
     assert sweep.select(points, budget=100)["point"] == "long"
     assert sweep.select(points, budget=50)["point"] == "fast"
     assert sweep.select([*points, _point("good", 0.1, 50, loss=0.5)], 100)["point"] == "good"
 
 
 def test_training_a_swept_variant_before_the_sweep_says_what_to_run(tmp_path) -> None:
-    p = dataclasses.replace(_profile(variants=["progal", "base_oft"]),
-                            name=f"missing-{tmp_path.name}")  # fmt: skip
+    p = dataclasses.replace(
+        _profile(variants=["progal", "base_oft"]), name=f"missing-{tmp_path.name}"
+    )
     with pytest.raises(ConfigError, match="run the sweep first"):
         sweep.selected(p, "base_oft")
     with pytest.raises(ConfigError, match="sweeps progal"):  # an ablation: the full model's
@@ -87,12 +113,15 @@ def test_training_a_swept_variant_before_the_sweep_says_what_to_run(tmp_path) ->
 def test_the_selected_budget_and_overrides_reach_training(tmp_path) -> None:
     from progal.utils.io import atomic_write_json
 
-    p = dataclasses.replace(_profile(variants=["progal", "base_vla"]),
-                            name=f"selected-{tmp_path.name}")  # fmt: skip
+    p = dataclasses.replace(
+        _profile(variants=["progal", "base_vla"]), name=f"selected-{tmp_path.name}"
+    )
     try:
         for v, w, c in (("progal", 128, 8), ("base_vla", 64, 8)):
-            atomic_write_json(sweep.sweep_dir(p, v) / "best.json",
-                              {"lr": 3e-4, "width": w, "chunk": c, "steps": 50})  # fmt: skip
+            atomic_write_json(
+                sweep.sweep_dir(p, v) / "best.json",
+                {"lr": 3e-4, "width": w, "chunk": c, "steps": 50},
+            )
         vla = sweep.selected(p, "base_vla")
         assert (vla["lr"], vla["steps"], vla["overrides"]) == (3e-4, 50, {"dim": 64, "chunk": 8})
         ablation = sweep.selected(p, "no_gac")
@@ -107,9 +136,16 @@ def test_bad_sweep_sections_are_refused() -> None:
     with pytest.raises(ConfigError, match="trains its own network"):
         SweepConfig(variants=("entropy_only",))
     with pytest.raises(ConfigError, match="not in the profile's variants"):
-        profile_from_dict({"name": "t", "seeds": [0], "cores": 1, "device": "cpu",
-                           "variants": ["progal"],
-                           "sweep": {"variants": ["base_vla"]}})  # fmt: skip
+        profile_from_dict(
+            {
+                "name": "t",
+                "seeds": [0],
+                "cores": 1,
+                "device": "cpu",
+                "variants": ["progal"],
+                "sweep": {"variants": ["base_vla"]},
+            }
+        )
     with pytest.raises(ConfigError, match="sweep"):
         _profile(learning_rate=[0.1])
     with pytest.raises(ConfigError, match="never beyond"):
@@ -156,23 +192,44 @@ def test_nominal_table_pools_seeds_and_lists_missing_variants(tmp_path, capsys) 
 
     name = f"test-nominal-{tmp_path.name}"
     cfg = tmp_path / "p.yaml"
-    cfg.write_text(yaml.safe_dump({"name": name, "seeds": [0, 1], "cores": 1, "device": "cpu",
-                                   "variants": ["progal", "base_oft"]}))  # fmt: skip
+    cfg.write_text(
+        yaml.safe_dump(
+            {
+                "name": name,
+                "seeds": [0, 1],
+                "cores": 1,
+                "device": "cpu",
+                "variants": ["progal", "base_oft"],
+            }
+        )
+    )
     profile = load_profile(cfg)
     try:
         for seed, k in ((0, 3), (1, 4)):
             for suite in ("spatial", "object", "goal", "long"):
-                atomic_write_json(profile.results_dir / "rollouts" / "progal" / f"seed{seed}" /
-                                  f"{suite}.json", {"successes": k, "n": 5})  # fmt: skip
+                atomic_write_json(
+                    profile.results_dir / "rollouts" / "progal" / f"seed{seed}" / f"{suite}.json",
+                    {"successes": k, "n": 5},
+                )
         assert main(["nominal", "--variant", "all", "--profile", str(cfg), "--json"]) == 0
         rows = json.loads(capsys.readouterr().out)
         spatial = rows[0]["spatial"]
-        assert {k: spatial[k] for k in ("successes", "n", "rate")} == {"successes": 7, "n": 10,
-                                                                       "rate": 0.7}  # fmt: skip
+        assert {k: spatial[k] for k in ("successes", "n", "rate")} == {
+            "successes": 7,
+            "n": 10,
+            "rate": 0.7,
+        }
         assert spatial["lo"] < 0.7 < spatial["hi"] and rows[0]["seeds"] == [0, 1]
         assert (rows[0]["all"]["successes"], rows[0]["all"]["n"]) == (28, 40)
-        assert rows[1] == {"variant": "base_oft", "seeds": [], "spatial": None,
-                           "object": None, "goal": None, "long": None, "all": None}  # fmt: skip
+        assert rows[1] == {
+            "variant": "base_oft",
+            "seeds": [],
+            "spatial": None,
+            "object": None,
+            "goal": None,
+            "long": None,
+            "all": None,
+        }
         assert main(["nominal", "--variant", "all", "--profile", str(cfg)]) == 0
         text = capsys.readouterr().out  # the same rows, formatted for people
         assert "7/10 70.0 [" in text and "28/40" in text and "base_oft" in text
@@ -194,22 +251,41 @@ def test_training_summary_reads_train_records_and_sweep_time(tmp_path) -> None:
 
     name = f"test-summary-{tmp_path.name}"
     cfg = tmp_path / "p.yaml"
-    cfg.write_text(yaml.safe_dump({"name": name, "seeds": [0, 1], "cores": 1, "device": "cpu",
-                                   "variants": ["progal", "entropy_only", "base_oft"],
-                                   "sweep": {"variants": ["base_oft"]}}))  # fmt: skip
+    cfg.write_text(
+        yaml.safe_dump(
+            {
+                "name": name,
+                "seeds": [0, 1],
+                "cores": 1,
+                "device": "cpu",
+                "variants": ["progal", "entropy_only", "base_oft"],
+                "sweep": {"variants": ["base_oft"]},
+            }
+        )
+    )
     profile = load_profile(cfg)
     try:
         for seed, secs in ((0, 10.0), (1, 12.4)):
-            atomic_write_json(run_dir(profile, "progal", seed) / "train.json",
-                              {"samples": 900, "demos": 30, "steps": 50, "batch_size": 8,
-                               "train_seconds": secs})  # fmt: skip
-        atomic_write_json(sweep.sweep_dir(profile, "base_oft") / "best.json",
-                          {"table": [{"train s": 3.2}, {"train s": 4.1}]})  # fmt: skip
+            atomic_write_json(
+                run_dir(profile, "progal", seed) / "train.json",
+                {"samples": 900, "demos": 30, "steps": 50, "batch_size": 8, "train_seconds": secs},
+            )
+        atomic_write_json(
+            sweep.sweep_dir(profile, "base_oft") / "best.json",
+            {"table": [{"train s": 3.2}, {"train s": 4.1}]},
+        )
         rows = {r["variant"]: r for r in training_summary(profile)}
-        assert rows["progal"] == {"variant": "progal", "seeds": [0, 1], "demos": 30,
-                                  "frames": 900, "steps": 50, "batch": 8,
-                                  "train s per seed": {0: 10, 1: 12}, "sweep points": None,
-                                  "sweep train s": None}  # fmt: skip
+        assert rows["progal"] == {
+            "variant": "progal",
+            "seeds": [0, 1],
+            "demos": 30,
+            "frames": 900,
+            "steps": 50,
+            "batch": 8,
+            "train s per seed": {0: 10, 1: 12},
+            "sweep points": None,
+            "sweep train s": None,
+        }
         assert rows["entropy_only"]["seeds"] == "progal's network"
         assert rows["base_oft"]["seeds"] == []
         assert (rows["base_oft"]["sweep points"], rows["base_oft"]["sweep train s"]) == (2, 7)
@@ -235,15 +311,32 @@ def test_showing_the_sweep_table_writes_nothing(tmp_path, capsys) -> None:
     from progal.utils.io import atomic_write_json
 
     cfg = tmp_path / "p.yaml"
-    cfg.write_text(yaml.safe_dump({"name": f"show-{tmp_path.name}", "seeds": [0], "cores": 1,
-                                   "device": "cpu", "variants": ["base_oft"]}))  # fmt: skip
+    cfg.write_text(
+        yaml.safe_dump(
+            {
+                "name": f"show-{tmp_path.name}",
+                "seeds": [0],
+                "cores": 1,
+                "device": "cpu",
+                "variants": ["base_oft"],
+            }
+        )
+    )
     p = load_profile(cfg)
     args = argparse.Namespace(variant="base_oft", profile=str(cfg), show=True, json=True)
     with pytest.raises(ConfigError, match="run 'progal sweep-select"):
         sweep.sweep_select_cmd(args)
-    row = {"point": "lr0.001_w64_c8", "lr": 1e-3, "width": 64, "chunk": 8, "steps": 50,
-           "selected": "yes", "validation success": "1/4", "validation loss": 0.5,
-           "train s": 2.0}  # fmt: skip
+    row = {
+        "point": "lr0.001_w64_c8",
+        "lr": 1e-3,
+        "width": 64,
+        "chunk": 8,
+        "steps": 50,
+        "selected": "yes",
+        "validation success": "1/4",
+        "validation loss": 0.5,
+        "train s": 2.0,
+    }
     path = sweep.sweep_dir(p, "base_oft") / "best.json"
     try:
         atomic_write_json(path, {"budget_steps": 50, "table": [row]})
@@ -276,8 +369,12 @@ def test_demo_subsets_are_nested_whole_episodes() -> None:
     from progal.training.data import episode_subset
 
     episode = torch.arange(20).repeat_interleave(3)
-    arrays = {"episode": episode, "x": torch.arange(60.0), "instructions": ["a"],
-              "source": json.dumps({"demos": []})}  # fmt: skip
+    arrays = {
+        "episode": episode,
+        "x": torch.arange(60.0),
+        "instructions": ["a"],
+        "source": json.dumps({"demos": []}),
+    }
     quarter, half = episode_subset(arrays, 0.25), episode_subset(arrays, 0.5)
     assert episode_subset(arrays, 1.0) is arrays
     kept_q, kept_h = set(quarter["episode"].tolist()), set(half["episode"].tolist())

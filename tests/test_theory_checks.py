@@ -55,8 +55,13 @@ def test_marginal_negatives_come_from_other_episodes():
     other episodes the loss is ~0 (the positive always wins)."""
     episode = np.repeat(np.arange(4), 3)
     q = np.eye(4)[episode]
-    emb = {"q": q, "k": q[:, None, :], "mask": np.ones((12, 1), bool),
-           "positive": np.zeros(12, int), "scale": 50.0}  # fmt: skip
+    emb = {
+        "q": q,
+        "k": q[:, None, :],
+        "mask": np.ones((12, 1), bool),
+        "positive": np.zeros(12, int),
+        "scale": 50.0,
+    }
     loss = bound.marginal_losses(emb, episode, 4, 5, np.random.default_rng(0))
     assert loss.max() < 1e-6
 
@@ -81,9 +86,23 @@ def test_bound_cli_writes_provenance(tmp_path, capsys):
     torch.save(tiny_data(), arrays)
     ckpt = save_checkpoint(tmp_path / "policy.pt", tiny_policy())
     out = tmp_path / "bound.json"
-    code = main(["theory", "bound", "--checkpoint", f"progal={ckpt}",
-                 f"no_gac={tmp_path / 'absent.pt'}", "--arrays", str(arrays), "--n", "2",
-                 "--trials", "2", "--out", str(out)])  # fmt: skip
+    code = main(
+        [
+            "theory",
+            "bound",
+            "--checkpoint",
+            f"progal={ckpt}",
+            f"no_gac={tmp_path / 'absent.pt'}",
+            "--arrays",
+            str(arrays),
+            "--n",
+            "2",
+            "--trials",
+            "2",
+            "--out",
+            str(out),
+        ]
+    )
     doc = json.loads(out.read_text())
     assert code in (0, 1)
     assert doc["check"] == "bound" and doc["checkpoints"]["progal"]["sha256"]
@@ -109,16 +128,17 @@ def test_randomisation_test_size_and_power():
     strata = rng.integers(0, 10, n)
     proj = rng.standard_normal(n) + strata
     episode = strata
-    rows = bottleneck.power(proj, episode, strata, k=k, deltas=(0.0, 1.0), replicates=20,
-                            n_rand=49)  # fmt: skip
+    rows = bottleneck.power(proj, episode, strata, k=k, deltas=(0.0, 1.0), replicates=20, n_rand=49)
     size, strong = rows
     assert size["rejection_rate"] <= 0.2
     assert strong["rejection_rate"] >= 0.8
 
 
 def test_bottleneck_verdict_rule():
-    pw = [{"delta": 0.0, "rejection_rate": 0.04, "lo": 0.01},
-          {"delta": 0.1, "rejection_rate": 0.9, "lo": 0.8}]  # fmt: skip
+    pw = [
+        {"delta": 0.0, "rejection_rate": 0.04, "lo": 0.01},
+        {"delta": 0.1, "rejection_rate": 0.9, "lo": 0.8},
+    ]
     assert bottleneck.verdict(0.3, pw) == ("holds", 0.1)
     assert bottleneck.verdict(0.01, pw)[0] == "fails"
     weak = [pw[0], {"delta": 0.1, "rejection_rate": 0.3, "lo": 0.2}]

@@ -76,8 +76,11 @@ def test_ties_enter_together_whatever_the_record_order():
     assert res["aurc"] == 0.25 and res["e_aurc"] == pytest.approx(0.25 - 5 / 24, abs=1e-6)
     flipped = S.selective(u[::-1], e[::-1], n_boot=50)
     assert flipped["aurc"] == res["aurc"]
-    assert res["curves"]["score"] == {"coverage": [0.5, 1.0], "risk": [0.0, 0.5],
-                                      "threshold": [0.0, 1.0]}  # fmt: skip
+    assert res["curves"]["score"] == {
+        "coverage": [0.5, 1.0],
+        "risk": [0.0, 0.5],
+        "threshold": [0.0, 1.0],
+    }
 
 
 def test_verdict_rule():
@@ -88,8 +91,15 @@ def test_verdict_rule():
 
 
 def cab_row(i: int, entropy, correct: int, ambiguous=False, refused=False, margin=0.5) -> dict:
-    return {"id": f"cab-val-00-{i:02d}", "ambiguous": ambiguous, "planner_refused": refused,
-            "score": entropy, "entropy": entropy, "margin": margin, "correct": correct}  # fmt: skip
+    return {
+        "id": f"cab-val-00-{i:02d}",
+        "ambiguous": ambiguous,
+        "planner_refused": refused,
+        "score": entropy,
+        "entropy": entropy,
+        "margin": margin,
+        "correct": correct,
+    }
 
 
 def write_cab(root, rows, sub="progal/other/abc123", name="seed0_val.json"):
@@ -102,14 +112,23 @@ def write_cab(root, rows, sub="progal/other/abc123", name="seed0_val.json"):
 def test_cab_errors_refusals_and_the_table_aurc(tmp_path):
     """An ambiguous instruction is an error, a refusal is abstained first, and the AURC is the
     CAB table's (cab_metrics) on the same rows."""
-    rows = [cab_row(0, 0.1, 1), cab_row(1, 0.5, 0), cab_row(2, 0.9, 0, ambiguous=True),
-            cab_row(3, None, 0, ambiguous=True, refused=True), cab_row(4, 0.2, 1)]  # fmt: skip
+    rows = [
+        cab_row(0, 0.1, 1),
+        cab_row(1, 0.5, 0),
+        cab_row(2, 0.9, 0, ambiguous=True),
+        cab_row(3, None, 0, ambiguous=True, refused=True),
+        cab_row(4, 0.2, 1),
+    ]
     rec = S.cab_records(write_cab(tmp_path, rows))
     assert rec.label == "cab/progal/abc123/seed0/val" and rec.abstained_first == 1
     assert rec.error == [0, 1, 1, 1, 0] and rec.uncertainty[3] == pytest.approx(1.9)
     res = S.selective(rec.uncertainty, rec.error, n_boot=50)
-    table = cab_metrics(np.array(rec.uncertainty), np.array([r["ambiguous"] for r in rows]),
-                        np.array([r["correct"] for r in rows]), threshold=0.5)  # fmt: skip
+    table = cab_metrics(
+        np.array(rec.uncertainty),
+        np.array([r["ambiguous"] for r in rows]),
+        np.array([r["correct"] for r in rows]),
+        threshold=0.5,
+    )
     assert res["aurc"] == pytest.approx(table["aurc"], abs=1e-6)
     margin = S.cab_records(write_cab(tmp_path, rows), score="margin")
     assert margin.uncertainty[0] == -0.5  # abstain where the margin is lowest
@@ -121,12 +140,24 @@ def test_cli_writes_json_csv_and_provenance(tmp_path, capsys):
 
     rows = [cab_row(i, float(i), int(i < 8)) for i in range(12)]
     cab = write_cab(tmp_path, rows)
-    episodes = [{"suite": "object", "seed": 2_000_000 + i, "success": i % 3 != 0,
-                 "first_entropy": None if i == 5 else 0.1 * i} for i in range(9)]  # fmt: skip
+    episodes = [
+        {
+            "suite": "object",
+            "seed": 2_000_000 + i,
+            "success": i % 3 != 0,
+            "first_entropy": None if i == 5 else 0.1 * i,
+        }
+        for i in range(9)
+    ]
     ep = tmp_path / "rollouts" / "progal" / "seed0" / "object.json"
     ep.parent.mkdir(parents=True)
-    doc = {"variant": "progal", "seed": 0, "split": "validation",
-           "checkpoint": "runs/point/policy.pt", "episodes": episodes}  # fmt: skip
+    doc = {
+        "variant": "progal",
+        "seed": 0,
+        "split": "validation",
+        "checkpoint": "runs/point/policy.pt",
+        "episodes": episodes,
+    }
     ep.write_text(json.dumps(doc))
     (ep.parent / "object.timing.json").write_text("{}")
     code = main(["theory", "selective", "--results", str(tmp_path), "--boot", "200"])
@@ -139,8 +170,9 @@ def test_cli_writes_json_csv_and_provenance(tmp_path, capsys):
     assert doc["inputs"]["cab/progal/abc123/seed0/val"][0]["sha256"] == file_digest(cab)
     csv = (tmp_path / "theory" / "selective_curves.csv").read_text().splitlines()
     assert csv[0] == "records,curve,coverage,risk,threshold"
-    assert len(csv) == 1 + sum(len(c["coverage"]) for s in doc["curves"].values()
-                               for c in s.values())  # fmt: skip
+    assert len(csv) == 1 + sum(
+        len(c["coverage"]) for s in doc["curves"].values() for c in s.values()
+    )
 
 
 def test_lambda_ordering_verdicts_follow_the_interval_rule() -> None:
@@ -157,6 +189,5 @@ def test_lambda_ordering_verdicts_follow_the_interval_rule() -> None:
         {"variant": "progal", "status": "not evaluated yet"},
     ]
     got = {r["other"]: r["verdict"] for r in lambda_verdicts(rows)}
-    assert got == {"base_vla": "holds", "no_gac": "inconclusive at this n",
-                   "lang_to_fast": "fails"}  # fmt: skip
+    assert got == {"base_vla": "holds", "no_gac": "inconclusive at this n", "lang_to_fast": "fails"}
     assert lambda_verdicts(rows[:1], others=("base_vla",))[0]["verdict"] == "not evaluated"

@@ -173,8 +173,16 @@ def test_logged_runs_are_deterministic_and_resume_under_another_log_every(tmp_pa
         torch.manual_seed(123)
         model = Regressor()
         meta = {**META, "train": dataclasses.asdict(cfg)}
-        res = train(model, _data(), cfg, seed=3, ckpt_path=where / "s.pt", meta=meta,
-                    progress=False, stop_at=stop_at)  # fmt: skip
+        res = train(
+            model,
+            _data(),
+            cfg,
+            seed=3,
+            ckpt_path=where / "s.pt",
+            meta=meta,
+            progress=False,
+            stop_at=stop_at,
+        )
         return model, res
 
     a, _ = run(tmp_path / "a", CFG)
@@ -196,8 +204,12 @@ def test_a_resumed_run_neither_duplicates_nor_loses_rows(tmp_path) -> None:
     log = tmp_path / "part" / LOSS_LOG
     assert [r["step"] for r in read_jsonl(log)] == [10, 20]
     with open(log, "a") as f:  # what a run killed after its state at 22 could leave behind
-        f.write(json.dumps({"step": 30, "window": 10, "lr": 0.0, "seconds": 0.0,
-                            "losses": {"action": 9.0}}) + '\n{"step": 4')  # fmt: skip
+        f.write(
+            json.dumps(
+                {"step": 30, "window": 10, "lr": 0.0, "seconds": 0.0, "losses": {"action": 9.0}}
+            )
+            + '\n{"step": 4'
+        )
     assert [r["step"] for r in read_jsonl(log)] == [10, 20, 30]  # the torn line is no row
     _, res = _fit(tmp_path / "part", cfg=cfg)
     assert res.resumed_from == 22

@@ -297,10 +297,12 @@ def test_gate_errors() -> None:
         ({"image_size": 50}, "50"),
         ({"fast_condition": "instruction"}, "gac_weight=0.1"),
         ({"key_source": "patches", "use_obs_features": True, "obs_dim": 8}, "'patches'"),
-        ({"fast_condition": "instruction", "gac_weight": 0.0, "fast_gets_language": True},
-         "fast_gets_language=True"),
+        (
+            {"fast_condition": "instruction", "gac_weight": 0.0, "fast_gets_language": True},
+            "fast_gets_language=True",
+        ),
     ],
-)  # fmt: skip
+)
 def test_bad_config_values_raise_quoting_them(overrides: dict, quoted: str) -> None:
     with pytest.raises(ConfigError, match=quoted.replace("(", r"\(")):
         variant_config("progal", **overrides)

@@ -219,8 +219,14 @@ class TheoryConfig:
         if not sizes or any(int(n) < 10 for n in sizes):
             raise ConfigError(f"theory.sample_sizes={list(sizes)!r}: sizes of 10 or more")
         object.__setattr__(self, "sample_sizes", sizes)
-        for name in ("replicates", "infonce_trials", "bound_trials", "power_replicates",
-                     "lipschitz_scenes", "boot"):  # fmt: skip
+        for name in (
+            "replicates",
+            "infonce_trials",
+            "bound_trials",
+            "power_replicates",
+            "lipschitz_scenes",
+            "boot",
+        ):
             if getattr(self, name) < 1:
                 raise ConfigError(f"theory.{name}={getattr(self, name)!r}: give 1 or more")
 

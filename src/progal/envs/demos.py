@@ -404,8 +404,10 @@ def iter_demos(suite_dir: str | Path):
     for shard in index["shards"]:
         meta = read_json(suite_dir / shard["json"])
         h5 = suite_dir / shard["h5"]
-        redo = (f"delete {h5} and {h5.with_suffix('.json')} and rerun the demos "
-                f"(rule record_demos or 'progal demos'; finished shards are kept)")  # fmt: skip
+        redo = (
+            f"delete {h5} and {h5.with_suffix('.json')} and rerun the demos "
+            f"(rule record_demos or 'progal demos'; finished shards are kept)"
+        )
         size = h5.stat().st_size if h5.exists() else None
         if size is None:
             raise DemoError(f"demo shard {h5} is missing: {redo}")

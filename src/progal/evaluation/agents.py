@@ -119,8 +119,11 @@ class ProgalAgent:
         self.env = env
         self.calib = u.policy_camera_params(recalibrated=self.recalibrated)
         oracle = self.policy.config.detector == "oracle"  # the id table is the oracle's only
-        detector = make_detector(self.policy.config.detector, backbone=self.backbone,
-                                 labels=labels_from_env(env) if oracle else None)  # fmt: skip
+        detector = make_detector(
+            self.policy.config.detector,
+            backbone=self.backbone,
+            labels=labels_from_env(env) if oracle else None,
+        )
         self.gsm = GroundedStateModule(detector)
         self.gsm.reset(int(u._episode_seed[0]) if hasattr(u, "_episode_seed") else 0)
         self.instruction_emb = torch.from_numpy(
@@ -163,8 +166,10 @@ class ProgalAgent:
             feats, mask = self.gsm.update(Frame.from_obs(obs), self.calib).padded(MAX_ENTITIES)
             if not mask.any():  # nothing perceived (nor remembered): hold still, look again
                 return AgentStep(hold_action(obs))
-            inputs |= {"entity_feats": torch.from_numpy(feats),
-                       "entity_mask": torch.from_numpy(mask)}  # fmt: skip
+            inputs |= {
+                "entity_feats": torch.from_numpy(feats),
+                "entity_mask": torch.from_numpy(mask),
+            }
         out = self.policy.select_action(inputs)
         entropy = out.get("entropy")  # cond_L / cond_s have no SACA, hence no H_t
         timing = dict(out.get("timing", {}))

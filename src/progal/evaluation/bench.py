@@ -267,8 +267,14 @@ def demo_rows(rows: Rows, profile: Any, settings: BenchSettings, tmp: Path) -> N
     env = make_demo_env(SUITE, demo)
     try:
         steps = expert_steps(env, settings.env_steps, _timed_step)["step"]
-        rows.add("env", "rendered_step", _ms(steps), "ms", n=len(steps),
-                 note=f"{SUITE} suite, rgb+depth+segmentation at {res} px")  # fmt: skip
+        rows.add(
+            "env",
+            "rendered_step",
+            _ms(steps),
+            "ms",
+            n=len(steps),
+            note=f"{SUITE} suite, rgb+depth+segmentation at {res} px",
+        )
         seeds = list(range(DEMO_SEED_BASE, DEMO_SEED_BASE + settings.demo_episodes))
         t0 = time.perf_counter()
         record = write_shard(SUITE, 0, seeds, tmp / "demos", demo, env=env)
@@ -276,8 +282,14 @@ def demo_rows(rows: Rows, profile: Any, settings: BenchSettings, tmp: Path) -> N
     finally:
         env.close()
     kept = len(record["episodes"])
-    rows.add("demos", "episode", wall / len(seeds), "s/episode", n=len(seeds),
-             note=f"{SUITE} suite, {res} px, {kept}/{len(seeds)} kept, .h5 written")  # fmt: skip
+    rows.add(
+        "demos",
+        "episode",
+        wall / len(seeds),
+        "s/episode",
+        n=len(seeds),
+        note=f"{SUITE} suite, {res} px, {kept}/{len(seeds)} kept, .h5 written",
+    )
 
 
 # --- models ---------------------------------------------------------------------------------
@@ -345,10 +357,14 @@ class IdealMaps:
         from progal.perception.detector import Frame
 
         entities = [
-            {"segmentation_id": e.segmentation_id, "category": e.spec.category,
-             "colour": e.spec.colour, "size": e.spec.size}
+            {
+                "segmentation_id": e.segmentation_id,
+                "category": e.spec.category,
+                "colour": e.spec.colour,
+                "size": e.spec.size,
+            }
             for e in env.unwrapped.entities()
-        ]  # fmt: skip
+        ]
         seg = Frame.from_obs(obs).segmentation
         cfg = profile.backbone
         target = dense_targets(seg, entities, cfg.centre_sigma, cfg.min_pixels)
@@ -408,8 +424,13 @@ def model_rows(
             stack = rows.add(name, "stack", _ms(walls), "ms/frame", n=n, note="agent.act")
             chunk = policy.config.chunk
             rows.add(name, "steps_per_frame", chunk, "steps", note="the chunk (upper bound)")
-            rows.add(name, "amortised_overhead", stack / chunk / rendered, "x rendered step",
-                     note="(stack / steps_per_frame) / rendered_step")  # fmt: skip
+            rows.add(
+                name,
+                "amortised_overhead",
+                stack / chunk / rendered,
+                "x rendered step",
+                note="(stack / steps_per_frame) / rendered_step",
+            )
     finally:
         env.close()
     return scene
@@ -433,8 +454,12 @@ def synthetic_rows(cfg: Any, n: int, n_entities: int, seed: int = 0) -> dict[str
     actions = torch.rand(n, cfg.chunk, 7, generator=g) * 2 - 1
     tokens = torch.randn(n, TOKEN_GRID**2, cfg.token_dim, generator=g).half()
     if "instr_id" in cfg.input_keys:  # the image baselines' rows: an instruction table's index
-        rows = {"tokens": tokens, "proprio": torch.randn(n, cfg.proprio_dim, generator=g),
-                "instr_id": torch.zeros(n, dtype=torch.long), "actions": actions}  # fmt: skip
+        rows = {
+            "tokens": tokens,
+            "proprio": torch.randn(n, cfg.proprio_dim, generator=g),
+            "instr_id": torch.zeros(n, dtype=torch.long),
+            "actions": actions,
+        }
         if cfg.oracle_maps:
             rows["oracle_maps"] = torch.rand(n, TOKEN_GRID**2, ORACLE_DIM, generator=g).half()
         return rows
@@ -452,7 +477,7 @@ def synthetic_rows(cfg: Any, n: int, n_entities: int, seed: int = 0) -> dict[str
         "phase": torch.randint(0, 4, (n,), generator=g),
         "tokens": tokens,
         "positive_uv": torch.rand(n, 2, generator=g),
-    }  # fmt: skip
+    }
     return {k: rows[k] for k in cfg.input_keys}
 
 
@@ -484,8 +509,15 @@ def train_rows(
             policy.set_instructions([scene["instruction"]])  # a no-op where rows carry L
             data = synthetic_rows(cfg, 4 * b, scene["n_entities"])
             steps = timed_steps(policy, batches(data, b, 0), profile.train.lr, settings.train_steps)
-            rows.add("train", name, b / statistics.median(steps), "samples/s", n=len(steps),
-                     threads=threads, note=f"batch {b}, synthetic rows")  # fmt: skip
+            rows.add(
+                "train",
+                name,
+                b / statistics.median(steps),
+                "samples/s",
+                n=len(steps),
+                threads=threads,
+                note=f"batch {b}, synthetic rows",
+            )
     finally:
         torch.set_num_threads(before[0])
         torch.use_deterministic_algorithms(before[1])
@@ -509,16 +541,36 @@ def eval_rows(rows: Rows, profile: Any, settings: BenchSettings, tmp: Path) -> N
     try:
         for workers in (1, 2):
             t0 = time.perf_counter()
-            run_cells(spec, cells, tmp / f"eval{workers}", identity, workers=workers,
-                      resolution=profile.render.resolution, progress=False)  # fmt: skip
+            run_cells(
+                spec,
+                cells,
+                tmp / f"eval{workers}",
+                identity,
+                workers=workers,
+                resolution=profile.render.resolution,
+                progress=False,
+            )
             wall = time.perf_counter() - t0
-            rows.add("eval", f"workers_{workers}", len(cells) / wall, "episodes/s",
-                     n=len(cells), threads=1,
-                     note=f"expert, {suites} suites, start-up included")  # fmt: skip
+            rows.add(
+                "eval",
+                f"workers_{workers}",
+                len(cells) / wall,
+                "episodes/s",
+                n=len(cells),
+                threads=1,
+                note=f"expert, {suites} suites, start-up included",
+            )
         timing = (tmp / "eval1" / "seed0.timing.jsonl").read_text().splitlines()
         walls = [json.loads(line)["wall_s"] for line in timing]
-        rows.add("eval", "episode", statistics.median(walls), "s/episode", n=len(walls),
-                 threads=1, note="one episode's closed loop, 1 worker")  # fmt: skip
+        rows.add(
+            "eval",
+            "episode",
+            statistics.median(walls),
+            "s/episode",
+            n=len(walls),
+            threads=1,
+            note="one episode's closed loop, 1 worker",
+        )
     finally:
         torch.set_num_threads(threads)  # the in-process worker set 1
 

@@ -125,8 +125,14 @@ def eval_cmd(args: argparse.Namespace) -> int:
         "perturbations": profile.eval.perturbation_episodes,
     }
     per_cell = args.episodes_per_cell or sizes[args.benchmark]
-    cells = plan_cells(args.benchmark, seeds, per_cell, split_base(args.split), only=args.only,
-                       levels=profile.eval.perturbation_levels)  # fmt: skip
+    cells = plan_cells(
+        args.benchmark,
+        seeds,
+        per_cell,
+        split_base(args.split),
+        only=args.only,
+        levels=profile.eval.perturbation_levels,
+    )
     name = args.variant or args.policy.replace(":", ".")
     mode = f"{args.benchmark}_recalibrated" if args.recalibrated else args.benchmark
     out = args.out or profile.results_dir / "eval" / mode / args.split / name
@@ -184,9 +190,12 @@ def _variant_spec(profile, variant: str, seed: int, recalibrated: bool, checkpoi
 
 def _configure_cab(p: argparse.ArgumentParser) -> None:
     _subject_args(p, policies=False)
-    p.add_argument("--limit", type=_positive,
-                   help="only N instructions per split, evenly spaced (default: "
-                        "eval.cab_instructions; 0 there = all)")  # fmt: skip
+    p.add_argument(
+        "--limit",
+        type=_positive,
+        help="only N instructions per split, evenly spaced (default: "
+        "eval.cab_instructions; 0 there = all)",
+    )
     p.add_argument("--final", action="store_true", help="also read the test split (once)")
     p.add_argument("--no-rollout", action="store_true", help="first-frame signals only")
 
@@ -285,8 +294,11 @@ def language_ignorance_cmd(args: argparse.Namespace) -> int:
 
 def _configure_latency(p: argparse.ArgumentParser) -> None:
     _subject_args(p, policies=False)
-    p.add_argument("--episodes", type=_positive,
-                   help="nominal validation episodes (default: eval.latency_episodes)")  # fmt: skip
+    p.add_argument(
+        "--episodes",
+        type=_positive,
+        help="nominal validation episodes (default: eval.latency_episodes)",
+    )
 
 
 @command(

@@ -20,9 +20,17 @@ from progal.utils.io import atomic_write_json
 OUTCOMES = ("grounding_fail", "grasp_fail", "planning_fail", "clarify")
 
 
-def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episodes: int,
-                   out: Path | None = None, execute: int | None = None,
-                   split: str = "validation") -> list[dict]:  # fmt: skip
+def rollout_suites(
+    profile,
+    variant: str,
+    seed: int,
+    ckpt: Path,
+    suites,
+    episodes: int,
+    out: Path | None = None,
+    execute: int | None = None,
+    split: str = "validation",
+) -> list[dict]:
     """Nominal rollouts of checkpoint ``ckpt`` per suite: a table row per suite and the pooled
     ``all`` row (the success a :class:`~progal.evaluation.metrics.Rate`, then the count of
     each failure outcome); with ``out``, one ``<suite>.json`` each (episodes, rate, Wilson
@@ -46,23 +54,44 @@ def rollout_suites(profile, variant: str, seed: int, ckpt: Path, suites, episode
     agent = make_agent(policy, variant, backbone=backbone_path(profile))
     rows, total_s, total_n = [], 0, 0
     for suite in suites:
-        results = evaluate(agent, suite, episodes, seed=seed, seed_base=split_base(split),
-                           final=split == "evaluation",
-                           resolution=profile.render.resolution, execute=execute)  # fmt: skip
+        results = evaluate(
+            agent,
+            suite,
+            episodes,
+            seed=seed,
+            seed_base=split_base(split),
+            final=split == "evaluation",
+            resolution=profile.render.resolution,
+            execute=execute,
+        )
         rate = wilson(sum(r.success for r in results), len(results))
         total_s, total_n = total_s + rate.successes, total_n + rate.n
         outcomes = {o: sum(r.outcome == o for r in results) for o in OUTCOMES}
         rows.append({"suite": suite, "success": rate, **outcomes})
         if out is not None:  # the result (same seed -> same bytes) and, apart, its timing
             episodes_ = [r.result_dict() for r in results]
-            atomic_write_json(out / f"{suite}.json", {
-                "variant": variant, "seed": seed, "checkpoint": repo_relative(ckpt),
-                "checkpoint_sha256": meta.get("sha256"), "split": split,
-                "successes": rate.successes, "n": rate.n, "rate": rate.rate,
-                "wilson95": [rate.low, rate.high], "episodes": episodes_})  # fmt: skip
-            atomic_write_json(out / f"{suite}.timing.json", {
-                "wall_s": [round(r.wall_s, 3) for r in results],
-                "latency_ms": [r.extra.get("latency_ms", {}) for r in results]})  # fmt: skip
+            atomic_write_json(
+                out / f"{suite}.json",
+                {
+                    "variant": variant,
+                    "seed": seed,
+                    "checkpoint": repo_relative(ckpt),
+                    "checkpoint_sha256": meta.get("sha256"),
+                    "split": split,
+                    "successes": rate.successes,
+                    "n": rate.n,
+                    "rate": rate.rate,
+                    "wilson95": [rate.low, rate.high],
+                    "episodes": episodes_,
+                },
+            )
+            atomic_write_json(
+                out / f"{suite}.timing.json",
+                {
+                    "wall_s": [round(r.wall_s, 3) for r in results],
+                    "latency_ms": [r.extra.get("latency_ms", {}) for r in results],
+                },
+            )
     mean = wilson(total_s, total_n)
     pooled = {o: sum(r[o] for r in rows) for o in OUTCOMES}
     rows.append({"suite": "all", "success": mean, **pooled})
@@ -85,8 +114,12 @@ def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
     from progal.utils.io import read_json
     from progal.utils.tables import Count
 
-    files = {(suite, seed): read_json(f) for suite in SUITE_NAMES for seed in seeds
-             if (f := root / f"seed{seed}" / f"{suite}.json").exists()}  # fmt: skip
+    files = {
+        (suite, seed): read_json(f)
+        for suite in SUITE_NAMES
+        for seed in seeds
+        if (f := root / f"seed{seed}" / f"{suite}.json").exists()
+    }
     _refuse_mixed(root, files)
     out, total, seeds_seen, splits = {}, [0, 0], set(), set()
     for suite in SUITE_NAMES:
@@ -101,8 +134,13 @@ def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
         per_seed = {seed: Count(r["successes"], r["n"]) for seed, r in found.items()}
         out[suite] = {"successes": s, "n": n, "rate": wilson(s, n), "per_seed": per_seed}
     if out:
-        out["all"] = {"successes": total[0], "n": total[1], "rate": wilson(*total),
-                      "seeds": sorted(seeds_seen), "splits": sorted(splits)}  # fmt: skip
+        out["all"] = {
+            "successes": total[0],
+            "n": total[1],
+            "rate": wilson(*total),
+            "seeds": sorted(seeds_seen),
+            "splits": sorted(splits),
+        }
     return out
 
 
@@ -111,15 +149,21 @@ def _refuse_mixed(root: Path, files: dict[tuple[str, int], dict]) -> None:
     or content hash), or the folder's files come from different scene splits."""
     redo = "rerun every suite of it ('progal rollout' without --suite), or delete the folder"
     for seed in sorted({s for _, s in files}):
-        made = {suite: (f.get("checkpoint"), f.get("checkpoint_sha256"))
-                for (suite, s), f in files.items() if s == seed}  # fmt: skip
+        made = {
+            suite: (f.get("checkpoint"), f.get("checkpoint_sha256"))
+            for (suite, s), f in files.items()
+            if s == seed
+        }
         paths = {p for p, _ in made.values()}
         hashes = {h for _, h in made.values() if h is not None}
         if len(paths) > 1 or len(hashes) > 1:
-            which = ", ".join(f"{suite}: {p} ({(h or 'no hash')[:12]})"
-                              for suite, (p, h) in made.items())  # fmt: skip
-            raise ConfigError(f"{root / f'seed{seed}'} mixes the rollouts of different "
-                              f"checkpoints ({which}): {redo}")  # fmt: skip
+            which = ", ".join(
+                f"{suite}: {p} ({(h or 'no hash')[:12]})" for suite, (p, h) in made.items()
+            )
+            raise ConfigError(
+                f"{root / f'seed{seed}'} mixes the rollouts of different "
+                f"checkpoints ({which}): {redo}"
+            )
     splits = {f.get("split", "validation") for f in files.values()}
     if len(splits) > 1:
         raise ConfigError(f"{root} mixes scene splits {sorted(splits)}: a table reads one; {redo}")

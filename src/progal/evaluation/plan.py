@@ -34,16 +34,27 @@ from progal.config import ConfigError
 
 EVALUATIONS: dict[str, tuple[str, ...]] = {
     "perturbations": (
-        "progal", "base_vla", "base_oft", "progal_oracle", "base_oft_oracle",
+        "progal",
+        "base_vla",
+        "base_oft",
+        "progal_oracle",
+        "base_oft_oracle",
     ),
     "cab": ("progal", "no_gac", "entropy_only", "base_vla"),
     "language_ignorance": (
-        "progal", "no_gac", "lang_to_fast", "no_slow", "cond_L", "cond_s", "cond_g", "base_vla",
+        "progal",
+        "no_gac",
+        "lang_to_fast",
+        "no_slow",
+        "cond_L",
+        "cond_s",
+        "cond_g",
+        "base_vla",
         "base_oft",
     ),
     "retrieval": ("progal", "no_gac", "lang_to_fast", "no_slow"),
     "latency": ("progal", "base_vla", "base_oft"),
-}  # fmt: skip
+}
 
 #: Evaluations run once per training seed (the others once per variant, on seed 0's network).
 PER_SEED: frozenset[str] = frozenset({"cab", "language_ignorance"})

@@ -84,8 +84,16 @@ def planner_accuracy(
     for s in SETS:
         for form in (*FORMS.values(), "all"):
             correct, unresolved, wrong, n = tallies[(s, form)]
-            rows.append({"set": s, "form": form, "n": n, "accuracy": correct / n,
-                         "unresolved": unresolved / n, "wrong": wrong / n})  # fmt: skip
+            rows.append(
+                {
+                    "set": s,
+                    "form": form,
+                    "n": n,
+                    "accuracy": correct / n,
+                    "unresolved": unresolved / n,
+                    "wrong": wrong / n,
+                }
+            )
     return rows
 
 

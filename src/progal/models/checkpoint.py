@@ -106,8 +106,11 @@ def load_checkpoint(path: str | Path, variant: str | None = None) -> tuple[torch
             f"--variant {stored}"
         )
     if "sha256" not in payload:
-        print(f"[progal] warning: checkpoint {path} predates content hashes: its bytes "
-              f"cannot be verified (retrain it to add one)", file=sys.stderr)  # fmt: skip
+        print(
+            f"[progal] warning: checkpoint {path} predates content hashes: its bytes "
+            f"cannot be verified (retrain it to add one)",
+            file=sys.stderr,
+        )
     elif content_hash(stored, config, payload["state_dict"]) != payload["sha256"]:
         raise CheckpointError(
             f"checkpoint {path} does not match its content hash: its bytes changed after it "

@@ -20,9 +20,16 @@ def variant_rows() -> list[dict[str, Any]]:
         info = VARIANT_INFO[name]
         ref = REFERENCE.get(name, "base_oft" if name == "base_oft" else "progal")
         diff = "; ".join(f"{k}: {a!r} -> {b!r}" for k, (a, b) in config_diff(name).items())
-        rows.append({"variant": name, "policy": POLICIES[cfg.policy].__name__,
-                     "against": ref, "config diff": diff or "-",
-                     "changes": info.changes, "paper_row": info.paper_row})  # fmt: skip
+        rows.append(
+            {
+                "variant": name,
+                "policy": POLICIES[cfg.policy].__name__,
+                "against": ref,
+                "config diff": diff or "-",
+                "changes": info.changes,
+                "paper_row": info.paper_row,
+            }
+        )
     return rows
 
 

@@ -76,8 +76,13 @@ def track_demo(
     reads the demo's segmentation-id table; the learned one, the pixels through ``backbone``).
     With the learned detector and a ``tokens_out`` list, the frames' backbone tokens from the
     same forward pass are appended to it (the image policies' inputs, computed once)."""
-    det = make_detector(detector, labels=labels_from_demo(meta), backbone=backbone, noise=noise,
-                        seed=int(meta["episode_seed"]))  # fmt: skip
+    det = make_detector(
+        detector,
+        labels=labels_from_demo(meta),
+        backbone=backbone,
+        noise=noise,
+        seed=int(meta["episode_seed"]),
+    )
     cam = traj["obs"]["sensor_data"]["base_camera"]
     if detector == "learned":  # one batched backbone pass over the demo's frames
         from progal.perception.backbone import TOKEN_GRID
@@ -141,8 +146,9 @@ def track_segmentation_ids(traj: Any, states: list[EntityState]) -> dict[int, in
     return out
 
 
-def pair_correct(meta: dict[str, Any], traj: Any, states: list[EntityState],
-                 pairs: list[AlignmentPair]) -> list[bool]:  # fmt: skip
+def pair_correct(
+    meta: dict[str, Any], traj: Any, states: list[EntityState], pairs: list[AlignmentPair]
+) -> list[bool]:
     """Per sub-goal of the demo: whether e+ is the true target (privileged, evaluation only).
     A sub-goal without a pair counts as wrong; extra gripper events are ignored."""
     truth = meta["target_segmentation_ids"]

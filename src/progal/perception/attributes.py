@@ -27,8 +27,13 @@ from progal.envs.objects import RGBA, geometry
 from progal.envs.vocabulary import COLOURS, SIZES, ObjectSpec
 
 HUE_SIGMA = 0.05  # in hue units (1 = 360 degrees)
-SIZE_AXIS: dict[str, str] = {"block": "height", "mug": "height", "bottle": "height",
-                             "fruit": "width", "plate": "width"}  # fmt: skip
+SIZE_AXIS: dict[str, str] = {
+    "block": "height",
+    "mug": "height",
+    "bottle": "height",
+    "fruit": "width",
+    "plate": "width",
+}
 PROTOTYPE_HUES: np.ndarray = np.array([colorsys.rgb_to_hsv(*RGBA[c][:3])[0] for c in COLOURS])
 
 
@@ -46,8 +51,11 @@ def mean_hue(rgb_pixels: np.ndarray) -> float:
     weight = chroma  # = saturation x value
     if weight.sum() <= 0:
         return 0.0
-    return float(np.arctan2((weight * np.sin(angle)).sum(), (weight * np.cos(angle)).sum())
-                 / (2 * np.pi) % 1.0)  # fmt: skip
+    return float(
+        np.arctan2((weight * np.sin(angle)).sum(), (weight * np.cos(angle)).sum())
+        / (2 * np.pi)
+        % 1.0
+    )
 
 
 def colour_probabilities(rgb_pixels: np.ndarray) -> np.ndarray:

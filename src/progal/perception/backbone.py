@@ -61,9 +61,13 @@ SUBCELL_DIM = 4
 
 def _block(cin: int, cout: int) -> nn.Sequential:
     return nn.Sequential(
-        nn.Conv2d(cin, cout, 3, padding=1), nn.GroupNorm(4, cout), nn.ReLU(),
-        nn.Conv2d(cout, cout, 3, padding=1), nn.GroupNorm(4, cout), nn.ReLU(),
-    )  # fmt: skip
+        nn.Conv2d(cin, cout, 3, padding=1),
+        nn.GroupNorm(4, cout),
+        nn.ReLU(),
+        nn.Conv2d(cout, cout, 3, padding=1),
+        nn.GroupNorm(4, cout),
+        nn.ReLU(),
+    )
 
 
 def backbone_input(rgb: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
@@ -180,8 +184,10 @@ def frame_tokens(
     training arrays and computed the same way on every test frame."""
     out = []
     for i in range(0, len(rgb), batch):
-        x = backbone_input(torch.as_tensor(np.asarray(rgb[i : i + batch])),
-                           torch.as_tensor(np.asarray(depth[i : i + batch])))  # fmt: skip
+        x = backbone_input(
+            torch.as_tensor(np.asarray(rgb[i : i + batch])),
+            torch.as_tensor(np.asarray(depth[i : i + batch])),
+        )
         out.append(net.eval().tokens(x, grid).half())
     return torch.cat(out) if out else torch.zeros(0, grid * grid, net.token_dim).half()
 
@@ -232,8 +238,12 @@ def dense_targets(
         if n >= min_pixels:  # the peak on the pixel nearest the mask's mean, exactly 1 there
             cv, cu = np.round(np.argwhere(mask).mean(0))
             heat = np.maximum(heat, np.exp(-((vv - cv) ** 2 + (uu - cu) ** 2) / (2 * sigma**2)))
-    return {"class": cls, "colour": colour, "size": size,
-            "centre": np.round(heat * 255).astype(np.uint8)}  # fmt: skip
+    return {
+        "class": cls,
+        "colour": colour,
+        "size": size,
+        "centre": np.round(heat * 255).astype(np.uint8),
+    }
 
 
 def pretraining_frames(
@@ -244,8 +254,9 @@ def pretraining_frames(
     ``class`` / ``colour`` / ``size`` / ``centre`` as :func:`dense_targets`. Deterministic."""
     from progal.envs.demos import iter_demo_files
 
-    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("rgb", "depth", "class", "colour",
-                                                         "size", "centre")}  # fmt: skip
+    cols: dict[str, list[np.ndarray]] = {
+        k: [] for k in ("rgb", "depth", "class", "colour", "size", "centre")
+    }
     for meta, traj in iter_demo_files(demo_paths):
         cam = traj["obs"]["sensor_data"]["base_camera"]
         step = cfg.frame_stride
@@ -341,8 +352,13 @@ class BackbonePretraining(nn.Module):
         # a crop with no object pixels has no colour/size target: CE of an empty set is NaN
         l_col, l_size = torch.nan_to_num(l_col), torch.nan_to_num(l_size)
         loss = l_cls + l_col + l_size + self.cfg.centre_weight * l_ctr
-        return loss, {"loss": loss.detach(), "class": l_cls.detach(), "colour": l_col.detach(),
-                      "size": l_size.detach(), "centre": l_ctr.detach()}  # fmt: skip
+        return loss, {
+            "loss": loss.detach(),
+            "class": l_cls.detach(),
+            "colour": l_col.detach(),
+            "size": l_size.detach(),
+            "centre": l_ctr.detach(),
+        }
 
 
 def save_backbone(path: str | Path, net: DenseBackbone, cfg: BackboneConfig, meta: dict) -> Path:

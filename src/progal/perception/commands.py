@@ -78,9 +78,17 @@ def _rows(m: dict[str, Any]) -> list[dict]:
         e = np.concatenate([m["error_mm"][c] for c in pick])
         col = np.concatenate([m["colour_ok"][c] for c in pick])
         siz = np.concatenate([m["size_ok"][c] for c in pick])
-        rows.append({"category": cat, "n": len(e), "err_mean_mm": float(e.mean()),
-                     "err_p95_mm": float(np.percentile(e, 95)), "err_max_mm": float(e.max()),
-                     "colour_acc": float(col.mean()), "size_acc": float(siz.mean())})  # fmt: skip
+        rows.append(
+            {
+                "category": cat,
+                "n": len(e),
+                "err_mean_mm": float(e.mean()),
+                "err_p95_mm": float(np.percentile(e, 95)),
+                "err_max_mm": float(e.max()),
+                "colour_acc": float(col.mean()),
+                "size_acc": float(siz.mean()),
+            }
+        )
     return rows
 
 
@@ -91,8 +99,12 @@ def _configure_error(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed-offset", type=int, default=0, help="the first scene seed")
 
 
-@command("gsm-error", "GSM 3-D centroid error (mm) and colour/size accuracy on nominal scenes",
-         _configure_error, table=True)  # fmt: skip
+@command(
+    "gsm-error",
+    "GSM 3-D centroid error (mm) and colour/size accuracy on nominal scenes",
+    _configure_error,
+    table=True,
+)
 def gsm_error(args: argparse.Namespace) -> int:
     from progal.envs.commands import _suites
 
@@ -111,14 +123,20 @@ def _configure_alignment(p: argparse.ArgumentParser) -> None:
     p.add_argument("demos", nargs="+", help="suite directories (index.json) or shard .h5 files")
 
 
-@command("alignment-accuracy", "alignment pairs e+ against the demos' stored targets",
-         _configure_alignment, table=True)  # fmt: skip
+@command(
+    "alignment-accuracy",
+    "alignment pairs e+ against the demos' stored targets",
+    _configure_alignment,
+    table=True,
+)
 def alignment_accuracy_cmd(args: argparse.Namespace) -> int:
     from progal.perception.alignment import alignment_accuracy
 
     r = alignment_accuracy(args.demos)
-    rows = [{"suite": s, "pairs": v["pairs"], "accuracy": v["accuracy"]}
-            for s, v in sorted(r["per_suite"].items())]  # fmt: skip
+    rows = [
+        {"suite": s, "pairs": v["pairs"], "accuracy": v["accuracy"]}
+        for s, v in sorted(r["per_suite"].items())
+    ]
     rows.append({"suite": "all", "pairs": r["pairs"], "accuracy": r["accuracy"]})
     title = (
         f"alignment pairs ({r['episodes']} demos, "
@@ -128,8 +146,12 @@ def alignment_accuracy_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
-@command("pretrain-backbone", "pretrain the shared visual backbone on the profile's demo frames "
-         "(dense labels of every object; resumes)", profile=True)  # fmt: skip
+@command(
+    "pretrain-backbone",
+    "pretrain the shared visual backbone on the profile's demo frames "
+    "(dense labels of every object; resumes)",
+    profile=True,
+)
 def pretrain_backbone_cmd(args: argparse.Namespace) -> int:
     """Writes ``results/<profile>/checkpoints/backbone/``: ``backbone.pt`` (the weights with
     their config and provenance), ``train_state.pt`` (resume), ``pretrain.json`` (frames,
@@ -157,25 +179,38 @@ def pretrain_backbone_cmd(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     frames = pretraining_frames(dirs, cfg)
     load_s = time.perf_counter() - t0
-    print(f"[progal] {len(frames['rgb'])} pretraining frames from {len(dirs)} suites "
-          f"({load_s:.0f} s)")  # fmt: skip
+    print(
+        f"[progal] {len(frames['rgb'])} pretraining frames from {len(dirs)} suites ({load_s:.0f} s)"
+    )
     seed_everything(cfg.seed)
     model = BackbonePretraining(cfg, class_weights(frames["class"]))
-    tcfg = TrainConfig(steps=cfg.steps, batch_size=cfg.batch_size, lr=cfg.lr,
-                       warmup_steps=min(100, cfg.steps), checkpoint_every=500)  # fmt: skip
+    tcfg = TrainConfig(
+        steps=cfg.steps,
+        batch_size=cfg.batch_size,
+        lr=cfg.lr,
+        warmup_steps=min(100, cfg.steps),
+        checkpoint_every=500,
+    )
     source = {"demos": [repo_relative(d) for d in dirs], "frames": len(frames["rgb"])}
     meta = {"config": cfg.to_dict(), "name": "backbone", "data": source}
     result = train(model, frames, tcfg, cfg.seed, out / "train_state.pt", meta)
     save_backbone(backbone_path(profile), model.net, cfg, {"data": source})
-    summary = {"frames": len(frames["rgb"]), "steps": result.steps, "batch_size": cfg.batch_size,
-               "resumed_from": result.resumed_from, "final_losses": result.final_losses,
-               "frame_load_seconds": round(load_s, 1),
-               "train_seconds": round(result.seconds, 1),
-               "parameters": sum(p.numel() for p in model.net.parameters())}  # fmt: skip
+    summary = {
+        "frames": len(frames["rgb"]),
+        "steps": result.steps,
+        "batch_size": cfg.batch_size,
+        "resumed_from": result.resumed_from,
+        "final_losses": result.final_losses,
+        "frame_load_seconds": round(load_s, 1),
+        "train_seconds": round(result.seconds, 1),
+        "parameters": sum(p.numel() for p in model.net.parameters()),
+    }
     atomic_write_json(out / "pretrain.json", summary)
     write_run_record(out, cfg, profile=profile.to_dict(), train=dataclasses.asdict(tcfg))
-    print(f"[progal] backbone: {result.steps} steps in {result.seconds:.0f} s; "
-          f"losses {result.final_losses}")  # fmt: skip
+    print(
+        f"[progal] backbone: {result.steps} steps in {result.seconds:.0f} s; "
+        f"losses {result.final_losses}"
+    )
     return 0
 
 
@@ -189,9 +224,14 @@ def _configure_detector_eval(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", help="also write the rows to this JSON file (atomically)")
 
 
-@command("detector-eval", "learned against oracle detector on validation scenes: precision, "
-         "recall, attributes, centroid error", _configure_detector_eval, table=True,
-         profile=True)  # fmt: skip
+@command(
+    "detector-eval",
+    "learned against oracle detector on validation scenes: precision, "
+    "recall, attributes, centroid error",
+    _configure_detector_eval,
+    table=True,
+    profile=True,
+)
 def detector_eval_cmd(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -212,16 +252,35 @@ def detector_eval_cmd(args: argparse.Namespace) -> int:
         "oracle": lambda env: make_detector("oracle", labels=labels_from_env(env)),
     }
     perturbation = make_perturbation(args.perturbation) if args.perturbation else None
-    pooled = evaluate_detectors(detectors, _suites(args.suite), args.episodes, args.frames,
-                                args.stride, profile.render.resolution, perturbation)  # fmt: skip
-    rows = [{"detector": name, "perturbation": args.perturbation or "nominal", **summarise(p)}
-            for name, p in pooled.items()]  # fmt: skip
+    pooled = evaluate_detectors(
+        detectors,
+        _suites(args.suite),
+        args.episodes,
+        args.frames,
+        args.stride,
+        profile.render.resolution,
+        perturbation,
+    )
+    rows = [
+        {"detector": name, "perturbation": args.perturbation or "nominal", **summarise(p)}
+        for name, p in pooled.items()
+    ]
     if args.out:
-        atomic_write_json(args.out, {"backbone": repo_relative(backbone), "suite": args.suite,
-                                     "episodes_per_suite": args.episodes, "frames": args.frames,
-                                     "stride": args.stride, "split": "validation",
-                                     "rows": rows})  # fmt: skip
-    title = (f"detectors on validation scenes ({args.suite}, {args.episodes} scenes x "
-             f"{args.frames} frames), {args.perturbation or 'nominal'}")  # fmt: skip
+        atomic_write_json(
+            args.out,
+            {
+                "backbone": repo_relative(backbone),
+                "suite": args.suite,
+                "episodes_per_suite": args.episodes,
+                "frames": args.frames,
+                "stride": args.stride,
+                "split": "validation",
+                "rows": rows,
+            },
+        )
+    title = (
+        f"detectors on validation scenes ({args.suite}, {args.episodes} scenes x "
+        f"{args.frames} frames), {args.perturbation or 'nominal'}"
+    )
     print_table(rows, as_json=args.json, title=title)
     return 0

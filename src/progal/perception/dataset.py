@@ -65,8 +65,12 @@ def project_uv(point: np.ndarray, calib: dict, width: int, height: int) -> np.nd
     cam = ext[:, :3] @ np.asarray(point, np.float64) + ext[:, 3]
     if cam[2] <= 0:
         return np.full(2, -1.0, np.float32)
-    uv = np.array([(k[0, 0] * cam[0] / cam[2] + k[0, 2]) / width,
-                   (k[1, 1] * cam[1] / cam[2] + k[1, 2]) / height])  # fmt: skip
+    uv = np.array(
+        [
+            (k[0, 0] * cam[0] / cam[2] + k[0, 2]) / width,
+            (k[1, 1] * cam[1] / cam[2] + k[1, 2]) / height,
+        ]
+    )
     if not ((uv >= 0) & (uv < 1)).all():
         return np.full(2, -1.0, np.float32)
     return uv.astype(np.float32)
@@ -105,10 +109,25 @@ def build_training_arrays(
 
     if chunk < 1:
         raise ValueError(f"chunk={chunk!r}: at least 1")
-    cols: dict[str, list] = {k: [] for k in ("entity_feats", "entity_mask", "q", "actions",
-                                             "template_tokens", "instruction_emb", "positive",
-                                             "positive_uv", "episode", "step", "rgb",
-                                             "instr_id", "tokens", "oracle_maps")}  # fmt: skip
+    cols: dict[str, list] = {
+        k: []
+        for k in (
+            "entity_feats",
+            "entity_mask",
+            "q",
+            "actions",
+            "template_tokens",
+            "instruction_emb",
+            "positive",
+            "positive_uv",
+            "episode",
+            "step",
+            "rgb",
+            "instr_id",
+            "tokens",
+            "oracle_maps",
+        )
+    }
     instructions: list[str] = []
     net = None
     if with_images and backbone is not None:
@@ -121,8 +140,9 @@ def build_training_arrays(
     for ep, (meta, traj) in enumerate(episodes):
         shared: list = []  # the learned detector's pass also gives the frames' tokens
         share = net is not None and detector == "learned"
-        states = track_demo(meta, traj, config, noise, detector, backbone,
-                            tokens_out=shared if share else None)  # fmt: skip
+        states = track_demo(
+            meta, traj, config, noise, detector, backbone, tokens_out=shared if share else None
+        )
         pairs = {p.subgoal: p for p in alignment_pairs(meta, traj, states)}
         actions = np.asarray(traj["expert_actions"], np.float32)
         events = gripper_events(np.asarray(traj["actions"]))
@@ -171,10 +191,12 @@ def build_training_arrays(
         raise ValueError(f"no demo episodes in {[str(p) for p in demo_paths]}")
     images: dict[str, torch.Tensor | list[str]] = {}
     if with_images:
-        images = {"rgb": torch.from_numpy(np.stack(cols["rgb"])),
-                  "instr_id": torch.tensor(cols["instr_id"], dtype=torch.long),
-                  "oracle_maps": torch.cat(cols["oracle_maps"]),
-                  "instructions": instructions}  # fmt: skip
+        images = {
+            "rgb": torch.from_numpy(np.stack(cols["rgb"])),
+            "instr_id": torch.tensor(cols["instr_id"], dtype=torch.long),
+            "oracle_maps": torch.cat(cols["oracle_maps"]),
+            "instructions": instructions,
+        }
         if net is not None:
             images["tokens"] = torch.cat(cols["tokens"])
     return images | {

@@ -52,8 +52,10 @@ class Frame:
     def from_obs(cls, obs: dict[str, Any], camera: str = "base_camera") -> Frame:
         """From a ManiSkill observation dict (batched torch tensors, batch size 1)."""
         cam = obs["sensor_data"][camera]
-        arr = {k: np.asarray(cam[k][0].cpu().numpy() if hasattr(cam[k], "cpu") else cam[k][0])
-               for k in ("rgb", "depth", "segmentation")}  # fmt: skip
+        arr = {
+            k: np.asarray(cam[k][0].cpu().numpy() if hasattr(cam[k], "cpu") else cam[k][0])
+            for k in ("rgb", "depth", "segmentation")
+        }
         return cls(arr["rgb"], arr["depth"][..., 0], arr["segmentation"][..., 0])
 
     @classmethod
@@ -192,8 +194,12 @@ class SimDetector:
             if not true:
                 return None
             src = true[int(rng.integers(len(true)))]
-            return Detection(src.mask.copy(), src.box, _other_category(src.category, rng),
-                             float(rng.uniform(0.3, 0.8)))  # fmt: skip
+            return Detection(
+                src.mask.copy(),
+                src.box,
+                _other_category(src.category, rng),
+                float(rng.uniform(0.3, 0.8)),
+            )
         h, w = frame.depth.shape
         valid = np.argwhere(frame.depth > 0)
         if len(valid) == 0:

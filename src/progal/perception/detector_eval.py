@@ -49,8 +49,11 @@ def match(dets: list[Detection], truth: dict[int, np.ndarray]) -> list[tuple[int
             if inter:
                 iou[i, j] = inter / np.logical_or(d.mask, truth[k]).sum()
     rows, cols = linear_sum_assignment(-iou)
-    return [(int(r), ids[c], float(iou[r, c])) for r, c in zip(rows, cols, strict=True)
-            if iou[r, c] >= IOU_MATCH]  # fmt: skip
+    return [
+        (int(r), ids[c], float(iou[r, c]))
+        for r, c in zip(rows, cols, strict=True)
+        if iou[r, c] >= IOU_MATCH
+    ]
 
 
 def score_frame(
@@ -121,8 +124,13 @@ def evaluate_detectors(
     setup_render_env()
     pooled: dict[str, dict[str, list]] = {n: defaultdict(list) for n in detectors}
     for suite in suites:
-        env = gym.make(env_id(suite), obs_mode="rgb+depth+segmentation", render_backend="cpu",
-                       camera_resolution=resolution, perturbation=perturbation)  # fmt: skip
+        env = gym.make(
+            env_id(suite),
+            obs_mode="rgb+depth+segmentation",
+            render_backend="cpu",
+            camera_resolution=resolution,
+            perturbation=perturbation,
+        )
         u = env.unwrapped
         try:
             seeds = range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + episodes)
@@ -167,11 +175,15 @@ def summarise(pooled: dict[str, list]) -> dict[str, float]:
         v = pooled.get(key, [])
         return float(np.mean(v)) if len(v) else float("nan")
 
-    return {"frames": len(pooled["ms"]), "instances": int(gt),
-            "precision": tp / (tp + fp) if tp + fp else float("nan"),
-            "recall": tp / gt if gt else float("nan"),
-            "category_acc": acc("category_ok"), "colour_acc": acc("colour_ok"),
-            "size_acc": acc("size_ok"),
-            "centroid_mean_mm": float(err.mean()) if len(err) else float("nan"),
-            "centroid_p95_mm": float(np.percentile(err, 95)) if len(err) else float("nan"),
-            "ms_per_frame": float(np.mean(pooled["ms"]))}  # fmt: skip
+    return {
+        "frames": len(pooled["ms"]),
+        "instances": int(gt),
+        "precision": tp / (tp + fp) if tp + fp else float("nan"),
+        "recall": tp / gt if gt else float("nan"),
+        "category_acc": acc("category_ok"),
+        "colour_acc": acc("colour_ok"),
+        "size_acc": acc("size_ok"),
+        "centroid_mean_mm": float(err.mean()) if len(err) else float("nan"),
+        "centroid_p95_mm": float(np.percentile(err, 95)) if len(err) else float("nan"),
+        "ms_per_frame": float(np.mean(pooled["ms"])),
+    }

@@ -693,9 +693,10 @@ def check_cab_stats() -> list[AuditRow]:
     per_scene = total.value / n_scenes
     # integer object totals over the scenes that round to the printed mean
     sums = [
-        n for n in range(int(lo.value) * n_scenes, int(hi.value) * n_scenes + 1)
+        n
+        for n in range(int(lo.value) * n_scenes, int(hi.value) * n_scenes + 1)
         if abs(n / n_scenes - mean.value) <= mean.half_unit + 1e-9
-    ]  # fmt: skip
+    ]
     colors, cshare = _stat("Attributes", "colors"), _stat("Attributes", "color share")
     sizes, sshare = _stat("Attributes", "sizes"), _stat("Attributes", "size share")
     return [

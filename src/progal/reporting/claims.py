@@ -187,9 +187,19 @@ def _difference_claim(
     if value * direction <= 0:
         raise ValueError(f"{cid}: the paper's own numbers ({value:+g}) contradict the claim")
     return Claim(
-        cid, source, text, table, column, subject, reference, value, "difference", direction,
-        unit, note=note,
-    )  # fmt: skip
+        cid,
+        source,
+        text,
+        table,
+        column,
+        subject,
+        reference,
+        value,
+        "difference",
+        direction,
+        unit,
+        note=note,
+    )
 
 
 def _claims() -> list[Claim]:
@@ -244,40 +254,62 @@ def _claims() -> list[Claim]:
         kind = col.removeprefix("LI ").lower()
         out.append(
             Claim(
-                f"li-factor-{kind}", "abstract (line 39); introduction (line 59)",
-                "reduces language ignorance by 3x-4x", K, col, ours_k, "OpenVLA",
-                _ratio(K, ours_k, "OpenVLA", col), "ratio", -1, "x",
+                f"li-factor-{kind}",
+                "abstract (line 39); introduction (line 59)",
+                "reduces language ignorance by 3x-4x",
+                K,
+                col,
+                ours_k,
+                "OpenVLA",
+                _ratio(K, ours_k, "OpenVLA", col),
+                "ratio",
+                -1,
+                "x",
                 note="ratio of language-ignorance scores, OpenVLA / ProGAL",
             )
-        )  # fmt: skip
+        )
         for ref in (noGAC, l2f):
             out.append(
                 _difference_claim(
                     f"li-{kind}-vs-{'no-gac' if ref == noGAC else 'l-to-fast'}",
                     "results, language ignorance (line 493)",
                     "ProGAL-VLA obtains the lowest values (0.08, 0.14, 0.19)",
-                    K, ours_k, ref, col, "", direction=-1,
+                    K,
+                    ours_k,
+                    ref,
+                    col,
+                    "",
+                    direction=-1,
                 )
-            )  # fmt: skip
+            )
     # retrieval
     for col in ("N=8 R@1", "N=16 R@1", "N=32 R@1"):
         n = col.split()[0].lower().replace("=", "")
         out.append(
             _difference_claim(
-                f"recall1-{n}-vs-openvla", "abstract (line 39); results (line 491)",
-                "improves entity retrieval from 0.41 to 0.71 Recall@1", K, ours_k, "OpenVLA",
-                col, "",
+                f"recall1-{n}-vs-openvla",
+                "abstract (line 39); results (line 491)",
+                "improves entity retrieval from 0.41 to 0.71 Recall@1",
+                K,
+                ours_k,
+                "OpenVLA",
+                col,
+                "",
             )
-        )  # fmt: skip
+        )
         for ref in (noGAC, l2f):
             out.append(
                 _difference_claim(
                     f"recall1-{n}-vs-{'no-gac' if ref == noGAC else 'l-to-fast'}",
                     "results, retrieval (line 491)",
                     "Removing L_GAC or the verified bottleneck degrades performance",
-                    K, ours_k, ref, col, "",
+                    K,
+                    ours_k,
+                    ref,
+                    col,
+                    "",
                 )
-            )  # fmt: skip
+            )
     # CAB: every metric against OpenVLA and w/o L_GAC ("across all metrics", line 488)
     for col in (*R.CAB_COLUMNS, R.CAB_TOTAL):
         d = R.CAB_DIRECTION[col]
@@ -288,81 +320,167 @@ def _claims() -> list[Claim]:
                 source = "abstract (line 39); " + source
             out.append(
                 _difference_claim(
-                    f"cab-{col.lower().replace(' ', '-').replace('@', '')}-vs-{tag}", source,
+                    f"cab-{col.lower().replace(' ', '-').replace('@', '')}-vs-{tag}",
+                    source,
                     "surpasses both OpenVLA and the no-L_GAC variant across all metrics",
-                    C, ours_c, ref, col, unit, direction=d,
+                    C,
+                    ours_c,
+                    ref,
+                    col,
+                    unit,
+                    direction=d,
                 )
-            )  # fmt: skip
+            )
     out += [
         Claim(
-            "cab-aupr-vs-chance", "abstract (line 39)", "AUPR 0.79", C, "AUPR", ours_c,
+            "cab-aupr-vs-chance",
+            "abstract (line 39)",
+            "AUPR 0.79",
+            C,
+            "AUPR",
+            ours_c,
             "chance (prevalence 0.5: 1,200 / 2,400 ambiguous)",
-            round(R.value(C, ours_c, "AUPR") - 0.5, 6), "difference", 1, "",
+            round(R.value(C, ours_c, "AUPR") - 0.5, 6),
+            "difference",
+            1,
+            "",
             note="AUPR's chance level is the prevalence of ambiguous instructions",
         ),
         Claim(
-            "cab-unambig-not-harmed", "abstract (line 39); introduction (line 59)",
-            "without harming unambiguous success", C, "Unambig SR", ours_c, "OpenVLA",
-            _diff(C, ours_c, "OpenVLA", "Unambig SR"), "non_inferiority", 1, "",
+            "cab-unambig-not-harmed",
+            "abstract (line 39); introduction (line 59)",
+            "without harming unambiguous success",
+            C,
+            "Unambig SR",
+            ours_c,
+            "OpenVLA",
+            _diff(C, ours_c, "OpenVLA", "Unambig SR"),
+            "non_inferiority",
+            1,
+            "",
         ),
         Claim(
-            "success-li-success", "results, language ignorance (line 484)",
+            "success-li-success",
+            "results, language ignorance (line 484)",
             "Conditioning on g_t yields both the highest success rate",
-            "fig:success_LI", "success rate", "pi_fast on g_t", "pi_fast on L", None,
-            "direction", 1, "", note="the figure's source prints no numbers",
-        ),
-        Claim(
-            "success-li-li", "results, language ignorance (line 484)",
-            "... and the lowest language ignorance", "fig:success_LI", "language ignorance",
-            "pi_fast on g_t", "pi_fast on L", None, "direction", -1, "",
+            "fig:success_LI",
+            "success rate",
+            "pi_fast on g_t",
+            "pi_fast on L",
+            None,
+            "direction",
+            1,
+            "",
             note="the figure's source prints no numbers",
         ),
         Claim(
-            "success-li-s-vs-l", "results, language ignorance (line 484)",
-            "Using s_t reduces this effect slightly", "fig:success_LI", "language ignorance",
-            "pi_fast on s_t", "pi_fast on L", None, "direction", -1, "",
+            "success-li-li",
+            "results, language ignorance (line 484)",
+            "... and the lowest language ignorance",
+            "fig:success_LI",
+            "language ignorance",
+            "pi_fast on g_t",
+            "pi_fast on L",
+            None,
+            "direction",
+            -1,
+            "",
+            note="the figure's source prints no numbers",
+        ),
+        Claim(
+            "success-li-s-vs-l",
+            "results, language ignorance (line 484)",
+            "Using s_t reduces this effect slightly",
+            "fig:success_LI",
+            "language ignorance",
+            "pi_fast on s_t",
+            "pi_fast on L",
+            None,
+            "direction",
+            -1,
+            "",
             note="the figure's source prints no numbers",
         ),
         # supplement, extended results
         _difference_claim(
-            "drift-vs-oft+", "supplement, granular robustness (line 1149)",
-            "ProGAL-VLA retains 68.2% success", R.BREAKDOWN, R.OURS_LIBERO, oft, "Joint Drift",
+            "drift-vs-oft+",
+            "supplement, granular robustness (line 1149)",
+            "ProGAL-VLA retains 68.2% success",
+            R.BREAKDOWN,
+            R.OURS_LIBERO,
+            oft,
+            "Joint Drift",
             "points",
         ),
         _difference_claim(
-            "jitter-vs-oft+", "supplement, granular robustness (line 1152)",
-            "substantially outperforming both baselines", R.BREAKDOWN, R.OURS_LIBERO, oft,
-            "Joint Jitter", "points",
+            "jitter-vs-oft+",
+            "supplement, granular robustness (line 1152)",
+            "substantially outperforming both baselines",
+            R.BREAKDOWN,
+            R.OURS_LIBERO,
+            oft,
+            "Joint Jitter",
+            "points",
         ),
         _difference_claim(
-            "viewpoint-vs-oft+", "supplement, granular robustness (line 1159)",
-            "ProGAL-VLA maintains 85.1% success", R.BREAKDOWN, R.OURS_LIBERO, oft,
-            "Viewpoint Shift", "points",
+            "viewpoint-vs-oft+",
+            "supplement, granular robustness (line 1159)",
+            "ProGAL-VLA maintains 85.1% success",
+            R.BREAKDOWN,
+            R.OURS_LIBERO,
+            oft,
+            "Viewpoint Shift",
+            "points",
         ),
         _difference_claim(
-            "fov-vs-oft+", "supplement, granular robustness (line 1162)",
-            "91.7% robustness under FOV changes", R.BREAKDOWN, R.OURS_LIBERO, oft,
-            "FOV Change", "points",
+            "fov-vs-oft+",
+            "supplement, granular robustness (line 1162)",
+            "91.7% robustness under FOV changes",
+            R.BREAKDOWN,
+            R.OURS_LIBERO,
+            oft,
+            "FOV Change",
+            "points",
         ),
         _difference_claim(
-            "grounding-fail-vs-openvla", "supplement, failure modes (lines 1190-1191)",
-            "reduces this failure type to 6.3%", R.FAILURE, "ProGAL-VLA", "OpenVLA",
-            "Grounding Fail", "points", direction=-1,
+            "grounding-fail-vs-openvla",
+            "supplement, failure modes (lines 1190-1191)",
+            "reduces this failure type to 6.3%",
+            R.FAILURE,
+            "ProGAL-VLA",
+            "OpenVLA",
+            "Grounding Fail",
+            "points",
+            direction=-1,
         ),
         _difference_claim(
-            "grounding-fail-vs-no-gac", "supplement, failure modes (line 1200)",
-            "Removing L_GAC increases grounding failures from 6.3% to 22.4%", R.FAILURE,
-            "ProGAL-VLA", noGAC, "Grounding Fail", "points", direction=-1,
+            "grounding-fail-vs-no-gac",
+            "supplement, failure modes (line 1200)",
+            "Removing L_GAC increases grounding failures from 6.3% to 22.4%",
+            R.FAILURE,
+            "ProGAL-VLA",
+            noGAC,
+            "Grounding Fail",
+            "points",
+            direction=-1,
         ),
         Claim(
-            "latency-total", "results, runtime (line 496)",
-            "total end-to-end latency of approx. 107.5 +- 66.0 ms (9.31 FPS)", R.LATENCY,
-            "Total", "ProGAL-VLA", "-", R.value(R.LATENCY, "mean", "Total"), "difference", 1,
-            "ms", testable=False,
+            "latency-total",
+            "results, runtime (line 496)",
+            "total end-to-end latency of approx. 107.5 +- 66.0 ms (9.31 FPS)",
+            R.LATENCY,
+            "Total",
+            "ProGAL-VLA",
+            "-",
+            R.value(R.LATENCY, "mean", "Total"),
+            "difference",
+            1,
+            "ms",
+            testable=False,
             stated="per-step latency 96.4 ms (table; the text says 107.5 ms)",
             note="hardware-specific (7B backbones on GPUs); the table and text also disagree",
         ),
-    ]  # fmt: skip
+    ]
     ids = [c.id for c in out]
     if len(set(ids)) != len(ids):
         raise ValueError("duplicate claim ids")
@@ -378,8 +496,11 @@ def _coerce(x: Ours | Mapping | Sequence | float | None) -> Ours:
         return x or Ours(None)
     if isinstance(x, Mapping):
         interval = x.get("interval")
-        return Ours(x.get("value"), tuple(interval) if interval is not None else None,
-                    str(x.get("source", "")))  # fmt: skip
+        return Ours(
+            x.get("value"),
+            tuple(interval) if interval is not None else None,
+            str(x.get("source", "")),
+        )
     if isinstance(x, int | float):
         return Ours(float(x))
     value, interval = x
@@ -417,9 +538,20 @@ def claims_table(
         v, why = decide(c, o.value, o.interval)
         lo, hi = o.interval if o.interval is not None else (None, None)
         out.append(
-            ClaimRow(c.id, c.source, c.text, c.comparison, c.paper_value, o.value, lo, hi, v,
-                     why, o.source)
-        )  # fmt: skip
+            ClaimRow(
+                c.id,
+                c.source,
+                c.text,
+                c.comparison,
+                c.paper_value,
+                o.value,
+                lo,
+                hi,
+                v,
+                why,
+                o.source,
+            )
+        )
     return out
 
 

@@ -59,18 +59,26 @@ def validation_curves(results_dir: str | Path) -> list[dict[str, Any]]:
         point = read_json(path)
         for snap in point["curve"]:
             rate = wilson(snap["validation_successes"], snap["validation_episodes"])
-            rows.append({
-                # a plateau run is named by its folder (point, demos fraction, cap)
-                "source": source, "variant": point["variant"],
-                "point": path.parent.name if source == "plateau" else point["point"],
-                "demos_fraction": point.get("demos_fraction", 1.0),
-                "lr": point["lr"], "width": point["width"], "chunk": point["chunk"],
-                "steps": snap["steps"], "successes": rate.successes, "episodes": rate.n,
-                "rate": snap["validation_rate"], "wilson_low": rate.low,
-                "wilson_high": rate.high,
-                **{f"{suite} successes": n for suite, n in sorted(snap["per_suite"].items())},
-                "file": path.relative_to(results_dir).as_posix(),
-            })  # fmt: skip
+            rows.append(
+                {
+                    # a plateau run is named by its folder (point, demos fraction, cap)
+                    "source": source,
+                    "variant": point["variant"],
+                    "point": path.parent.name if source == "plateau" else point["point"],
+                    "demos_fraction": point.get("demos_fraction", 1.0),
+                    "lr": point["lr"],
+                    "width": point["width"],
+                    "chunk": point["chunk"],
+                    "steps": snap["steps"],
+                    "successes": rate.successes,
+                    "episodes": rate.n,
+                    "rate": snap["validation_rate"],
+                    "wilson_low": rate.low,
+                    "wilson_high": rate.high,
+                    **{f"{suite} successes": n for suite, n in sorted(snap["per_suite"].items())},
+                    "file": path.relative_to(results_dir).as_posix(),
+                }
+            )
     return rows
 
 
@@ -89,7 +97,16 @@ def loss_curves(results_dir: str | Path) -> list[dict[str, Any]]:
     for path in loss_files(results_dir):
         run = path.parent.relative_to(results_dir).as_posix()
         for row in sorted(read_jsonl(path), key=lambda r: r["step"]):
-            rows += [{"run": run, "step": row["step"], "term": term, "value": value,
-                      "window": row["window"], "lr": row["lr"], "seconds": row["seconds"]}
-                     for term, value in sorted(row["losses"].items())]  # fmt: skip
+            rows += [
+                {
+                    "run": run,
+                    "step": row["step"],
+                    "term": term,
+                    "value": value,
+                    "window": row["window"],
+                    "lr": row["lr"],
+                    "seconds": row["seconds"],
+                }
+                for term, value in sorted(row["losses"].items())
+            ]
     return rows

@@ -72,10 +72,16 @@ def _table(
         for j, (column, printed) in enumerate(zip(columns, cells, strict=True)):
             out.append(
                 Reported(
-                    table, name, column, float(printed), printed, units[j], line,
+                    table,
+                    name,
+                    column,
+                    float(printed),
+                    printed,
+                    units[j],
+                    line,
                     bold=str(j) in bold,
                 )
-            )  # fmt: skip
+            )
     return out
 
 
@@ -317,18 +323,39 @@ TEXT_QUOTES = [
 #: Claims in words rather than cells, as numbers (the audit checks them against the tables).
 WORD_CLAIMS = [
     Reported(
-        CORE, "OpenVLA / ProGAL (Ours)", "LI reduction factor (low)", 3, "3", "x", 39, "abstract",
+        CORE,
+        "OpenVLA / ProGAL (Ours)",
+        "LI reduction factor (low)",
+        3,
+        "3",
+        "x",
+        39,
+        "abstract",
         note="'reduces language ignorance by 3x-4x'",
     ),
     Reported(
-        CORE, "OpenVLA / ProGAL (Ours)", "LI reduction factor (high)", 4, "4", "x", 39, "abstract",
+        CORE,
+        "OpenVLA / ProGAL (Ours)",
+        "LI reduction factor (high)",
+        4,
+        "4",
+        "x",
+        39,
+        "abstract",
         note="'reduces language ignorance by 3x-4x'",
     ),
     Reported(
-        LIBERO, OURS_LIBERO, "columns with the best score", 6, "six", "of 8 columns", 481, "text",
+        LIBERO,
+        OURS_LIBERO,
+        "columns with the best score",
+        6,
+        "six",
+        "of 8 columns",
+        481,
+        "text",
         note="'attains the best score in six of eight columns'",
     ),
-]  # fmt: skip
+]
 
 #: Figures the artifact redraws whose LaTeX source carries no numbers (images only).
 FIGURES_WITHOUT_NUMBERS = {

@@ -120,8 +120,11 @@ def expected(results_dir: str | Path) -> Expected:
         profile = None
     if profile is not None and profile.results_dir.resolve() == root.resolve():
         return Expected(profile.name, tuple(profile.variants), tuple(profile.seeds))
-    found = {int(m.group(1)) for p in root.glob("eval/**/seed*.json")
-             if (m := re.match(r"seed(\d+)", p.name))}  # fmt: skip
+    found = {
+        int(m.group(1))
+        for p in root.glob("eval/**/seed*.json")
+        if (m := re.match(r"seed(\d+)", p.name))
+    }
     return Expected(None, None, tuple(sorted(found)) or (0,))
 
 
@@ -176,26 +179,40 @@ def cab_per_seed(
             path = _cab_dir(root, variant) / f"seed{seed}_metrics.json"
             status = want.status(variant, path, root)
             if status != EVALUATED:
-                rows += [{"variant": variant, "gate": gate, "seed": seed, "status": status,
-                          "paper_row": CAB_PAPER_ROWS.get((variant, gate), "")}
-                         for gate in gates_for(variant)]  # fmt: skip
+                rows += [
+                    {
+                        "variant": variant,
+                        "gate": gate,
+                        "seed": seed,
+                        "status": status,
+                        "paper_row": CAB_PAPER_ROWS.get((variant, gate), ""),
+                    }
+                    for gate in gates_for(variant)
+                ]
                 continue
             for t in read_json(path)["table"]:
                 n_amb = int(t["n_ambiguous"])
                 n_unamb = int(t["n"]) - n_amb
-                rows.append({
-                    "variant": variant, "gate": t["gate"], "seed": seed, "status": status,
-                    "paper_row": CAB_PAPER_ROWS.get((variant, t["gate"]), ""),
-                    "scored_on": t.get("scored_on", ""), "n": int(t["n"]),
-                    "n_ambiguous": n_amb, "aupr_chance": t["aupr_chance"],
-                    **{k: t.get(k) for k in CAB_COLUMNS},
-                    "threshold": t.get("threshold"),
-                    "clarified_ambiguous": _count(t.get("clar_at_ambig"), n_amb),
-                    "unambiguous_done": _count(t.get("unambig_sr"), n_unamb),
-                    "n_unambiguous": n_unamb,
-                    "planner_refusals": t.get("planner_refusals"),
-                    "file": _relative(path, root),
-                })  # fmt: skip
+                rows.append(
+                    {
+                        "variant": variant,
+                        "gate": t["gate"],
+                        "seed": seed,
+                        "status": status,
+                        "paper_row": CAB_PAPER_ROWS.get((variant, t["gate"]), ""),
+                        "scored_on": t.get("scored_on", ""),
+                        "n": int(t["n"]),
+                        "n_ambiguous": n_amb,
+                        "aupr_chance": t["aupr_chance"],
+                        **{k: t.get(k) for k in CAB_COLUMNS},
+                        "threshold": t.get("threshold"),
+                        "clarified_ambiguous": _count(t.get("clar_at_ambig"), n_amb),
+                        "unambiguous_done": _count(t.get("unambig_sr"), n_unamb),
+                        "n_unambiguous": n_unamb,
+                        "planner_refusals": t.get("planner_refusals"),
+                        "file": _relative(path, root),
+                    }
+                )
     return rows
 
 
@@ -244,11 +261,17 @@ def cab_summary(per_seed: list[dict[str, Any]]) -> list[dict[str, Any]]:
             row[key] = _mean(values)
             spread = None if row[key] is None or len(values) < 2 else max(values) - min(values)
             row[f"{key}_spread"] = spread
-        for name, k, n in (("clar_at_ambig", "clarified_ambiguous", "n_ambiguous"),
-                           ("unambig_sr", "unambiguous_done", "n_unambiguous")):  # fmt: skip
+        for name, k, n in (
+            ("clar_at_ambig", "clarified_ambiguous", "n_ambiguous"),
+            ("unambig_sr", "unambiguous_done", "n_unambiguous"),
+        ):
             pooled = _pooled_rate(done, k, n)
-            row |= {f"{name}_k": pooled["k"], f"{name}_n": pooled["n"],
-                    f"{name}_low": pooled["low"], f"{name}_high": pooled["high"]}  # fmt: skip
+            row |= {
+                f"{name}_k": pooled["k"],
+                f"{name}_n": pooled["n"],
+                f"{name}_low": pooled["low"],
+                f"{name}_high": pooled["high"],
+            }
         row["planner_refusals"] = sum(r["planner_refusals"] or 0 for r in done) if done else None
         out.append(row)
     return out
@@ -296,20 +319,40 @@ def cab_curves(
                 in_file = {t["gate"]: t.get("aurc") for t in read_json(metrics_path)["table"]}
             correct = np.array([r["correct"] for r in target], float)
             source = test_path if split == "test" else val_path
-            base = {"variant": variant, "seed": seed, "split": split, "n": len(target),
-                    "file": _relative(source, root)}  # fmt: skip
+            base = {
+                "variant": variant,
+                "seed": seed,
+                "split": split,
+                "n": len(target),
+                "file": _relative(source, root),
+            }
             orderings = [(g, *gated_scores(g, val, target)) for g in gates_for(variant)]
             for gate, score, _ in orderings:
                 coverage, risk = risk_coverage(-score, 1 - correct)
-                out.append({**base, "gate": gate, "coverage": coverage.tolist(),
-                            "risk": risk.tolist(), "aurc": aurc(-score, 1 - correct),
-                            "aurc_file": in_file.get(gate),
-                            "paper_row": CAB_PAPER_ROWS.get((variant, gate), "")})  # fmt: skip
+                out.append(
+                    {
+                        **base,
+                        "gate": gate,
+                        "coverage": coverage.tolist(),
+                        "risk": risk.tolist(),
+                        "aurc": aurc(-score, 1 - correct),
+                        "aurc_file": in_file.get(gate),
+                        "paper_row": CAB_PAPER_ROWS.get((variant, gate), ""),
+                    }
+                )
             best = 2 * correct - np.arange(len(correct)) / len(correct)  # no ties, correct first
             coverage, risk = risk_coverage(best, 1 - correct)
-            out.append({**base, "gate": "oracle", "coverage": coverage.tolist(),
-                        "risk": risk.tolist(), "aurc": aurc(best, 1 - correct),
-                        "aurc_file": None, "paper_row": ""})  # fmt: skip
+            out.append(
+                {
+                    **base,
+                    "gate": "oracle",
+                    "coverage": coverage.tolist(),
+                    "risk": risk.tolist(),
+                    "aurc": aurc(best, 1 - correct),
+                    "aurc_file": None,
+                    "paper_row": "",
+                }
+            )
     return out
 
 
@@ -353,14 +396,24 @@ def retrieval_rows(
             checkpoint = "own" if path == own else f"other ({doc['checkpoint_sha256'][:12]})"
             for r in doc["rows"]:
                 rate = wilson(round(r["recall"] * r["queries"]), r["queries"])
-                out.append({
-                    "variant": variant, "checkpoint": checkpoint, "status": EVALUATED,
-                    "split": doc.get("split", "validation"), "negatives": r["negatives"],
-                    "cell": _cell(r["n"], r["k"]), "n": r["n"], "k": r["k"],
-                    "queries": r["queries"], "recall": r["recall"], "low": rate.low,
-                    "high": rate.high, "sha256": doc["checkpoint_sha256"][:12],
-                    "file": _relative(path, root),
-                })  # fmt: skip
+                out.append(
+                    {
+                        "variant": variant,
+                        "checkpoint": checkpoint,
+                        "status": EVALUATED,
+                        "split": doc.get("split", "validation"),
+                        "negatives": r["negatives"],
+                        "cell": _cell(r["n"], r["k"]),
+                        "n": r["n"],
+                        "k": r["k"],
+                        "queries": r["queries"],
+                        "recall": r["recall"],
+                        "low": rate.low,
+                        "high": rate.high,
+                        "sha256": doc["checkpoint_sha256"][:12],
+                        "file": _relative(path, root),
+                    }
+                )
     return out
 
 
@@ -410,10 +463,22 @@ def li_per_seed(files: list[LiFile]) -> list[dict[str, Any]]:
         if doc is None:
             out.append({"variant": variant, "seed": seed, "status": status})
             continue
-        out += [{"variant": variant, "seed": seed, "split": doc.get("split", ""),
-                 "status": status, "type": t["kind"], "scenes": t["scenes"], "k": t["k"],
-                 "lambda": t["lambda"], "low": t["low"], "high": t["high"], "file": file}
-                for t in doc["table"]]  # fmt: skip
+        out += [
+            {
+                "variant": variant,
+                "seed": seed,
+                "split": doc.get("split", ""),
+                "status": status,
+                "type": t["kind"],
+                "scenes": t["scenes"],
+                "k": t["k"],
+                "lambda": t["lambda"],
+                "low": t["low"],
+                "high": t["high"],
+                "file": file,
+            }
+            for t in doc["table"]
+        ]
     return out
 
 
@@ -449,10 +514,20 @@ def li_pooled(files: list[LiFile]) -> list[dict[str, Any]]:
                 raise ValueError(f"{variant} {kind}: seeds probed with different k {ks[kind]}")
             row = lambda_index(probes[kind], next(iter(ks[kind])))
             split = ", ".join(sorted({doc.get("split", "") for _, _, doc in found if doc}))
-            out.append({"variant": variant, "split": split, "status": status,
-                        "seeds": ", ".join(map(str, seeds)), "type": kind,
-                        "scenes": row["scenes"], "k": row["k"], "lambda": row["lambda"],
-                        "low": row["low"], "high": row["high"]})  # fmt: skip
+            out.append(
+                {
+                    "variant": variant,
+                    "split": split,
+                    "status": status,
+                    "seeds": ", ".join(map(str, seeds)),
+                    "type": kind,
+                    "scenes": row["scenes"],
+                    "k": row["k"],
+                    "lambda": row["lambda"],
+                    "low": row["low"],
+                    "high": row["high"],
+                }
+            )
     return out
 
 
@@ -475,8 +550,11 @@ def core_table(
                 r for r in mine if r.get("negatives") == "marginal" and (r["n"], r["k"]) == (n, k)
             ]
             cell = hit[0] if hit else {}
-            row |= {_cell(n, k): cell.get("recall"), f"{_cell(n, k)} low": cell.get("low"),
-                    f"{_cell(n, k)} high": cell.get("high")}  # fmt: skip
+            row |= {
+                _cell(n, k): cell.get("recall"),
+                f"{_cell(n, k)} low": cell.get("low"),
+                f"{_cell(n, k)} high": cell.get("high"),
+            }
         mine = [r for r in li if r["variant"] == variant]
         row["language ignorance"] = (
             mine[0]["status"] if mine else "not in the LI plan (evaluation/plan.py)"
@@ -485,8 +563,11 @@ def core_table(
             hit = [r for r in mine if r.get("type") == kind]
             cell = hit[0] if hit else {}
             col = f"LI {kind.capitalize()}"
-            row |= {col: cell.get("lambda"), f"{col} low": cell.get("low"),
-                    f"{col} high": cell.get("high")}  # fmt: skip
+            row |= {
+                col: cell.get("lambda"),
+                f"{col} low": cell.get("low"),
+                f"{col} high": cell.get("high"),
+            }
         out.append(row)
     return out
 
@@ -524,11 +605,19 @@ def nominal_success(
             out.append({"variant": variant, "status": status})
             continue
         rate = pooled["rate"]
-        out.append({"variant": variant, "status": EVALUATED,
-                    "split": ", ".join(pooled["splits"]),
-                    "seeds": ", ".join(map(str, pooled["seeds"])), "successes": rate.successes,
-                    "n": rate.n, "rate": rate.rate, "low": rate.low,
-                    "high": rate.high})  # fmt: skip
+        out.append(
+            {
+                "variant": variant,
+                "status": EVALUATED,
+                "split": ", ".join(pooled["splits"]),
+                "seeds": ", ".join(map(str, pooled["seeds"])),
+                "successes": rate.successes,
+                "n": rate.n,
+                "rate": rate.rate,
+                "low": rate.low,
+                "high": rate.high,
+            }
+        )
     return out
 
 
@@ -538,8 +627,11 @@ def validation_success(results_dir: str | Path, variants: Sequence[str]) -> list
     from progal.reporting.curves import validation_curves
 
     keep = set(variants)
-    return [r for r in validation_curves(results_dir)
-            if r["source"] == "ablation" and r["variant"] in keep]  # fmt: skip
+    return [
+        r
+        for r in validation_curves(results_dir)
+        if r["source"] == "ablation" and r["variant"] in keep
+    ]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -566,11 +658,20 @@ def latency_rows(
             out.append({"variant": variant, "status": status})
             continue
         doc = read_json(path)
-        out += [{"variant": variant, "status": status, "component": r["component"],
-                 "value": r["value"], "unit": r["unit"],
-                 "paper_column": LATENCY_PAPER_COLUMNS.get(r["component"], ""),
-                 "episodes": doc["episodes"], "machine": doc["machine"],
-                 "file": _relative(path, root)} for r in doc["table"]]  # fmt: skip
+        out += [
+            {
+                "variant": variant,
+                "status": status,
+                "component": r["component"],
+                "value": r["value"],
+                "unit": r["unit"],
+                "paper_column": LATENCY_PAPER_COLUMNS.get(r["component"], ""),
+                "episodes": doc["episodes"],
+                "machine": doc["machine"],
+                "file": _relative(path, root),
+            }
+            for r in doc["table"]
+        ]
     return out
 
 

@@ -175,8 +175,15 @@ def power(
             y = terciles(proj + delta * sigma * z[ep, lang])
             hits += randomisation_p(lang, y, strata, k, n_rand, rng)[1] < ALPHA
         lo, hi = wilson(hits, replicates)
-        out.append({"delta": delta, "rejection_rate": r6(hits / replicates), "lo": r6(lo),
-                    "hi": r6(hi), "replicates": replicates})  # fmt: skip
+        out.append(
+            {
+                "delta": delta,
+                "rejection_rate": r6(hits / replicates),
+                "lo": r6(lo),
+                "hi": r6(hi),
+                "replicates": replicates,
+            }
+        )
     return out
 
 
@@ -185,8 +192,9 @@ def verdict(p: float, power_rows: list[dict[str, Any]]) -> tuple[str, float | No
     if p < ALPHA:
         return "fails", None
     size = next(r for r in power_rows if r["delta"] == 0.0)
-    mde = next((r["delta"] for r in power_rows if r["delta"] > 0 and r["rejection_rate"] >= 0.8),
-               None)  # fmt: skip
+    mde = next(
+        (r["delta"] for r in power_rows if r["delta"] > 0 and r["rejection_rate"] >= 0.8), None
+    )
     if size["lo"] <= ALPHA and mde is not None and mde <= 0.5:
         return "holds", mde
     return "inconclusive", mde
@@ -252,20 +260,38 @@ def check_bottleneck(
     y = terciles(proj)
     test = g_test(lang, y, strata)
     _, p_rand = randomisation_p(lang, y, strata, k, n_rand, np.random.default_rng([seed, 8]))
-    pw = power(proj, episode, strata, k=k, replicates=replicates, n_rand=n_rand_power,
-               seed=seed)  # fmt: skip
+    pw = power(proj, episode, strata, k=k, replicates=replicates, n_rand=n_rand_power, seed=seed)
     v, mde = verdict(p_rand, pw)
     change = float(np.abs(all_a - all_a[:, :1]).max())
-    base = {"variant": variant, "n": n, "K": k, "episodes": len(found),
-            "episodes_with_K": int((found >= k).sum()), "strata": int(test.strata)}  # fmt: skip
+    base = {
+        "variant": variant,
+        "n": n,
+        "K": k,
+        "episodes": len(found),
+        "episodes_with_K": int((found >= k).sum()),
+        "strata": int(test.strata),
+    }
     rows = [
-        {**base, "row": "G-test", "statistic": r6(test.statistic), "dof": test.dof,
-         "p_chi2": r6(test.p_value), "p_value": r6(p_rand), "n_rand": n_rand,
-         "mde": mde, "expected": expected, "verdict": v},
-        {**base, "row": "exact", "max_action_change": r6(change),
-         "pi_fast_reads_L": bool(policy.config.fast_gets_language),
-         "verdict": "holds" if change <= 1e-6 else "fails"},
-    ]  # fmt: skip
+        {
+            **base,
+            "row": "G-test",
+            "statistic": r6(test.statistic),
+            "dof": test.dof,
+            "p_chi2": r6(test.p_value),
+            "p_value": r6(p_rand),
+            "n_rand": n_rand,
+            "mde": mde,
+            "expected": expected,
+            "verdict": v,
+        },
+        {
+            **base,
+            "row": "exact",
+            "max_action_change": r6(change),
+            "pi_fast_reads_L": bool(policy.config.fast_gets_language),
+            "verdict": "holds" if change <= 1e-6 else "fails",
+        },
+    ]
     rows += [{**base, "row": "power", **r} for r in pw]
     return rows
 
@@ -288,12 +314,26 @@ def run(
     loaded, used, missing = existing_policies(checkpoints)
     for name, policy in loaded:
         expected = "fails" if policy.config.fast_gets_language else "holds"
-        rows += check_bottleneck(name, policy, data, k=k, replicates=replicates, n_rand=n_rand,
-                                 seed=seed, expected=expected)  # fmt: skip
+        rows += check_bottleneck(
+            name,
+            policy,
+            data,
+            k=k,
+            replicates=replicates,
+            n_rand=n_rand,
+            seed=seed,
+            expected=expected,
+        )
     return record(
-        "bottleneck", rows, checkpoints=used, missing_checkpoints=missing,
-        arrays=provenance(arrays), n=len(data["q"]), seed=seed, alpha=ALPHA,
+        "bottleneck",
+        rows,
+        checkpoints=used,
+        missing_checkpoints=missing,
+        arrays=provenance(arrays),
+        n=len(data["q"]),
+        seed=seed,
+        alpha=ALPHA,
         L="index of K same-plan instructions, drawn uniformly per frame",
         a="pi_fast's first action, terciles of its first principal component",
         conditioner="strata (episode, s_t); (g_t, q_t) fixed per frame by design",
-    )  # fmt: skip
+    )

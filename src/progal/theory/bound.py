@@ -210,15 +210,26 @@ def check_bound(
         mean_log = float(np.mean(logn))
         rows.append(
             BoundRow(
-                variant=variant, sampler=sampler, N=n, frames=len(frames),
-                episodes=len(np.unique(ep)), log_n=r6(mean_log), loss=r6(float(loss.mean())),
-                bound=r6(bound), lo=r6(lo), hi=r6(hi), mi=r6(info["mi"]),
-                mi_lo=r6(info["mi_lo"]), mi_hi=r6(info["mi_hi"]), entropy_s=r6(info["hs"]),
+                variant=variant,
+                sampler=sampler,
+                N=n,
+                frames=len(frames),
+                episodes=len(np.unique(ep)),
+                log_n=r6(mean_log),
+                loss=r6(float(loss.mean())),
+                bound=r6(bound),
+                lo=r6(lo),
+                hi=r6(hi),
+                mi=r6(info["mi"]),
+                mi_lo=r6(info["mi_lo"]),
+                mi_hi=r6(info["mi_hi"]),
+                entropy_s=r6(info["hs"]),
                 marginal_negatives=sampler == "marginal",
-                saturated=bool(bound >= 0.9 * mean_log), exceeds_entropy=bool(lo > info["hs"]),
+                saturated=bool(bound >= 0.9 * mean_log),
+                exceeds_entropy=bool(lo > info["hs"]),
                 verdict=verdict(lo, hi, info["mi_lo"], info["mi_hi"]),
             )
-        )  # fmt: skip
+        )
 
     for n in ns:
         rng = np.random.default_rng([seed, n, 0])
@@ -250,12 +261,21 @@ def run(
     rows = []
     loaded, used, missing = existing_policies(checkpoints)
     for name, policy in loaded:
-        rows += [r.to_json() for r in check_bound(name, policy, data, ns=ns, trials=trials,
-                                                  n_boot=n_boot, seed=seed)]  # fmt: skip
+        rows += [
+            r.to_json()
+            for r in check_bound(name, policy, data, ns=ns, trials=trials, n_boot=n_boot, seed=seed)
+        ]
     return record(
-        "bound", rows, checkpoints=used, missing_checkpoints=missing, arrays=provenance(arrays),
-        n=int((data["positive"] >= 0).sum()), seed=seed, trials=trials, n_boot=n_boot,
+        "bound",
+        rows,
+        checkpoints=used,
+        missing_checkpoints=missing,
+        arrays=provenance(arrays),
+        n=int((data["positive"] >= 0).sum()),
+        seed=seed,
+        trials=trials,
+        n_boot=n_boot,
         S="sub-goal template (8 field indices)",
         E="e+'s perceived (category, colour, size); H(S) caps I(S; E) for any E",
         estimator="plug-in MI, Miller-Madow; 95% episode-bootstrap intervals",
-    )  # fmt: skip
+    )

@@ -213,8 +213,9 @@ def _trained(args: argparse.Namespace) -> int:
     if args.check == "bound":
         from progal.theory.bound import NS, run
 
-        doc = run(checkpoints, arrays, ns=tuple(args.n or NS), trials=args.trials or 20,
-                  seed=args.seed)  # fmt: skip
+        doc = run(
+            checkpoints, arrays, ns=tuple(args.n or NS), trials=args.trials or 20, seed=args.seed
+        )
         rows = doc["rows"]
     elif args.check == "bottleneck":
         from progal.theory.bottleneck import run
@@ -241,8 +242,9 @@ def _trained(args: argparse.Namespace) -> int:
         for m in doc.get("missing_checkpoints", []):
             print(f"[theory {args.check}] no checkpoint for {m['variant']} at {m['path']}: skipped")
         print(f"[theory {args.check}] wrote {repo_relative(out)}")
-    return 0 if all(r.get("verdict") != "fails" or r.get("expected") == "fails"
-                    for r in rows) else 1  # fmt: skip
+    return (
+        0 if all(r.get("verdict") != "fails" or r.get("expected") == "fails" for r in rows) else 1
+    )
 
 
 def _lipschitz(args: argparse.Namespace, root: Path, checkpoints: dict[str, Path]) -> dict:
@@ -259,10 +261,15 @@ def _lipschitz(args: argparse.Namespace, root: Path, checkpoints: dict[str, Path
     policy, _ = load_checkpoint(path)
     res = check_lipschitz(policy, backbone, sub=args.sub, scenes=args.scenes, seed=args.seed)
     return trained.record(
-        "lipschitz", res.pop("rows"), variant=name,
-        checkpoints={name: trained.provenance(path)}, backbone=trained.provenance(backbone),
-        n=len(res["scenes"]), seed=args.seed, **res,
-    )  # fmt: skip
+        "lipschitz",
+        res.pop("rows"),
+        variant=name,
+        checkpoints={name: trained.provenance(path)},
+        backbone=trained.provenance(backbone),
+        n=len(res["scenes"]),
+        seed=args.seed,
+        **res,
+    )
 
 
 def _selective(args: argparse.Namespace) -> int:
@@ -272,8 +279,14 @@ def _selective(args: argparse.Namespace) -> int:
 
     root = args.results or trained.RESULTS
     variants = None if "all" in args.variant else tuple(args.variant)
-    doc = selective.run(root, variants=variants, score=args.score, n_boot=args.boot,
-                        seed=args.seed, oracle_tol=args.oracle_tol)  # fmt: skip
+    doc = selective.run(
+        root,
+        variants=variants,
+        score=args.score,
+        n_boot=args.boot,
+        seed=args.seed,
+        oracle_tol=args.oracle_tol,
+    )
     out = args.out or root / "theory" / "selective.json"
     atomic_write_json(out, doc)
     table = out.with_name(f"{out.stem}_curves.csv")

@@ -51,9 +51,14 @@ def lambda_verdicts(
                 verdict = "fails"
             else:
                 verdict = "inconclusive at this n"
-            out.append({**row, "lambda_reference": ref["lambda"],
-                        "interval_reference": [ref["low"], ref["high"]],
-                        "lambda_other": cmp["lambda"],
-                        "interval_other": [cmp["low"], cmp["high"]],
-                        "verdict": verdict})  # fmt: skip
+            out.append(
+                {
+                    **row,
+                    "lambda_reference": ref["lambda"],
+                    "interval_reference": [ref["low"], ref["high"]],
+                    "lambda_other": cmp["lambda"],
+                    "interval_other": [cmp["low"], cmp["high"]],
+                    "verdict": verdict,
+                }
+            )
     return out

@@ -134,9 +134,16 @@ def fit(d: np.ndarray, dg: np.ndarray, gap: np.ndarray, *, n_boot: int = 1000, s
     s, (s_lo, s_hi) = slope(all_ix), _boot(slope, n_scenes, n_boot, seed)
     m, (m_lo, m_hi) = max_ratio(all_ix), _boot(max_ratio, n_scenes, n_boot, seed + 1)
     gap_med = float(np.nanmedian(gap))
-    summary = {"slope": r6(s), "slope_lo": r6(s_lo), "slope_hi": r6(s_hi), "max_ratio": r6(m),
-               "max_ratio_lo": r6(m_lo), "max_ratio_hi": r6(m_hi), "gap_median": r6(gap_med),
-               "scenes": n_scenes}  # fmt: skip
+    summary = {
+        "slope": r6(s),
+        "slope_lo": r6(s_lo),
+        "slope_hi": r6(s_hi),
+        "max_ratio": r6(m),
+        "max_ratio_lo": r6(m_lo),
+        "max_ratio_hi": r6(m_hi),
+        "gap_median": r6(gap_med),
+        "scenes": n_scenes,
+    }
     rows = []
     for lv in range(n_levels):
         mean = float(dg[:, lv].mean())
@@ -144,12 +151,22 @@ def fit(d: np.ndarray, dg: np.ndarray, gap: np.ndarray, *, n_boot: int = 1000, s
         dl = float(d[:, lv].mean())
         bound = s_hi * dl
         v = "holds" if hi <= bound else ("fails" if lo > bound else "inconclusive")
-        rows.append({"level": lv + 1, "d": r6(dl), "dg_mean": r6(mean), "dg_lo": r6(lo),
-                     "dg_hi": r6(hi), "dg_max": r6(float(dg[:, lv].max())),
-                     "ratio_mean": r6(float((dg[:, lv] / d[:, lv]).mean())),
-                     "bound_slope_hi": r6(bound), "bound_max_ratio": r6(m * dl),
-                     "vacuous": bool(m * dl >= gap_med),
-                     "vacuous_slope": bool(bound >= gap_med), "verdict": v})  # fmt: skip
+        rows.append(
+            {
+                "level": lv + 1,
+                "d": r6(dl),
+                "dg_mean": r6(mean),
+                "dg_lo": r6(lo),
+                "dg_hi": r6(hi),
+                "dg_max": r6(float(dg[:, lv].max())),
+                "ratio_mean": r6(float((dg[:, lv] / d[:, lv]).mean())),
+                "bound_slope_hi": r6(bound),
+                "bound_max_ratio": r6(m * dl),
+                "vacuous": bool(m * dl >= gap_med),
+                "vacuous_slope": bool(bound >= gap_med),
+                "verdict": v,
+            }
+        )
     return summary, rows
 
 
@@ -195,16 +212,27 @@ def check_lipschitz(
                     ds.append(dist)
                     dgs.append(dgn)
                     parts.append(moved > SWITCH_M)
-                    records.append({"suite": suite, "scene": scene, "level": level,
-                                    "d": r6(dist), "dg": r6(dgn),
-                                    "dg_embedding": r6(float(np.linalg.norm(delta[:cd]))),
-                                    "dg_geometry": r6(float(np.linalg.norm(delta[cd:]))),
-                                    "attended_moved_m": r6(moved), "entropy": r6(f["entropy"]),
-                                    "entropy_nominal": r6(base["entropy"]),
-                                    "gap_nominal": r6(base["gap"])})  # fmt: skip
+                    records.append(
+                        {
+                            "suite": suite,
+                            "scene": scene,
+                            "level": level,
+                            "d": r6(dist),
+                            "dg": r6(dgn),
+                            "dg_embedding": r6(float(np.linalg.norm(delta[:cd]))),
+                            "dg_geometry": r6(float(np.linalg.norm(delta[cd:]))),
+                            "attended_moved_m": r6(moved),
+                            "entropy": r6(f["entropy"]),
+                            "entropy_nominal": r6(base["entropy"]),
+                            "gap_nominal": r6(base["gap"]),
+                        }
+                    )
                     if progress:
-                        print(f"[theory lipschitz] {suite} {scene} level {level}: d={dist:.4f} "
-                              f"|dg|={dgn:.4f}", flush=True)  # fmt: skip
+                        print(
+                            f"[theory lipschitz] {suite} {scene} level {level}: d={dist:.4f} "
+                            f"|dg|={dgn:.4f}",
+                            flush=True,
+                        )
                 d_rows.append(ds)
                 dg_rows.append(dgs)
                 dg_parts.append(parts)
@@ -217,5 +245,10 @@ def check_lipschitz(
     for r, sw in zip(rows, switched, strict=True):
         r["moved_5cm"] = r6(float(sw))
     metric = {"fov": "|log focal ratio|", "distance": "camera centre displacement (m)"}
-    return {"perturbation": f"camera/{sub}", "metric": metric.get(sub, "rotation angle (rad)"),
-            "summary": summary, "rows": rows, "scenes": records}  # fmt: skip
+    return {
+        "perturbation": f"camera/{sub}",
+        "metric": metric.get(sub, "rotation angle (rad)"),
+        "summary": summary,
+        "rows": rows,
+        "scenes": records,
+    }

@@ -106,11 +106,14 @@ def curves(uncertainty: np.ndarray, error: np.ndarray) -> dict[str, dict[str, li
         return [r6(x) for x in xs]
 
     return {  # thresholds unrounded: first-frame entropies differ in the 7th decimal
-        "score": {"coverage": rounded(cov), "risk": rounded(risk),
-                  "threshold": np.unique(u).tolist()},
+        "score": {
+            "coverage": rounded(cov),
+            "risk": rounded(risk),
+            "threshold": np.unique(u).tolist(),
+        },
         "oracle": {"coverage": rounded(ocov), "risk": rounded(orisk)},
         "random": {"coverage": rounded(np.arange(1, n + 1) / n), "risk": rounded([e.mean()] * n)},
-    }  # fmt: skip
+    }
 
 
 def selective(
@@ -205,11 +208,18 @@ def cab_records(path: Path, score: str = "entropy") -> Records:
     u[top] = (u[~top].max() if (~top).any() else 0.0) + 1.0
     other = path.parent.parent.name == "other"
     return Records(
-        "cab", path.parent.parent.parent.name if other else path.parent.name,
-        path.parent.name if other else "own", int(match[1]), match[2], f"{score} ({name})",
-        [r["id"] for r in rows], u.tolist(), [1 - int(r["correct"]) for r in rows], [path],
+        "cab",
+        path.parent.parent.parent.name if other else path.parent.name,
+        path.parent.name if other else "own",
+        int(match[1]),
+        match[2],
+        f"{score} ({name})",
+        [r["id"] for r in rows],
+        u.tolist(),
+        [1 - int(r["correct"]) for r in rows],
+        [path],
         abstained_first=int(top.sum()),
-    )  # fmt: skip
+    )
 
 
 def episode_records(paths: list[Path], source: str, score: str = "entropy") -> list[Records]:
@@ -258,8 +268,11 @@ def find_inputs(root: Path) -> dict[str, list[Path]]:
 
     # the per-suite episode files (nominal.json beside them is the rollout job's table)
     rollouts = [p for p in root.glob("rollouts/*/seed*/*.json") if p.stem in SUITE_NAMES]
-    sweep = [p for p in [*root.glob("sweep/*/*/s*/*.json"), *root.glob("ablations/*/*/s*/*.json")]
-             if "history" not in p.relative_to(root).parts and _final_snapshot(p)]  # fmt: skip
+    sweep = [
+        p
+        for p in [*root.glob("sweep/*/*/s*/*.json"), *root.glob("ablations/*/*/s*/*.json")]
+        if "history" not in p.relative_to(root).parts and _final_snapshot(p)
+    ]
     return {"cab": sorted(cab), "rollouts": sorted(rollouts), "sweep": sorted(sweep)}
 
 
@@ -289,15 +302,35 @@ def run(
         res = selective(s.uncertainty, s.error, n_boot=n_boot, seed=seed, oracle_tol=oracle_tol)
         curves_[s.label] = res.pop("curves")
         inputs[s.label] = [provenance(p) for p in s.files]
-        rows.append({"records": s.label, "source": s.source, "variant": s.variant,
-                     "checkpoint": s.checkpoint, "seed": s.seed, "split": s.split,
-                     "score": s.score, **res, "abstained_first": s.abstained_first,
-                     "dropped": s.dropped})  # fmt: skip
+        rows.append(
+            {
+                "records": s.label,
+                "source": s.source,
+                "variant": s.variant,
+                "checkpoint": s.checkpoint,
+                "seed": s.seed,
+                "split": s.split,
+                "score": s.score,
+                **res,
+                "abstained_first": s.abstained_first,
+                "dropped": s.dropped,
+            }
+        )
     return record(
-        "selective", rows, results=repo_relative(root), score=score, variants=variants,
-        n_boot=n_boot, level=LEVEL, seed=seed, oracle_tol=oracle_tol, rule=VERDICT_RULE,
-        inputs=inputs, skipped=skipped, curves=curves_,
-    )  # fmt: skip
+        "selective",
+        rows,
+        results=repo_relative(root),
+        score=score,
+        variants=variants,
+        n_boot=n_boot,
+        level=LEVEL,
+        seed=seed,
+        oracle_tol=oracle_tol,
+        rule=VERDICT_RULE,
+        inputs=inputs,
+        skipped=skipped,
+        curves=curves_,
+    )
 
 
 def curve_rows(doc: dict[str, Any]) -> list[dict[str, Any]]:
@@ -308,8 +341,15 @@ def curve_rows(doc: dict[str, Any]) -> list[dict[str, Any]]:
         for curve, c in sets.items():
             thresholds = c.get("threshold", [None] * len(c["coverage"]))
             for cov, risk, thr in zip(c["coverage"], c["risk"], thresholds, strict=True):
-                out.append({"records": label, "curve": curve, "coverage": cov, "risk": risk,
-                            "threshold": thr})  # fmt: skip
+                out.append(
+                    {
+                        "records": label,
+                        "curve": curve,
+                        "coverage": cov,
+                        "risk": risk,
+                        "threshold": thr,
+                    }
+                )
     return out
 
 

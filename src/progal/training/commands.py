@@ -32,8 +32,12 @@ def _configure_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=positive_int, help="override the profile's train.steps")
 
 
-@command("train", "train one variant and seed on the profile's demos (resumes)", _configure_train,
-         profile=True)  # fmt: skip
+@command(
+    "train",
+    "train one variant and seed on the profile's demos (resumes)",
+    _configure_train,
+    profile=True,
+)
 def train_cmd(args: argparse.Namespace) -> int:
     """A swept variant trains with its sweep's selected lr, width, chunk and number of steps
     (``results/<profile>/sweep/<variant>/best.json``, :mod:`progal.training.sweep`), a
@@ -54,12 +58,22 @@ def train_cmd(args: argparse.Namespace) -> int:
     best = selected(profile, args.variant)
     if best is not None:  # the sweep's lr, width, chunk and budget (progal.training.sweep)
         overrides = best["overrides"]
-        tcfg = dataclasses.replace(tcfg, lr=best["lr"], steps=best["steps"],
-                                   warmup_steps=min(tcfg.warmup_steps, best["steps"]))  # fmt: skip
+        tcfg = dataclasses.replace(
+            tcfg,
+            lr=best["lr"],
+            steps=best["steps"],
+            warmup_steps=min(tcfg.warmup_steps, best["steps"]),
+        )
     if args.steps is not None:
         tcfg = dataclasses.replace(tcfg, steps=args.steps)
-    train_variant(profile, args.variant, args.seed, run_dir(profile, args.variant, args.seed),
-                  tcfg, **overrides)  # fmt: skip
+    train_variant(
+        profile,
+        args.variant,
+        args.seed,
+        run_dir(profile, args.variant, args.seed),
+        tcfg,
+        **overrides,
+    )
     return 0
 
 
@@ -74,8 +88,12 @@ def _configure_arrays(p: argparse.ArgumentParser) -> None:
     )
 
 
-@command("arrays", "build the profile's training arrays from its demos (GSM on every frame)",
-         _configure_arrays, profile=True)  # fmt: skip
+@command(
+    "arrays",
+    "build the profile's training arrays from its demos (GSM on every frame)",
+    _configure_arrays,
+    profile=True,
+)
 def arrays_cmd(args: argparse.Namespace) -> int:
     import torch
 
@@ -86,8 +104,10 @@ def arrays_cmd(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     arrays = training_arrays(profile, chunk=CHUNK, detector=args.detector)
     where = arrays_path(profile, args.detector)
-    print(f"[progal] {len(arrays['actions'])} samples from {arrays['episode'].max() + 1} episodes "
-          f"in {where} ({time.perf_counter() - t0:.0f} s)")  # fmt: skip
+    print(
+        f"[progal] {len(arrays['actions'])} samples from {arrays['episode'].max() + 1} episodes "
+        f"in {where} ({time.perf_counter() - t0:.0f} s)"
+    )
     return 0
 
 
@@ -95,16 +115,23 @@ def _configure_rollout(p: argparse.ArgumentParser) -> None:
     from progal.envs.episode import suite_list
 
     p.add_argument("--variant", required=True, help="a variant of the profile (its checkpoint)")
-    p.add_argument("--seed", type=non_negative_int, default=0,
-                   help="training seed (picks the checkpoint)")  # fmt: skip
+    p.add_argument(
+        "--seed", type=non_negative_int, default=0, help="training seed (picks the checkpoint)"
+    )
     p.add_argument("--checkpoint", help="a policy.pt (default: the profile's for variant/seed)")
-    p.add_argument("--suite", type=suite_list, default="all",
-                   help="spatial, object, goal, long, a comma list of them, or all")  # fmt: skip
-    p.add_argument("--episodes", type=positive_int,
-                   help="per suite (default: the profile's eval size)")  # fmt: skip
+    p.add_argument(
+        "--suite",
+        type=suite_list,
+        default="all",
+        help="spatial, object, goal, long, a comma list of them, or all",
+    )
+    p.add_argument(
+        "--episodes", type=positive_int, help="per suite (default: the profile's eval size)"
+    )
     p.add_argument("--out", help="write the episodes and rates here (a directory)")
-    p.add_argument("--execute", type=positive_int,
-                   help="actions run per predicted chunk (default: all)")  # fmt: skip
+    p.add_argument(
+        "--execute", type=positive_int, help="actions run per predicted chunk (default: all)"
+    )
     p.add_argument(
         "--split",
         default="validation",
@@ -114,23 +141,43 @@ def _configure_rollout(p: argparse.ArgumentParser) -> None:
     )
 
 
-@command("rollout", "closed-loop nominal rollouts of a trained policy, success per suite",
-         _configure_rollout, table=True, profile=True)  # fmt: skip
+@command(
+    "rollout",
+    "closed-loop nominal rollouts of a trained policy, success per suite",
+    _configure_rollout,
+    table=True,
+    profile=True,
+)
 def rollout_cmd(args: argparse.Namespace) -> int:
     from progal.envs.episode import SUITE_NAMES
 
     profile = load_profile(args.profile)
     from progal.models.configuration import trained_as
 
-    ckpt = Path(args.checkpoint) if args.checkpoint else (
-        run_dir(profile, trained_as(args.variant), args.seed) / "policy.pt")  # fmt: skip
+    ckpt = (
+        Path(args.checkpoint)
+        if args.checkpoint
+        else (run_dir(profile, trained_as(args.variant), args.seed) / "policy.pt")
+    )
     suites = SUITE_NAMES if args.suite == "all" else tuple(args.suite.split(","))
     episodes = profile.eval.episodes_per_cell if args.episodes is None else args.episodes
     out = Path(args.out) if args.out else None
-    rows = rollout_suites(profile, args.variant, args.seed, ckpt, suites, episodes, out=out,
-                          execute=args.execute, split=args.split)  # fmt: skip
-    print_table(rows, as_json=args.json, title=f"{args.variant} seed {args.seed}, {args.split} "
-                "scenes: success % [Wilson 95%]")  # fmt: skip
+    rows = rollout_suites(
+        profile,
+        args.variant,
+        args.seed,
+        ckpt,
+        suites,
+        episodes,
+        out=out,
+        execute=args.execute,
+        split=args.split,
+    )
+    print_table(
+        rows,
+        as_json=args.json,
+        title=f"{args.variant} seed {args.seed}, {args.split} scenes: success % [Wilson 95%]",
+    )
     return 0
 
 
@@ -144,8 +191,13 @@ def pooled_nominal(profile, variant: str) -> dict[str, dict]:
     return pool_rollouts(profile.results_dir / "rollouts" / variant, profile.seeds)
 
 
-@command("nominal", "nominal success per suite pooled over the profile's seeds (reads rollouts)",
-         _configure_nominal, table=True, profile=True)  # fmt: skip
+@command(
+    "nominal",
+    "nominal success per suite pooled over the profile's seeds (reads rollouts)",
+    _configure_nominal,
+    table=True,
+    profile=True,
+)
 def nominal_cmd(args: argparse.Namespace) -> int:
     """Pool the per-seed rollout files: for one variant, a row per suite with the per-seed
     counts; for ``--variant all``, a row per variant of the profile with every suite's rate
@@ -162,8 +214,9 @@ def nominal_cmd(args: argparse.Namespace) -> int:
                 cell = pooled.get(suite)
                 row[suite] = cell["rate"] if cell else None
             rows.append(row)
-        print_table(rows, as_json=args.json,
-                    title=f"nominal success % [Wilson 95%], profile {profile.name}")  # fmt: skip
+        print_table(
+            rows, as_json=args.json, title=f"nominal success % [Wilson 95%], profile {profile.name}"
+        )
         return 0
     pooled = pooled_nominal(profile, args.variant)
     if not pooled:
@@ -172,10 +225,19 @@ def nominal_cmd(args: argparse.Namespace) -> int:
     rows = []
     for suite, cell in pooled.items():
         seeds = len(cell["per_seed"]) if "per_seed" in cell else len(cell["seeds"])
-        rows.append({"suite": suite, "seeds": seeds, "success": cell["rate"],
-                     "per seed": cell.get("per_seed", {})})  # fmt: skip
-    print_table(rows, as_json=args.json, title=f"{args.variant}, profile {profile.name}, nominal "
-                "success % [Wilson 95%]")  # fmt: skip
+        rows.append(
+            {
+                "suite": suite,
+                "seeds": seeds,
+                "success": cell["rate"],
+                "per seed": cell.get("per_seed", {}),
+            }
+        )
+    print_table(
+        rows,
+        as_json=args.json,
+        title=f"{args.variant}, profile {profile.name}, nominal success % [Wilson 95%]",
+    )
     return 0
 
 
@@ -198,8 +260,11 @@ def training_summary(profile) -> list[dict]:
         if trained_as(variant) != variant:
             rows.append({"variant": variant, "seeds": f"{trained_as(variant)}'s network"})
             continue
-        runs = {seed: read_json(f) for seed in profile.seeds
-                if (f := run_dir(profile, variant, seed) / "train.json").exists()}  # fmt: skip
+        runs = {
+            seed: read_json(f)
+            for seed in profile.seeds
+            if (f := run_dir(profile, variant, seed) / "train.json").exists()
+        }
         row = {"variant": variant, "seeds": list(runs)}
         first = next(iter(runs.values()), None)
         if first is not None and "demos" not in first and fallback is None:
@@ -225,8 +290,12 @@ def training_summary(profile) -> list[dict]:
     return rows
 
 
-@command("train-summary", "demos, gradient steps and training seconds of every variant and seed",
-         table=True, profile=True)  # fmt: skip
+@command(
+    "train-summary",
+    "demos, gradient steps and training seconds of every variant and seed",
+    table=True,
+    profile=True,
+)
 def train_summary_cmd(args: argparse.Namespace) -> int:
     """Print :func:`training_summary` for a profile (reads ``train.json`` and ``best.json``)."""
     profile = load_profile(args.profile)
@@ -240,15 +309,21 @@ def train_summary_cmd(args: argparse.Namespace) -> int:
 
 def _configure_bench(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variants", default="all", help="comma-separated variants (default: all)")
-    p.add_argument("--steps", type=positive_int, default=20,
-                   help="timed steps per variant (after 3 warm)")  # fmt: skip
-    p.add_argument("--width", type=positive_int,
-                   help="override MonolithicConfig.dim of the baselines")  # fmt: skip
+    p.add_argument(
+        "--steps", type=positive_int, default=20, help="timed steps per variant (after 3 warm)"
+    )
+    p.add_argument(
+        "--width", type=positive_int, help="override MonolithicConfig.dim of the baselines"
+    )
 
 
-@command("train-bench", "time training steps per variant on the profile's arrays (budgeting)",
-         _configure_bench, table=True,
-         profile="profile name or YAML path (its arrays)")  # fmt: skip
+@command(
+    "train-bench",
+    "time training steps per variant on the profile's arrays (budgeting)",
+    _configure_bench,
+    table=True,
+    profile="profile name or YAML path (its arrays)",
+)
 def train_bench_cmd(args: argparse.Namespace) -> int:
     """Milliseconds per optimiser step (forward, backward, AdamW) at the profile's batch size,
     on the real training arrays, with the threads ``progal train`` uses; and what the profile's
@@ -277,11 +352,19 @@ def train_bench_cmd(args: argparse.Namespace) -> int:
         it = batches(policy_inputs(arrays, cfg), profile.train.batch_size, 0)
         ms = sum(timed_steps(policy, it, profile.train.lr, args.steps)) / args.steps * 1e3
         budget = round(ms * profile.train.steps / 6e4, 1)
-        rows.append({"variant": name, "ms/step": round(ms, 1),
-                     "params": sum(p.numel() for p in policy.parameters()),
-                     f"min per {profile.train.steps} steps": budget})  # fmt: skip
-    print_table(rows, as_json=args.json, title=f"batch {profile.train.batch_size}, "
-                f"{torch.get_num_threads()} threads")  # fmt: skip
+        rows.append(
+            {
+                "variant": name,
+                "ms/step": round(ms, 1),
+                "params": sum(p.numel() for p in policy.parameters()),
+                f"min per {profile.train.steps} steps": budget,
+            }
+        )
+    print_table(
+        rows,
+        as_json=args.json,
+        title=f"batch {profile.train.batch_size}, {torch.get_num_threads()} threads",
+    )
     return 0
 
 
@@ -298,13 +381,22 @@ def predicted_first_actions(policy: Policy, batch: dict[str, torch.Tensor]) -> t
 def _configure_fit(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True, help="a policy.pt")
     p.add_argument("--rows", type=positive_int, default=3000, help="random rows (seeded)")
-    p.add_argument("--split", choices=("train", "validation"), default="train",
-                   help="the training arrays, or the sweep's held-out validation demos "
-                        "(progal sweep-validation)")  # fmt: skip
+    p.add_argument(
+        "--split",
+        choices=("train", "validation"),
+        default="train",
+        help="the training arrays, or the sweep's held-out validation demos "
+        "(progal sweep-validation)",
+    )
 
 
-@command("action-fit", "how well a policy fits demo actions, training or held-out (R^2 per dim)",
-         _configure_fit, table=True, profile="profile whose training arrays to read")  # fmt: skip
+@command(
+    "action-fit",
+    "how well a policy fits demo actions, training or held-out (R^2 per dim)",
+    _configure_fit,
+    table=True,
+    profile="profile whose training arrays to read",
+)
 def action_fit_cmd(args: argparse.Namespace) -> int:
     """R^2 (sklearn ``r2_score``) and mean absolute error of the first predicted action against
     the demonstrations' action, per action dimension, on ``--rows`` random rows of the
@@ -337,22 +429,40 @@ def action_fit_cmd(args: argparse.Namespace) -> int:
     n = len(data["actions"])
     rows = torch.randperm(n, generator=torch.Generator().manual_seed(0))[: args.rows]
     with torch.no_grad():
-        pred = torch.cat([
-            predicted_first_actions(policy, {k: v[rows[i : i + 250]] for k, v in data.items()})
-            for i in range(0, len(rows), 250)
-        ]).numpy()  # fmt: skip
+        pred = torch.cat(
+            [
+                predicted_first_actions(policy, {k: v[rows[i : i + 250]] for k, v in data.items()})
+                for i in range(0, len(rows), 250)
+            ]
+        ).numpy()
     true = data["actions"][rows, 0].numpy()
     table = []
     for j, name in enumerate(ACTION_NAMES):
         varies = bool(np.ptp(true[:, j]) > 0)
-        table.append({"action": name,
-                      "r2": round(float(r2_score(true[:, j], pred[:, j])), 4) if varies else None,
-                      "mae": round(float(mean_absolute_error(true[:, j], pred[:, j])), 4),
-                      "target_std": round(float(true[:, j].std()), 4)})  # fmt: skip
+        table.append(
+            {
+                "action": name,
+                "r2": round(float(r2_score(true[:, j], pred[:, j])), 4) if varies else None,
+                "mae": round(float(mean_absolute_error(true[:, j], pred[:, j])), 4),
+                "target_std": round(float(true[:, j].std()), 4),
+            }
+        )
     name = "action_fit.json" if train else "action_fit_validation.json"
-    atomic_write_json(ckpt.parent / name,
-                      {"checkpoint": repo_relative(ckpt), "profile": profile.name,
-                       "split": args.split, "rows": len(rows), "of": n, "dims": table})  # fmt: skip
-    print_table(table, as_json=args.json, title=f"{repo_relative(ckpt)}: {len(rows)} of {n} "
-                f"{args.split} rows (first action of the chunk)")  # fmt: skip
+    atomic_write_json(
+        ckpt.parent / name,
+        {
+            "checkpoint": repo_relative(ckpt),
+            "profile": profile.name,
+            "split": args.split,
+            "rows": len(rows),
+            "of": n,
+            "dims": table,
+        },
+    )
+    print_table(
+        table,
+        as_json=args.json,
+        title=f"{repo_relative(ckpt)}: {len(rows)} of {n} "
+        f"{args.split} rows (first action of the chunk)",
+    )
     return 0

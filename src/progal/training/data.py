@@ -106,12 +106,17 @@ def training_arrays(
     arrays = build_training_arrays(
         dirs, chunk=chunk, with_images=True, detector=detector, backbone=backbone
     )
-    arrays["source"] = json.dumps({
-        "demos": [repo_relative(d) for d in dirs], "chunk": chunk, "key": key,
-        "detector": detector,
-        "backbone": None if backbone is None else {"path": repo_relative(backbone),
-                                                   "sha256": file_digest(backbone)},
-    })  # fmt: skip
+    arrays["source"] = json.dumps(
+        {
+            "demos": [repo_relative(d) for d in dirs],
+            "chunk": chunk,
+            "key": key,
+            "detector": detector,
+            "backbone": None
+            if backbone is None
+            else {"path": repo_relative(backbone), "sha256": file_digest(backbone)},
+        }
+    )
     atomic_save(path, lambda p: torch.save(arrays, p))
     return arrays
 
@@ -155,10 +160,18 @@ def episode_subset(arrays: dict[str, Any], fraction: float, seed: int = 0) -> di
     kept = order[: max(1, round(fraction * len(episodes)))]
     rows = torch.isin(arrays["episode"], kept)
     n = len(rows)
-    out = {k: (v[rows] if isinstance(v, torch.Tensor) and len(v) == n else v)
-           for k, v in arrays.items()}  # fmt: skip
-    out["source"] = json.dumps({**json.loads(arrays["source"]), "demos_fraction": fraction,
-                                "demos_kept": len(kept), "subset_seed": seed})  # fmt: skip
+    out = {
+        k: (v[rows] if isinstance(v, torch.Tensor) and len(v) == n else v)
+        for k, v in arrays.items()
+    }
+    out["source"] = json.dumps(
+        {
+            **json.loads(arrays["source"]),
+            "demos_fraction": fraction,
+            "demos_kept": len(kept),
+            "subset_seed": seed,
+        }
+    )
     return out
 
 

@@ -47,8 +47,7 @@ def plateau_steps(profile: Profile, cap: int) -> tuple[int, ...]:
 
 
 def plateau_dir(profile: Profile, variant: str, point: str, fraction: float, cap: int) -> Path:
-    return (profile.results_dir / "plateau" / variant
-            / f"{point}_d{round(100 * fraction)}_cap{cap}")  # fmt: skip
+    return profile.results_dir / "plateau" / variant / f"{point}_d{round(100 * fraction)}_cap{cap}"
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
@@ -65,9 +64,14 @@ def _configure(p: argparse.ArgumentParser) -> None:
     )
 
 
-@command("plateau-curve", "a swept variant's validation success against steps past the cap "
-         "and against demos (a record, never a selection)", _configure, table=True,
-         profile=True)  # fmt: skip
+@command(
+    "plateau-curve",
+    "a swept variant's validation success against steps past the cap "
+    "and against demos (a record, never a selection)",
+    _configure,
+    table=True,
+    profile=True,
+)
 def plateau_curve_cmd(args: argparse.Namespace) -> int:
     from progal.training.sweep import grid, learning_curve, parse_point, sweep_dir
     from progal.utils.io import read_json
@@ -75,8 +79,10 @@ def plateau_curve_cmd(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     if args.variant not in profile.sweep.variants:
         swept = ", ".join(profile.sweep.variants)
-        raise ConfigError(f"profile {profile.name!r} does not sweep {args.variant!r}: its "
-                          f"swept variants are {swept}")  # fmt: skip
+        raise ConfigError(
+            f"profile {profile.name!r} does not sweep {args.variant!r}: its "
+            f"swept variants are {swept}"
+        )
     if not 0 < args.demos_fraction <= 1:
         raise ConfigError(f"--demos-fraction {args.demos_fraction}: choose a value in (0, 1]")
     cap = args.cap or profile.train.steps
@@ -88,10 +94,20 @@ def plateau_curve_cmd(args: argparse.Namespace) -> int:
     )
     lr, width, chunk = parse_point(profile, args.variant, point)
     out = plateau_dir(profile, args.variant, point, args.demos_fraction, cap)
-    rows = learning_curve(profile, args.variant, point, lr, width, chunk, out,
-                          steps=plateau_steps(profile, cap),
-                          demos_fraction=args.demos_fraction)  # fmt: skip
-    title = (f"{args.variant} {point}, {args.demos_fraction:.0%} of the demos, cap {cap}, "
-             f"validation scenes: success % [Wilson 95%]")  # fmt: skip
+    rows = learning_curve(
+        profile,
+        args.variant,
+        point,
+        lr,
+        width,
+        chunk,
+        out,
+        steps=plateau_steps(profile, cap),
+        demos_fraction=args.demos_fraction,
+    )
+    title = (
+        f"{args.variant} {point}, {args.demos_fraction:.0%} of the demos, cap {cap}, "
+        f"validation scenes: success % [Wilson 95%]"
+    )
     print_table(rows, as_json=args.json, title=title)
     return 0

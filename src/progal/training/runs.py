@@ -27,9 +27,16 @@ def run_dir(profile, variant: str, seed: int) -> Path:
     return profile.results_dir / "checkpoints" / variant / f"seed{seed}"
 
 
-def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
-                  snapshots: tuple[int, ...] = (), demos_fraction: float = 1.0,
-                  **overrides) -> dict:  # fmt: skip
+def train_variant(
+    profile,
+    variant: str,
+    seed: int,
+    out: Path,
+    tcfg=None,
+    snapshots: tuple[int, ...] = (),
+    demos_fraction: float = 1.0,
+    **overrides,
+) -> dict:
     """Train ``variant`` (with config ``overrides``) on the profile's arrays into ``out``:
     ``policy.pt``, ``train_state.pt`` (resume), ``train.json`` and ``run.json``, and a
     ``policy_s<N>.pt`` at every step count N of ``snapshots`` (a learning curve along one run).
@@ -58,11 +65,19 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
     seed_everything(seed)
     policy = make_policy(cfg)
     policy.prepare(arrays, fit_stats=True)  # statistics saved with the weights: rollouts reuse them
-    meta = {"config": cfg.to_dict(), "name": f"{variant}/seed{seed}",
-            "train": dataclasses.asdict(tcfg), "data": arrays["source"]}  # fmt: skip
+    meta = {
+        "config": cfg.to_dict(),
+        "name": f"{variant}/seed{seed}",
+        "train": dataclasses.asdict(tcfg),
+        "data": arrays["source"],
+    }
     t0 = time.perf_counter()
-    provenance = {"seed": seed, "profile": profile.name, "train": dataclasses.asdict(tcfg),
-                  "data": arrays["source"]}  # fmt: skip
+    provenance = {
+        "seed": seed,
+        "profile": profile.name,
+        "train": dataclasses.asdict(tcfg),
+        "data": arrays["source"],
+    }
     for n in sorted(x for x in snapshots if x < tcfg.steps):
         snap = out / f"policy_s{n}.pt"
         if snap.exists():
@@ -72,14 +87,24 @@ def train_variant(profile, variant: str, seed: int, out: Path, tcfg=None,
     result = train(policy, data, tcfg, seed, out / "train_state.pt", meta)
     save_checkpoint(out / "policy.pt", policy, variant=variant, **provenance)
     n = len(data["actions"])
-    summary = {"variant": variant, "seed": seed, "steps": result.steps,
-               "resumed_from": result.resumed_from, "samples": n,
-               "demos": int(torch.unique(arrays["episode"]).numel()), "lr": tcfg.lr,
-               "batch_size": tcfg.batch_size, "final_losses": result.final_losses,
-               "overrides": overrides, "train_seconds": round(result.seconds, 1),
-               "wall_seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
+    summary = {
+        "variant": variant,
+        "seed": seed,
+        "steps": result.steps,
+        "resumed_from": result.resumed_from,
+        "samples": n,
+        "demos": int(torch.unique(arrays["episode"]).numel()),
+        "lr": tcfg.lr,
+        "batch_size": tcfg.batch_size,
+        "final_losses": result.final_losses,
+        "overrides": overrides,
+        "train_seconds": round(result.seconds, 1),
+        "wall_seconds": round(time.perf_counter() - t0, 1),
+    }
     atomic_write_json(out / "train.json", summary)
     write_run_record(out, cfg, profile=profile.to_dict(), seed=seed)
-    print(f"[progal] {variant} seed {seed}: {result.steps} steps on {n} samples in "
-          f"{result.seconds:.0f} s; losses {result.final_losses}")  # fmt: skip
+    print(
+        f"[progal] {variant} seed {seed}: {result.steps} steps on {n} samples in "
+        f"{result.seconds:.0f} s; losses {result.final_losses}"
+    )
     return summary

@@ -55,9 +55,11 @@ def axes(profile: Profile, variant: str) -> dict[str, tuple]:
 
     sw, cfg = profile.sweep, variant_config(variant)
     swept = cfg.sweep_axes
-    return {"lr": sw.lr,
-            "width": sw.width if "width" in swept else (cfg.width,),
-            "chunk": sw.chunk if "chunk" in swept else (cfg.chunk,)}  # fmt: skip
+    return {
+        "lr": sw.lr,
+        "width": sw.width if "width" in swept else (cfg.width,),
+        "chunk": sw.chunk if "chunk" in swept else (cfg.chunk,),
+    }
 
 
 def curve(profile: Profile) -> tuple[int, ...]:
@@ -126,8 +128,12 @@ def selected(profile: Profile, variant: str) -> dict | None:
         if source == variant
         else {}
     )
-    return {"lr": float(best["lr"]), "steps": int(best["steps"]), "overrides": over,
-            "from": repo_relative(path)}  # fmt: skip
+    return {
+        "lr": float(best["lr"]),
+        "steps": int(best["steps"]),
+        "overrides": over,
+        "from": repo_relative(path),
+    }
 
 
 def _configure_point(p: argparse.ArgumentParser) -> None:
@@ -135,8 +141,13 @@ def _configure_point(p: argparse.ArgumentParser) -> None:
     p.add_argument("--point", required=True, help="a grid point, e.g. lr0.001_w128_c1")
 
 
-@command("sweep-point", "train one sweep point to the cap and score its learning-curve "
-         "snapshots on validation scenes", _configure_point, table=True, profile=True)  # fmt: skip
+@command(
+    "sweep-point",
+    "train one sweep point to the cap and score its learning-curve snapshots on validation scenes",
+    _configure_point,
+    table=True,
+    profile=True,
+)
 def sweep_point_cmd(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     if args.variant not in profile.sweep.variants:
@@ -144,8 +155,11 @@ def sweep_point_cmd(args: argparse.Namespace) -> int:
     lr, width, chunk = parse_point(profile, args.variant, args.point)
     out = sweep_dir(profile, args.variant) / args.point
     rows = learning_curve(profile, args.variant, args.point, lr, width, chunk, out)
-    print_table(rows, as_json=args.json, title=f"{args.variant} {args.point}, validation scenes: "
-                "success % [Wilson 95%]")  # fmt: skip
+    print_table(
+        rows,
+        as_json=args.json,
+        title=f"{args.variant} {args.point}, validation scenes: success % [Wilson 95%]",
+    )
     return 0
 
 
@@ -169,11 +183,22 @@ def learning_curve(
     from progal.training.runs import train_variant
 
     seed, steps = profile.sweep.seed, steps or curve(profile)
-    tcfg = dataclasses.replace(profile.train, lr=lr, steps=steps[-1],
-                               warmup_steps=min(profile.train.warmup_steps, steps[-1]))  # fmt: skip
-    summary = train_variant(profile, variant, seed, out, tcfg, snapshots=steps[:-1],
-                            demos_fraction=demos_fraction,
-                            **point_overrides(variant, width, chunk))  # fmt: skip
+    tcfg = dataclasses.replace(
+        profile.train,
+        lr=lr,
+        steps=steps[-1],
+        warmup_steps=min(profile.train.warmup_steps, steps[-1]),
+    )
+    summary = train_variant(
+        profile,
+        variant,
+        seed,
+        out,
+        tcfg,
+        snapshots=steps[:-1],
+        demos_fraction=demos_fraction,
+        **point_overrides(variant, width, chunk),
+    )
     rows, results = [], []
     for n in steps:
         rows += [
@@ -191,14 +216,32 @@ def learning_curve(
         files = [read_json(out / f"s{n}" / f"{s}.json") for s in SUITE_NAMES]
         successes, total = sum(f["successes"] for f in files), sum(f["n"] for f in files)
         per_suite = {s: f["successes"] for s, f in zip(SUITE_NAMES, files, strict=True)}
-        results.append({"steps": n, "validation_successes": successes,
-                        "validation_episodes": total, "validation_rate": successes / total,
-                        "per_suite": per_suite})  # fmt: skip
-    atomic_write_json(out / "point.json", {
-        "variant": variant, "point": point, "lr": lr, "width": width, "chunk": chunk,
-        "seed": seed, "batch_size": tcfg.batch_size, "samples": summary["samples"],
-        "demos": summary["demos"], "demos_fraction": demos_fraction,
-        "train_seconds": summary["train_seconds"], "curve": results})  # fmt: skip
+        results.append(
+            {
+                "steps": n,
+                "validation_successes": successes,
+                "validation_episodes": total,
+                "validation_rate": successes / total,
+                "per_suite": per_suite,
+            }
+        )
+    atomic_write_json(
+        out / "point.json",
+        {
+            "variant": variant,
+            "point": point,
+            "lr": lr,
+            "width": width,
+            "chunk": chunk,
+            "seed": seed,
+            "batch_size": tcfg.batch_size,
+            "samples": summary["samples"],
+            "demos": summary["demos"],
+            "demos_fraction": demos_fraction,
+            "train_seconds": summary["train_seconds"],
+            "curve": results,
+        },
+    )
     return rows
 
 
@@ -215,8 +258,13 @@ def _configure_ablation(p: argparse.ArgumentParser) -> None:
     p.add_argument("--point", help="the full model's grid point (default: its selected one)")
 
 
-@command("ablation-curve", "an ablation's own learning curve on validation scenes, at the full "
-         "model's hyperparameters", _configure_ablation, table=True, profile=True)  # fmt: skip
+@command(
+    "ablation-curve",
+    "an ablation's own learning curve on validation scenes, at the full model's hyperparameters",
+    _configure_ablation,
+    table=True,
+    profile=True,
+)
 def ablation_curve_cmd(args: argparse.Namespace) -> int:
     """Each ablation gets its budget from its own validation curve (the same snapshots as the
     full model's sweep), so that none is judged at a step count tuned for another."""
@@ -233,8 +281,11 @@ def ablation_curve_cmd(args: argparse.Namespace) -> int:
     lr, width, chunk = parse_point(profile, "progal", point)
     out = profile.results_dir / "ablations" / args.variant / point
     rows = learning_curve(profile, args.variant, point, lr, width, chunk, out)
-    print_table(rows, as_json=args.json, title=f"{args.variant} at {point}, validation scenes: "
-                "success % [Wilson 95%]")  # fmt: skip
+    print_table(
+        rows,
+        as_json=args.json,
+        title=f"{args.variant} at {point}, validation scenes: success % [Wilson 95%]",
+    )
     return 0
 
 
@@ -253,13 +304,19 @@ def load_validation_arrays(profile: Profile) -> dict:
 
     vpath = validation_arrays_path(profile)
     if not vpath.exists():
-        raise ConfigError(f"{vpath} does not exist: run 'progal sweep-validation --profile "
-                          f"{profile.name}' (rule sweep_validation) first")  # fmt: skip
+        raise ConfigError(
+            f"{vpath} does not exist: run 'progal sweep-validation --profile "
+            f"{profile.name}' (rule sweep_validation) first"
+        )
     return torch.load(vpath, weights_only=False)
 
 
-@command("sweep-validation", "expert demos on the sweep's validation scenes, and their arrays",
-         table=True, profile=True)  # fmt: skip
+@command(
+    "sweep-validation",
+    "expert demos on the sweep's validation scenes, and their arrays",
+    table=True,
+    profile=True,
+)
 def sweep_validation_cmd(args: argparse.Namespace) -> int:
     """Record the scripted expert on exactly the validation scenes the sweep rolls out on
     (``episodes_per_suite`` seeds per suite from VALIDATION_SEED_BASE + 10,000 x sweep seed),
@@ -285,14 +342,21 @@ def sweep_validation_cmd(args: argparse.Namespace) -> int:
     rows = []
     for suite in SUITE_NAMES:
         index = collect_demos(suite, sw.episodes_per_suite, root, offset, settings)
-        rows.append({"suite": suite, "episodes": index["episodes"], "steps": index["steps"],
-                     "skipped": index["skipped"], "first seed": offset})  # fmt: skip
+        rows.append(
+            {
+                "suite": suite,
+                "episodes": index["episodes"],
+                "steps": index["steps"],
+                "skipped": index["skipped"],
+                "first seed": offset,
+            }
+        )
     dirs = [root / s for s in SUITE_NAMES]
     # the baselines' validation loss reads only the backbone tokens, q_t and actions of these
     # arrays; their E_t (unused by the baselines) comes from the oracle
     arrays = build_training_arrays(
         dirs, chunk=CHUNK, with_images=True, detector="oracle", backbone=backbone_path(profile)
-    )  # fmt: skip (the tokens)
+    )
     arrays["source"] = repr({"demos": [repo_relative(d) for d in dirs], "seed_offset": offset})
     atomic_save(validation_arrays_path(profile), lambda p: torch.save(arrays, p))
     print_table(rows, as_json=args.json, title=f"validation demos in {repo_relative(root)}")
@@ -318,8 +382,17 @@ def validation_loss(policy, arrays: dict, batch: int = 256) -> float:
     return total / n
 
 
-TABLE_COLUMNS = ("point", "lr", "width", "chunk", "steps", "validation success",
-                 "validation loss", "train s", "selected")  # fmt: skip
+TABLE_COLUMNS = (
+    "point",
+    "lr",
+    "width",
+    "chunk",
+    "steps",
+    "validation success",
+    "validation loss",
+    "train s",
+    "selected",
+)
 
 
 def recorded_row(row: dict) -> dict:
@@ -336,9 +409,12 @@ def recorded_row(row: dict) -> dict:
 
 def _configure_select(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a swept variant")
-    p.add_argument("--show", action="store_true",
-                   help="print the recorded best.json table and write nothing (rewriting "
-                        "best.json makes the workflow retrain the variant's seeds)")  # fmt: skip
+    p.add_argument(
+        "--show",
+        action="store_true",
+        help="print the recorded best.json table and write nothing (rewriting "
+        "best.json makes the workflow retrain the variant's seeds)",
+    )
 
 
 def select(rows: list[dict], budget: int) -> dict:
@@ -348,13 +424,26 @@ def select(rows: list[dict], budget: int) -> dict:
     eligible = [r for r in rows if r["steps"] <= budget]
     if not eligible:
         raise ConfigError(f"no sweep point fits the training budget of {budget} steps")
-    return max(eligible, key=lambda r: (r["validation_rate"], -r["validation_loss"],
-                                        -r["steps"], -r["lr"], -r["width"],
-                                        -r.get("chunk", 1)))  # fmt: skip
+    return max(
+        eligible,
+        key=lambda r: (
+            r["validation_rate"],
+            -r["validation_loss"],
+            -r["steps"],
+            -r["lr"],
+            -r["width"],
+            -r.get("chunk", 1),
+        ),
+    )
 
 
-@command("sweep-select", "pick a variant's (point, steps) from its learning curves (best.json)",
-         _configure_select, table=True, profile=True)  # fmt: skip
+@command(
+    "sweep-select",
+    "pick a variant's (point, steps) from its learning curves (best.json)",
+    _configure_select,
+    table=True,
+    profile=True,
+)
 def sweep_select_cmd(args: argparse.Namespace) -> int:
     """Score every snapshot of every sweep point of ``--variant`` on the validation demos,
     select one (:func:`select`) and write ``best.json`` with the table; ``--show`` only
@@ -367,13 +456,18 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     if args.show:
         path = root / "best.json"
         if not path.exists():
-            raise ConfigError(f"{path} does not exist: run 'progal sweep-select --variant "
-                              f"{args.variant} --profile {profile.name}' first")  # fmt: skip
+            raise ConfigError(
+                f"{path} does not exist: run 'progal sweep-select --variant "
+                f"{args.variant} --profile {profile.name}' first"
+            )
         best = read_json(path)
         rows = [recorded_row(row) for row in best["table"]]
-        print_table(rows, as_json=args.json,
-                    title=f"{args.variant} sweep, profile {profile.name}, recorded in "
-                    f"{repo_relative(path)} (cap {best['budget_steps']} steps)")  # fmt: skip
+        print_table(
+            rows,
+            as_json=args.json,
+            title=f"{args.variant} sweep, profile {profile.name}, recorded in "
+            f"{repo_relative(path)} (cap {best['budget_steps']} steps)",
+        )
         return 0
     names = grid(profile, args.variant)
     missing = [p for p in names if not (root / p / "point.json").exists()]
@@ -387,25 +481,63 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     for name in names:
         point = read_json(root / name / "point.json")
         for c in point["curve"]:  # scored here, from each snapshot, for every point alike
-            policy = load_checkpoint(snapshot_path(root / name, c["steps"], cap),
-                                     variant=args.variant)[0]  # fmt: skip
-            rows.append({**{k: point[k] for k in ("point", "lr", "width", "chunk", "samples",
-                                                  "batch_size", "train_seconds")},
-                         **c, "validation_loss": validation_loss(policy, varrays)})  # fmt: skip
+            policy = load_checkpoint(
+                snapshot_path(root / name, c["steps"], cap), variant=args.variant
+            )[0]
+            rows.append(
+                {
+                    **{
+                        k: point[k]
+                        for k in (
+                            "point",
+                            "lr",
+                            "width",
+                            "chunk",
+                            "samples",
+                            "batch_size",
+                            "train_seconds",
+                        )
+                    },
+                    **c,
+                    "validation_loss": validation_loss(policy, varrays),
+                }
+            )
     best = select(rows, profile.train.steps)
-    table = [{"point": r["point"], "lr": r["lr"], "width": r["width"], "chunk": r["chunk"],
-              "steps": r["steps"],
-              "validation success": Count(r["validation_successes"], r["validation_episodes"]),
-              "validation loss": round(r["validation_loss"], 4), "train s": r["train_seconds"],
-              "selected": "yes" if r is best else ""} for r in rows]  # fmt: skip
+    table = [
+        {
+            "point": r["point"],
+            "lr": r["lr"],
+            "width": r["width"],
+            "chunk": r["chunk"],
+            "steps": r["steps"],
+            "validation success": Count(r["validation_successes"], r["validation_episodes"]),
+            "validation loss": round(r["validation_loss"], 4),
+            "train s": r["train_seconds"],
+            "selected": "yes" if r is best else "",
+        }
+        for r in rows
+    ]
     recorded = [{**t, "validation success": t["validation success"].text()} for t in table]
-    atomic_write_json(root / "best.json", {
-        "variant": args.variant, "point": best["point"], "lr": best["lr"],
-        "width": best["width"], "chunk": best["chunk"], "steps": best["steps"],
-        "budget_steps": cap, "table": recorded})  # fmt: skip
-    print_table(table, as_json=args.json, title=f"{args.variant} sweep, profile {profile.name}: "
-                f"{demo_count(profile)} demos ({rows[0]['samples']} frames), batch "
-                f"{rows[0]['batch_size']}, seed {profile.sweep.seed}, "
-                f"{profile.sweep.episodes_per_suite} validation scenes per suite "
-                f"({len(varrays['actions'])} validation demo frames)")  # fmt: skip
+    atomic_write_json(
+        root / "best.json",
+        {
+            "variant": args.variant,
+            "point": best["point"],
+            "lr": best["lr"],
+            "width": best["width"],
+            "chunk": best["chunk"],
+            "steps": best["steps"],
+            "budget_steps": cap,
+            "table": recorded,
+        },
+    )
+    print_table(
+        table,
+        as_json=args.json,
+        title=f"{args.variant} sweep, profile {profile.name}: "
+        f"{demo_count(profile)} demos ({rows[0]['samples']} frames), batch "
+        f"{rows[0]['batch_size']}, seed {profile.sweep.seed}, "
+        f"{profile.sweep.episodes_per_suite} validation scenes per suite "
+        f"({len(varrays['actions'])} validation demo frames)",
+    )
     return 0

@@ -143,8 +143,13 @@ class LossLog:
         self.count += 1
         if seconds is None:
             return
-        row = {"step": step, "window": self.count, "lr": lr, "seconds": round(seconds, 3),
-               "losses": {k: v / self.count for k, v in self.sums.items()}}  # fmt: skip
+        row = {
+            "step": step,
+            "window": self.count,
+            "lr": lr,
+            "seconds": round(seconds, 3),
+            "losses": {k: v / self.count for k, v in self.sums.items()},
+        }
         self.sums, self.count = {}, 0  # first: an interrupt may lose a row, never count twice
         with open(self.path, "a") as f:
             f.write(json.dumps(row, sort_keys=True) + "\n")
@@ -203,8 +208,11 @@ def train(
     start, before, losses, window = 0, 0.0, {}, {}
     if ckpt_path.exists():
         ckpt = load_train_state(ckpt_path)
-        changed = [k for k in meta if k != "name"
-                   and _weights_meta(k, ckpt.get(k)) != _weights_meta(k, meta[k])]  # fmt: skip
+        changed = [
+            k
+            for k in meta
+            if k != "name" and _weights_meta(k, ckpt.get(k)) != _weights_meta(k, meta[k])
+        ]
         if changed:
             raise CheckpointError(
                 f"{ckpt_path} was trained with another {', '.join(changed)}; "
@@ -217,8 +225,9 @@ def train(
         start = int(ckpt["step"])
         before, losses = float(ckpt.get("seconds", 0.0)), dict(ckpt.get("losses", {}))
         window = ckpt.get("loss_window", {})
-    log = LossLog(Path(log_path) if log_path else ckpt_path.parent / LOSS_LOG,
-                  cfg.log_every, start, window)  # fmt: skip
+    log = LossLog(
+        Path(log_path) if log_path else ckpt_path.parent / LOSS_LOG, cfg.log_every, start, window
+    )
     it = batches(data, cfg.batch_size, seed)
     for _ in range(start):  # replay the batch order so a resumed run equals an unbroken one
         next(it)

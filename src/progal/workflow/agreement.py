@@ -30,8 +30,9 @@ from progal.utils.tables import print_table
 RTOL = 1e-6
 ATOL = 1e-9
 #: A column whose name says it is a time (machine-dependent, never compared).
-TIMING = re.compile(r"(^|_|\b)(s|sec|secs|seconds|ms|wall|latency|hz|fps|time|duration)(_|\b|$)",
-                    re.IGNORECASE)  # fmt: skip
+TIMING = re.compile(
+    r"(^|_|\b)(s|sec|secs|seconds|ms|wall|latency|hz|fps|time|duration)(_|\b|$)", re.IGNORECASE
+)
 #: Folders of the results tree that hold no table of the report.
 SKIPPED_DIRS = ("history", "notebooks", "benchmarks", "cache", "checkpoints", "demos", "logs")
 
@@ -67,9 +68,15 @@ def compare_table(run_csv: Path, committed_csv: Path) -> dict[str, Any]:
     ref = pd.read_csv(committed_csv, dtype=str, keep_default_na=False)
     timing = [c for c in ref.columns if is_timing(c)]
     if list(run.columns) != list(ref.columns) or len(run) != len(ref):
-        return {"cells": 0, "agree": 0, "differ": None, "timing_columns": timing,
-                "shape": f"run {run.shape} {list(run.columns)} vs committed {ref.shape} "
-                f"{list(ref.columns)}", "examples": []}  # fmt: skip
+        return {
+            "cells": 0,
+            "agree": 0,
+            "differ": None,
+            "timing_columns": timing,
+            "shape": f"run {run.shape} {list(run.columns)} vs committed {ref.shape} "
+            f"{list(ref.columns)}",
+            "examples": [],
+        }
     cols = [c for c in ref.columns if c not in timing]
     cells = agree = 0
     examples = []
@@ -79,10 +86,17 @@ def compare_table(run_csv: Path, committed_csv: Path) -> dict[str, Any]:
             if compare_cells(run.at[i, c], ref.at[i, c]):
                 agree += 1
             elif len(examples) < 5:
-                examples.append({"row": i, "column": c, "run": run.at[i, c],
-                                 "committed": ref.at[i, c]})  # fmt: skip
-    return {"cells": cells, "agree": agree, "differ": cells - agree, "timing_columns": timing,
-            "shape": "same", "examples": examples}  # fmt: skip
+                examples.append(
+                    {"row": i, "column": c, "run": run.at[i, c], "committed": ref.at[i, c]}
+                )
+    return {
+        "cells": cells,
+        "agree": agree,
+        "differ": cells - agree,
+        "timing_columns": timing,
+        "shape": "same",
+        "examples": examples,
+    }
 
 
 def agreement(run_dir: Path, committed_dir: Path) -> list[dict[str, Any]]:
@@ -95,12 +109,18 @@ def agreement(run_dir: Path, committed_dir: Path) -> list[dict[str, Any]]:
             continue
         run = run_dir / rel
         if not run.exists():
-            rows.append({"table": str(rel), "status": "missing in the run", "cells": 0,
-                         "agree": 0, "differ": None})  # fmt: skip
+            rows.append(
+                {
+                    "table": str(rel),
+                    "status": "missing in the run",
+                    "cells": 0,
+                    "agree": 0,
+                    "differ": None,
+                }
+            )
             continue
         res = compare_table(run, ref)
-        status = ("agrees" if res["differ"] == 0 else
-                  "differs" if res["differ"] else "another shape")  # fmt: skip
+        status = "agrees" if res["differ"] == 0 else "differs" if res["differ"] else "another shape"
         rows.append({"table": str(rel), "status": status, **res})
     return rows
 
@@ -110,8 +130,14 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--committed", help="the committed results (default: results/<profile name>)")
 
 
-@command("agreement", "compare a reproduction's tables with the committed ones, cell by cell "
-         "within stated tolerances", _configure, table=True, profile=True)  # fmt: skip
+@command(
+    "agreement",
+    "compare a reproduction's tables with the committed ones, cell by cell "
+    "within stated tolerances",
+    _configure,
+    table=True,
+    profile=True,
+)
 def agreement_cmd(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     run = Path(args.run) if args.run else REPO_ROOT / "runs" / profile.name
@@ -125,15 +151,35 @@ def agreement_cmd(args: argparse.Namespace) -> int:
     ok = sum(r["status"] == "agrees" for r in rows)
     cells = sum(r["cells"] for r in rows)
     agree = sum(r["agree"] for r in rows)
-    summary = {"run": repo_relative(run), "committed": repo_relative(committed),
-               "rtol": RTOL, "atol": ATOL, "tables": tables, "tables_agreeing": ok,
-               "cells": cells, "cells_agreeing": agree, "rows": rows}  # fmt: skip
+    summary = {
+        "run": repo_relative(run),
+        "committed": repo_relative(committed),
+        "rtol": RTOL,
+        "atol": ATOL,
+        "tables": tables,
+        "tables_agreeing": ok,
+        "cells": cells,
+        "cells_agreeing": agree,
+        "rows": rows,
+    }
     atomic_write_json(run / "agreement.json", summary)
-    shown = [{"table": r["table"], "status": r["status"], "cells": r["cells"],
-              "agree": r["agree"], "first difference": (r.get("examples") or [{}])[0] or "-"}
-             for r in rows]  # fmt: skip
-    print_table(shown, as_json=args.json, title=(
-        f"agreement of {repo_relative(run)} with {repo_relative(committed)}: {ok}/{tables} "
-        f"tables, {agree}/{cells} cells (numbers within {ATOL:g} + {RTOL:g} x |committed|; "
-        f"timing columns left out)"))  # fmt: skip
+    shown = [
+        {
+            "table": r["table"],
+            "status": r["status"],
+            "cells": r["cells"],
+            "agree": r["agree"],
+            "first difference": (r.get("examples") or [{}])[0] or "-",
+        }
+        for r in rows
+    ]
+    print_table(
+        shown,
+        as_json=args.json,
+        title=(
+            f"agreement of {repo_relative(run)} with {repo_relative(committed)}: {ok}/{tables} "
+            f"tables, {agree}/{cells} cells (numbers within {ATOL:g} + {RTOL:g} x |committed|; "
+            f"timing columns left out)"
+        ),
+    )
     return 0

@@ -115,15 +115,21 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grace", type=float, default=5.0, help="seconds between SIGTERM and SIGKILL")
 
 
-@command("workflow-reap", "stop the jobs a killed workflow run left running; print 'unlock' "
-         "when its lock is stale", _configure)  # fmt: skip
+@command(
+    "workflow-reap",
+    "stop the jobs a killed workflow run left running; print 'unlock' when its lock is stale",
+    _configure,
+)
 def workflow_reap(args: argparse.Namespace) -> int:
     import sys
 
     stopped = reap(REPO_ROOT, args.grace)
     if stopped:
-        print(f"[progal] a killed workflow run left {len(stopped)} job process(es) running: "
-              f"stopped {', '.join(map(str, stopped))}", file=sys.stderr)  # fmt: skip
+        print(
+            f"[progal] a killed workflow run left {len(stopped)} job process(es) running: "
+            f"stopped {', '.join(map(str, stopped))}",
+            file=sys.stderr,
+        )
     if stale_lock(REPO_ROOT):
         print("unlock")
     return 0

@@ -53,11 +53,16 @@ def render_gallery(
     from progal.utils.render import setup_render_env
 
     setup_render_env()
-    env = gym.make(SUITES[suite], obs_mode="rgb+depth+segmentation", render_backend="cpu",
-                   camera_resolution=resolution)  # fmt: skip
+    env = gym.make(
+        SUITES[suite],
+        obs_mode="rgb+depth+segmentation",
+        render_backend="cpu",
+        camera_resolution=resolution,
+    )
     classes = ordered()
-    fig, axes = plt.subplots(len(classes), 1 + len(LEVELS),
-                             figsize=(2.0 * (1 + len(LEVELS)), 2.0 * len(classes)))  # fmt: skip
+    fig, axes = plt.subplots(
+        len(classes), 1 + len(LEVELS), figsize=(2.0 * (1 + len(LEVELS)), 2.0 * len(classes))
+    )
     nominal_obs, nominal_text = _frame(env, None, seed)
     q_true = nominal_obs["agent"]["qpos"][0, :7].cpu().numpy()
     for row, cls in enumerate(classes):
@@ -74,8 +79,14 @@ def render_gallery(
             elif cls.key in READING_ROWS:
                 dq = obs["agent"]["qpos"][0, :7].cpu().numpy() - q_true
                 ax.imshow(_image(obs, False))
-                ax.text(2, resolution - 4, f"|q_read - q| = {np.linalg.norm(dq):.3f} rad",
-                        fontsize=5.5, color="white", backgroundcolor="black")  # fmt: skip
+                ax.text(
+                    2,
+                    resolution - 4,
+                    f"|q_read - q| = {np.linalg.norm(dq):.3f} rad",
+                    fontsize=5.5,
+                    color="white",
+                    backgroundcolor="black",
+                )
             else:
                 ax.imshow(_image(obs, depth), cmap="viridis" if depth else None, vmin=0, vmax=1)
             if row == 0:
