@@ -25,6 +25,7 @@ from progal.config import REPO_ROOT, ConfigError, TrainConfig, load_profile, pro
 from progal.models.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from progal.models.configuration import trained_as, variant_config
 from progal.models.modeling import make_policy
+from progal.workflow import reap as reap_module
 
 
 def _one_line_error(capsys, *needles: str) -> str:
@@ -341,7 +342,7 @@ def _killed_run(tmp_path, leader_lives: bool) -> tuple[subprocess.Popen, int]:
     return leader, job
 
 
-@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
+@pytest.mark.skipif(not reap_module.PROC.is_dir(), reason="reads the Linux process table")
 def test_the_jobs_of_a_killed_workflow_are_stopped_before_the_next_run(tmp_path) -> None:
     import time
 
@@ -361,7 +362,7 @@ def test_the_jobs_of_a_killed_workflow_are_stopped_before_the_next_run(tmp_path)
     assert stale_lock(tmp_path)  # a lock and no Snakemake here: reproduce.sh unlocks
 
 
-@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
+@pytest.mark.skipif(not reap_module.PROC.is_dir(), reason="reads the Linux process table")
 def test_a_live_workflow_run_is_left_alone(tmp_path) -> None:
     from progal.workflow.reap import _stat, reap
 
@@ -400,12 +401,12 @@ def test_agreement_compares_every_committed_table_cell_by_cell(tmp_path, capsys)
     assert json.loads((run / "agreement.json").read_text())["tables_agreeing"] == 1
 
 
-def test_a_run_directory_stays_inside_the_repository(monkeypatch) -> None:
+def test_a_run_directory_stays_inside_the_repository(monkeypatch, tmp_path) -> None:
     from progal.config import results_root
 
     monkeypatch.setenv("PROGAL_RESULTS_ROOT", "runs")
     assert load_profile("smoke").results_dir == REPO_ROOT / "runs" / "smoke"
-    for bad in ("/tmp/x", "../x"):
+    for bad in (str(tmp_path), "../x"):  # absolute, or leaving the repository
         monkeypatch.setenv("PROGAL_RESULTS_ROOT", bad)
         with pytest.raises(ConfigError, match="inside the repository"):
             results_root()

@@ -30,14 +30,16 @@ RUN_FILE = Path(".snakemake") / "progal-run.pgid"
 #: What an orphan of the workflow looks like on its command line (anything else in a
 #: recycled group id is left alone).
 WORKFLOW_WORDS = ("snakemake", "progal", "papermill")
+#: The process table this module reads (Linux).
+PROC = Path("/proc")
 
 
 def _stat(pid: int) -> tuple[int, str] | None:
     """(process group, command line) of ``pid``, None when it is gone."""
     try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
+        stat = (PROC / str(pid) / "stat").read_text()
         cmd = (
-            Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            (PROC / str(pid) / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
         )
     except OSError:
         return None
@@ -49,7 +51,7 @@ def _stat(pid: int) -> tuple[int, str] | None:
 
 def group_members(pgid: int) -> dict[int, str]:
     """The live processes of process group ``pgid`` and their command lines."""
-    proc = Path("/proc")
+    proc = PROC
     if not proc.is_dir():
         return {}
     members = {}
@@ -88,7 +90,7 @@ def reap(root: Path = REPO_ROOT, grace_s: float = 5.0) -> list[int]:
 
 def live_snakemake(root: Path = REPO_ROOT) -> list[int]:
     """Snakemake processes running in checkout ``root`` (by their working directory)."""
-    proc = Path("/proc")
+    proc = PROC
     if not proc.is_dir():
         return []
     found = []
