@@ -221,9 +221,19 @@ def test_nominal_table_pools_seeds_and_lists_missing_variants(tmp_path, capsys) 
         }
         assert spatial["lo"] < 0.7 < spatial["hi"] and rows[0]["seeds"] == [0, 1]
         assert (rows[0]["all"]["successes"], rows[0]["all"]["n"]) == (28, 40)
+        # across seeds: per suite, seed 0 scores 3/5 and seed 1 4/5. The IQM of the eight
+        # (seed, suite) rates 0.6, 0.6, 0.6, 0.6, 0.8, 0.8, 0.8, 0.8 is the mean of the middle
+        # four, 0.7; the bootstrap resamples seeds within suites, so it stays within
+        # [0.6, 0.8] and straddles 0.7
+        assert rows[0]["IQM"] == pytest.approx(0.7) and rows[0]["split"] == ["validation"]
+        ci = rows[0]["seeds 95%"]
+        assert 0.6 <= ci["lo"] < 0.7 < ci["hi"] <= 0.8
         assert rows[1] == {
             "variant": "base_oft",
             "seeds": [],
+            "split": None,
+            "seeds 95%": None,
+            "IQM": None,
             "spatial": None,
             "object": None,
             "goal": None,

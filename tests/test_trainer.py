@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import signal
 
 import pytest
 import torch
@@ -11,6 +13,7 @@ import yaml
 from torch import nn
 
 from progal.config import CONFIG_DIR, ConfigError, TrainConfig, validate_profile_dict
+from progal.errors import Terminated
 from progal.models.checkpoint import CheckpointError, torch_bytes
 from progal.training.trainer import LOSS_LOG, load_train_state, lr_lambda, train
 from progal.utils.io import read_jsonl
@@ -108,8 +111,22 @@ def test_resume_refuses_another_config(tmp_path) -> None:
         )
 
 
-def test_an_interrupted_run_saves_its_steps_and_resumes_to_the_same_weights(tmp_path) -> None:
-    """Ctrl-C at step 23 (between checkpoints 15 and 30) keeps all 23 steps."""
+def _ctrl_c() -> None:
+    raise KeyboardInterrupt
+
+
+def _sigterm() -> None:  # what a scheduler's time limit or Snakemake's shutdown sends
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
+@pytest.mark.parametrize(
+    ("interrupt", "raised"), [(_ctrl_c, KeyboardInterrupt), (_sigterm, Terminated)]
+)
+def test_an_interrupted_run_saves_its_steps_and_resumes_to_the_same_weights(
+    tmp_path, interrupt, raised
+) -> None:
+    """Ctrl-C or SIGTERM at step 23 (between checkpoints 15 and 30) keeps all 23 steps, and
+    the SIGTERM handler is the caller's again afterwards."""
     full, _ = _fit(tmp_path, name="full.pt")
 
     class Interrupted(Regressor):
@@ -118,11 +135,12 @@ def test_an_interrupted_run_saves_its_steps_and_resumes_to_the_same_weights(tmp_
         def forward(self, batch):
             Interrupted.calls += 1
             if Interrupted.calls == 24:
-                raise KeyboardInterrupt
+                interrupt()
             return super().forward(batch)
 
+    before = signal.getsignal(signal.SIGTERM)
     torch.manual_seed(123)
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(raised):
         train(
             Interrupted(),
             _data(),
@@ -132,11 +150,26 @@ def test_an_interrupted_run_saves_its_steps_and_resumes_to_the_same_weights(tmp_
             meta=META,
             progress=False,
         )
+    assert signal.getsignal(signal.SIGTERM) is before
     assert load_train_state(tmp_path / "cut.pt")["step"] == 23
     resumed, res = _fit(tmp_path, name="cut.pt")
     assert res.resumed_from == 23
     for p1, p2 in zip(full.parameters(), resumed.parameters(), strict=True):
         torch.testing.assert_close(p1, p2)
+
+
+def test_the_command_line_exits_143_when_training_was_terminated(monkeypatch, capsys) -> None:
+    """``progal`` reports a SIGTERM'd training as a shell reports a terminated process."""
+    from progal import cli
+
+    def terminated(args):
+        raise Terminated("signal 15")
+
+    cli.build_parser()  # registers the commands
+    stopped = dataclasses.replace(cli.COMMANDS["train"], run=terminated)
+    monkeypatch.setitem(cli.COMMANDS, "train", stopped)
+    assert cli.main(["train", "--variant", "progal", "--seed", "0"]) == 143
+    assert "terminated (SIGTERM); work so far saved" in capsys.readouterr().err
 
 
 def _log(where) -> list[dict]:

@@ -20,6 +20,7 @@ import os
 import sys
 
 from progal.command_registry import COMMANDS, shared_flags
+from progal.errors import Terminated
 
 COMMAND_MODULES = [
     "progal.doctor",
@@ -88,7 +89,8 @@ def _silence_stdout() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run one command and return its exit status: 0 done, 2 a user error (one line on
-    stderr), 141 (128 + SIGPIPE, as a shell reports it) when the reader of stdout closed it."""
+    stderr), 141 (128 + SIGPIPE, as a shell reports it) when the reader of stdout closed it,
+    143 (128 + SIGTERM) when a command that saves its work on SIGTERM was terminated."""
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as done:  # --help (0) or a bad argument (2, its one line printed)
@@ -99,6 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:
         _silence_stdout()
         return 141
+    except Terminated:  # SIGTERM where the command saved its work first (training)
+        print(f"progal {args.command}: terminated (SIGTERM); work so far saved", file=sys.stderr)
+        return 143
     except _user_errors() as err:
         print(f"progal {args.command}: error: {err}", file=sys.stderr)
         return 2

@@ -35,3 +35,9 @@ class DemoError(UserError, OSError):
 
 class CorruptResultError(UserError, RuntimeError):
     """A results file exists but cannot be parsed."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM received where a command saves its work first (training: a scheduler's time
+    limit, ``kill``, Snakemake stopping its jobs on Ctrl-C). Handled as Ctrl-C is; the command
+    line then exits 143 (128 + SIGTERM, as a shell reports a terminated process)."""

@@ -18,7 +18,7 @@ from progal.config import ConfigError, load_profile, repo_relative
 from progal.evaluation.nominal import pool_rollouts, rollout_suites
 from progal.training.runs import CHUNK, run_dir, train_variant
 from progal.utils.io import atomic_write_json
-from progal.utils.tables import print_table
+from progal.utils.tables import Interval, print_table
 
 if TYPE_CHECKING:
     import torch
@@ -191,6 +191,28 @@ def pooled_nominal(profile, variant: str) -> dict[str, dict]:
     return pool_rollouts(profile.results_dir / "rollouts" / variant, profile.seeds)
 
 
+def across_seeds(pooled: dict[str, dict]) -> dict[str, object]:
+    """The seed-level summaries beside the pooled Wilson cells (Agarwal et al. 2021's
+    reporting, with rliable): ``seeds 95%``, the stratified bootstrap interval of the
+    episode-weighted success over the four suites (each suite's seeds resampled;
+    :func:`progal.reporting.robustness.seed_bootstrap`), and ``IQM``, the interquartile mean
+    of the per-(seed, suite) rates. Both ``None`` with fewer than two seeds or a seed
+    missing a suite."""
+    from rliable.metrics import aggregate_iqm
+
+    from progal.reporting.robustness import seed_bootstrap
+
+    counts: dict[int, dict[str, tuple[int, int]]] = {}
+    for suite, cell in pooled.items():
+        for seed, c in cell.get("per_seed", {}).items():
+            counts.setdefault(int(seed), {})[suite] = (c.successes, c.n)
+    ci = seed_bootstrap(counts)
+    if ci is None:
+        return {"seeds 95%": None, "IQM": None}
+    rates = [c[0] / c[1] for per in counts.values() for c in per.values()]
+    return {"seeds 95%": Interval(*ci), "IQM": float(aggregate_iqm(rates))}
+
+
 @command(
     "nominal",
     "nominal success per suite pooled over the profile's seeds (reads rollouts)",
@@ -209,13 +231,19 @@ def nominal_cmd(args: argparse.Namespace) -> int:
         rows = []
         for variant in profile.variants:
             pooled = pooled_nominal(profile, variant)
-            row = {"variant": variant, "seeds": pooled.get("all", {}).get("seeds", [])}
+            total = pooled.get("all", {})
+            row = {"variant": variant, "seeds": total.get("seeds", [])}
+            row["split"] = total.get("splits")
             for suite in (*SUITE_NAMES, "all"):
                 cell = pooled.get(suite)
                 row[suite] = cell["rate"] if cell else None
+            row.update(across_seeds(pooled))
             rows.append(row)
         print_table(
-            rows, as_json=args.json, title=f"nominal success % [Wilson 95%], profile {profile.name}"
+            rows,
+            as_json=args.json,
+            title=f"nominal success % [Wilson 95%], profile {profile.name}; across training seeds: "
+            "stratified bootstrap 95% of 'all' and the IQM of the seed x suite rates (rliable)",
         )
         return 0
     pooled = pooled_nominal(profile, args.variant)

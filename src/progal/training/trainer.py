@@ -18,9 +18,12 @@ algorithms, so the same seed and config give the same weights.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
@@ -32,6 +35,7 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from progal.config import TrainConfig
+from progal.errors import Terminated
 from progal.models.checkpoint import CheckpointError, torch_bytes
 from progal.utils.io import atomic_write_bytes, atomic_write_text, read_jsonl
 
@@ -184,6 +188,24 @@ def load_train_state(path: str | Path) -> dict[str, Any]:
     return ckpt
 
 
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Turn SIGTERM into :class:`Terminated` while the block runs (main thread only; elsewhere
+    signal handlers cannot be set, and the default handler stays)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise Terminated(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def train(
     model: nn.Module,
     data: Mapping[str, torch.Tensor],
@@ -262,35 +284,37 @@ def train(
         mininterval=0.2 if sys.stderr.isatty() else 30.0,  # a log file gets a line per 30 s
     )
     done = start  # steps completed: what an interrupted run saves
-    try:
-        for step in bar:
-            if stop_at is not None and step >= stop_at:
-                return TrainResult(step, save(step), losses, start)
-            batch = next(it)
-            loss, loss_dict = model(batch)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-            lr = opt.param_groups[0]["lr"]  # this step's (a Python float: no sync)
-            opt.step()
-            sched.step()
-            done = step + 1
-            losses = {k: float(v) for k, v in loss_dict.items()}
-            row = done % cfg.log_every == 0 or done == cfg.steps
-            log.add(done, losses, lr, seconds() if row else None)
-            bar.set_postfix({k: f"{v:.3g}" for k, v in losses.items()}, refresh=False)
-            if (step + 1) % cfg.checkpoint_every == 0 and step + 1 < cfg.steps:
-                save(step + 1)
-    except KeyboardInterrupt:
-        # Ctrl-C (SIGINT) keeps the steps since the last checkpoint: the state is saved at the
-        # last completed step, and the same command resumes from it (batches are replayed).
-        save(done)
-        print(
-            f"\n[progal] interrupted: training state saved at step {done} in {ckpt_path}; "
-            "rerun the same command to resume",
-            file=sys.stderr,
-        )
-        raise
+    with sigterm_as_interrupt():
+        try:
+            for step in bar:
+                if stop_at is not None and step >= stop_at:
+                    return TrainResult(step, save(step), losses, start)
+                batch = next(it)
+                loss, loss_dict = model(batch)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+                lr = opt.param_groups[0]["lr"]  # this step's (a Python float: no sync)
+                opt.step()
+                sched.step()
+                done = step + 1
+                losses = {k: float(v) for k, v in loss_dict.items()}
+                row = done % cfg.log_every == 0 or done == cfg.steps
+                log.add(done, losses, lr, seconds() if row else None)
+                bar.set_postfix({k: f"{v:.3g}" for k, v in losses.items()}, refresh=False)
+                if (step + 1) % cfg.checkpoint_every == 0 and step + 1 < cfg.steps:
+                    save(step + 1)
+        except KeyboardInterrupt:
+            # Ctrl-C (SIGINT) or SIGTERM (Terminated) keeps the steps since the last checkpoint:
+            # the state is saved at the last completed step, and the same command resumes from
+            # it (batches are replayed).
+            save(done)
+            print(
+                f"\n[progal] interrupted: training state saved at step {done} in {ckpt_path}; "
+                "rerun the same command to resume",
+                file=sys.stderr,
+            )
+            raise
     spent = save(cfg.steps)
     model.eval()
     return TrainResult(cfg.steps, spent, losses, start)

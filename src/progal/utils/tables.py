@@ -50,6 +50,21 @@ class Count:
         return {"successes": self.successes, "n": self.n, "rate": self.rate}
 
 
+@dataclass(frozen=True)
+class Interval:
+    """A 95% interval of a rate without a count (a bootstrap over seeds): ``[lo%, hi%]`` in the
+    text table, ``{"lo": ..., "hi": ...}`` (shares in [0, 1]) in the JSON."""
+
+    low: float
+    high: float
+
+    def text(self) -> str:
+        return f"[{100 * self.low:.1f}, {100 * self.high:.1f}]"
+
+    def fields(self) -> dict[str, Any]:
+        return {"lo": self.low, "hi": self.high}
+
+
 def json_value(value: Any) -> Any:
     """``value`` as JSON types: a :class:`Cell` its fields, containers element by element, a
     numpy scalar its Python number; anything else unchanged (``json`` writes it or, for a
