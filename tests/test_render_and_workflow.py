@@ -112,6 +112,7 @@ def test_the_perturbation_notebooks_run_after_the_perturbation_evaluation(repo_r
         ("figure_risk_coverage", ("eval_cab",)),
         ("table_latency", ("eval_latency",)),
         ("table_retrieval", ("eval_retrieval", "eval_language_ignorance")),
+        ("table_nominal", ("rollout_nominal",)),
     ],
 )
 @pytest.mark.slow  # a Snakemake dry run: 15-20 s

@@ -19,7 +19,9 @@ from progal.reporting.results import (
     CORE_PAPER_ROWS,
     EVALUATED,
     LATENCY_PAPER_COLUMNS,
+    NOT_YET,
     Expected,
+    ablation_table,
     cab_curves,
     cab_per_seed,
     cab_summary,
@@ -238,6 +240,35 @@ def test_nominal_success_pools_suites_and_seeds_and_names_the_split(tmp_path) ->
     (row,) = nominal_success(tmp_path, ["cond_L"], Expected(None, None, (0, 1)))
     assert (row["successes"], row["n"], row["split"], row["seeds"]) == (4, 8, "evaluation", "0, 1")
     assert (row["low"], row["high"]) == pytest.approx(proportion_confint(4, 8, method="wilson"))
+
+
+def test_ablation_table_orders_variants_says_what_each_changes_and_pools_seeds(tmp_path) -> None:
+    """Rows in the ablation order with each variant's config diff; per suite and over the four
+    suites the pooled episodes with the Wilson interval; across the two seeds the bootstrap
+    and the IQM; a variant without rollouts has its status and no numbers."""
+    for seed, k in ((0, 1), (1, 3)):  # 1/4 then 3/4 in each suite
+        for suite in ("spatial", "object", "goal", "long"):
+            _write(
+                tmp_path / f"rollouts/no_gac/seed{seed}/{suite}.json",
+                {"seed": seed, "split": "evaluation", "successes": k, "n": 4, "episodes": []},
+            )
+    want = Expected(None, ("no_gac", "base_oft", "progal"), (0, 1))
+    rows = ablation_table(tmp_path, want)
+    assert [r["variant"] for r in rows] == ["progal", "no_gac", "base_oft"]
+    progal, no_gac, base_oft = rows
+    assert progal["config diff"] == "-" and progal["status"].startswith(NOT_YET)
+    assert "rate" not in progal
+    assert (no_gac["against"], no_gac["config diff"]) == ("progal", "gac_weight: 0.1 -> 0.0")
+    assert (no_gac["successes"], no_gac["n"], no_gac["split"]) == (16, 32, "evaluation")
+    assert no_gac["spatial rate"] == 0.5 and no_gac["spatial n"] == 8
+    assert (no_gac["low"], no_gac["high"]) == pytest.approx(
+        proportion_confint(16, 32, method="wilson")
+    )
+    # the eight (seed, suite) rates are four 0.25 and four 0.75: their IQM is 0.5, and
+    # resampling seeds within suites keeps the mean within [0.25, 0.75]
+    assert no_gac["iqm"] == pytest.approx(0.5)
+    assert 0.25 <= no_gac["seed_low"] < 0.5 < no_gac["seed_high"] <= 0.75
+    assert base_oft["against"] == "base_oft" and base_oft["config diff"] == "-"
 
 
 def test_latency_rows_name_the_machine_and_the_papers_column(tmp_path) -> None:

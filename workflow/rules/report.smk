@@ -28,6 +28,7 @@ _LI = expand(
 )
 _CONDITIONED = [v for v in ("cond_L", "cond_s", "cond_g") if v in VARIANTS]
 NOTEBOOK_INPUTS.update({
+    "nominal": expand(rules.rollout_nominal.output, variant=VARIANTS, seed=SEEDS),
     "cab": _CAB,
     "risk-coverage": _CAB,
     "retrieval": expand(rules.eval_retrieval.output, variant=evaluated("retrieval", VARIANTS))

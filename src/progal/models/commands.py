@@ -11,21 +11,24 @@ from progal.utils.tables import print_table
 
 def variant_rows() -> list[dict[str, Any]]:
     """One row per entry of ``VARIANTS``, from the registry and ``VARIANT_INFO``."""
-    from progal.models.configuration import REFERENCE, VARIANT_INFO, VARIANTS, config_diff
+    from progal.models.configuration import (
+        VARIANT_INFO,
+        VARIANTS,
+        config_diff_text,
+        reference_of,
+    )
     from progal.models.modeling import POLICIES
 
     rows = []
     for name, factory in VARIANTS.items():
         cfg = factory()
         info = VARIANT_INFO[name]
-        ref = REFERENCE.get(name, "base_oft" if name == "base_oft" else "progal")
-        diff = "; ".join(f"{k}: {a!r} -> {b!r}" for k, (a, b) in config_diff(name).items())
         rows.append(
             {
                 "variant": name,
                 "policy": POLICIES[cfg.policy].__name__,
-                "against": ref,
-                "config diff": diff or "-",
+                "against": reference_of(name),
+                "config diff": config_diff_text(name),
                 "changes": info.changes,
                 "paper_row": info.paper_row,
             }

@@ -507,15 +507,27 @@ ALLOWED_DIFFERENCES: dict[str, frozenset[str]] = {
 }
 
 
+def reference_of(name: str) -> str:
+    """The variant ``name`` is compared against: :data:`REFERENCE`, else ``progal`` (Base OFT
+    is its own reference)."""
+    return REFERENCE.get(name, "base_oft" if name == "base_oft" else "progal")
+
+
 def config_diff(name: str) -> dict[str, tuple[Any, Any]]:
     """Field -> (reference value, variant value) for every field variant ``name`` changes
-    against its reference (:data:`REFERENCE`, else ``progal``); the name itself excluded."""
-    ref = variant_config(REFERENCE.get(name, "progal" if name != "base_oft" else "base_oft"))
+    against its reference (:func:`reference_of`); the name itself excluded."""
+    ref = variant_config(reference_of(name))
     cfg = variant_config(name)
     if type(ref) is not type(cfg):
         raise ConfigError(f"{name} and its reference have different config classes")
     a, b = ref.to_dict(), cfg.to_dict()
     return {k: (a[k], b[k]) for k in a if k != "name" and a[k] != b[k]}
+
+
+def config_diff_text(name: str) -> str:
+    """:func:`config_diff` as one line, ``field: old -> new; ...`` (``-`` for none)."""
+    diff = config_diff(name)
+    return "; ".join(f"{k}: {a!r} -> {b!r}" for k, (a, b) in diff.items()) or "-"
 
 
 def variant_config(name: str, **overrides: Any) -> VariantConfig:

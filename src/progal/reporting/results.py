@@ -621,6 +621,81 @@ def nominal_success(
     return out
 
 
+#: The ablation table's rows, in order: the full model; the paper's three ablations (section
+#: "Ablation Studies": without L_GAC, without pi_slow, without GSM) and the planner-free control
+#: beside no_slow; the opened bottleneck (tab:core); fig:success_LI's conditioning variants; the
+#: entropy-only gate (the full model's network); the oracle-perception control; the baselines.
+ABLATION_ORDER: tuple[str, ...] = (
+    "progal",
+    "no_gac",
+    "no_slow",
+    "no_slow_phase",
+    "no_gsm",
+    "lang_to_fast",
+    "cond_L",
+    "cond_s",
+    "cond_g",
+    "entropy_only",
+    "progal_oracle",
+    "base_vla",
+    "base_oft",
+    "base_oft_oracle",
+)
+
+
+def ablation_table(results_dir: str | Path, want: Expected | None = None) -> list[dict[str, Any]]:
+    """One row per variant of the profile in :data:`ABLATION_ORDER` (any others after them):
+    what it changes against its reference (``progal variants``), then its final nominal
+    rollouts pooled over seeds (:func:`progal.evaluation.nominal.pool_rollouts`): per suite
+    the rate and n, over all four suites the successes, n, rate and Wilson 95% interval, and
+    across training seeds the stratified bootstrap interval and the IQM
+    (:func:`progal.reporting.robustness.across_seeds`). A variant without rollouts is a row
+    with its status and no numbers."""
+    from progal.envs.episode import SUITE_NAMES
+    from progal.evaluation.nominal import pool_rollouts
+    from progal.models.configuration import VARIANTS, config_diff_text, reference_of
+    from progal.reporting.robustness import across_seeds
+
+    root = Path(results_dir)
+    want = want or expected(root)
+    chosen = want.variants if want.variants is not None else tuple(VARIANTS)
+    rank = {v: i for i, v in enumerate(ABLATION_ORDER)}
+    out = []
+    for variant in sorted(chosen, key=lambda v: rank.get(v, len(rank))):
+        row: dict[str, Any] = {
+            "variant": variant,
+            "against": reference_of(variant),
+            "config diff": config_diff_text(variant),
+        }
+        folder = root / "rollouts" / variant
+        pooled = pool_rollouts(folder, want.seeds)
+        if "all" not in pooled:
+            row["status"] = want.status(
+                variant, folder / f"seed{want.seeds[0]}" / "nominal.json", root
+            )
+            out.append(row)
+            continue
+        total = pooled["all"]
+        row.update(
+            status=EVALUATED,
+            split=", ".join(total["splits"]),
+            seeds=", ".join(map(str, total["seeds"])),
+        )
+        for suite in SUITE_NAMES:
+            cell = pooled.get(suite)
+            row[f"{suite} rate"] = cell["rate"].rate if cell else None
+            row[f"{suite} n"] = cell["n"] if cell else None
+        rate = total["rate"]
+        row.update(successes=rate.successes, n=rate.n, rate=rate.rate, low=rate.low, high=rate.high)
+        seeds = across_seeds(pooled)
+        ci = seeds["seeds 95%"]
+        row.update(
+            seed_low=ci.low if ci else None, seed_high=ci.high if ci else None, iqm=seeds["IQM"]
+        )
+        out.append(row)
+    return out
+
+
 def validation_success(results_dir: str | Path, variants: Sequence[str]) -> list[dict[str, Any]]:
     """The ablations' validation curves of ``variants`` (``ablations/<variant>/<point>``), one
     row per snapshot (:func:`progal.reporting.curves.validation_curves`)."""

@@ -232,6 +232,28 @@ def seed_bootstrap(
     return float(low), float(high)
 
 
+def across_seeds(pooled: Mapping[str, Mapping]) -> dict[str, Any]:
+    """The seed-level summaries beside the pooled Wilson cells of
+    :func:`progal.evaluation.nominal.pool_rollouts` (Agarwal et al. 2021's reporting, with
+    rliable): ``seeds 95%``, the stratified bootstrap interval of the episode-weighted success
+    over the four suites (each suite's seeds resampled; :func:`seed_bootstrap`), and ``IQM``,
+    the interquartile mean of the per-(seed, suite) rates. Both ``None`` with fewer than two
+    seeds or a seed missing a suite."""
+    from rliable.metrics import aggregate_iqm
+
+    from progal.utils.tables import Interval
+
+    counts: dict[int, dict[str, tuple[int, int]]] = {}
+    for suite, cell in pooled.items():
+        for seed, c in cell.get("per_seed", {}).items():
+            counts.setdefault(int(seed), {})[suite] = (c.successes, c.n)
+    ci = seed_bootstrap(counts)
+    if ci is None:
+        return {"seeds 95%": None, "IQM": None}
+    rates = [c[0] / c[1] for per in counts.values() for c in per.values()]
+    return {"seeds 95%": Interval(*ci), "IQM": float(aggregate_iqm(rates))}
+
+
 def _per_seed(rows: Iterable[dict], hit: Callable[[dict], bool]) -> dict[int, dict[str, list]]:
     counts: dict[int, dict[str, list]] = {}
     for r in rows:

@@ -18,7 +18,7 @@ from progal.config import ConfigError, load_profile, repo_relative
 from progal.evaluation.nominal import pool_rollouts, rollout_suites
 from progal.training.runs import CHUNK, run_dir, train_variant
 from progal.utils.io import atomic_write_json
-from progal.utils.tables import Interval, print_table
+from progal.utils.tables import print_table
 
 if TYPE_CHECKING:
     import torch
@@ -191,28 +191,6 @@ def pooled_nominal(profile, variant: str) -> dict[str, dict]:
     return pool_rollouts(profile.results_dir / "rollouts" / variant, profile.seeds)
 
 
-def across_seeds(pooled: dict[str, dict]) -> dict[str, object]:
-    """The seed-level summaries beside the pooled Wilson cells (Agarwal et al. 2021's
-    reporting, with rliable): ``seeds 95%``, the stratified bootstrap interval of the
-    episode-weighted success over the four suites (each suite's seeds resampled;
-    :func:`progal.reporting.robustness.seed_bootstrap`), and ``IQM``, the interquartile mean
-    of the per-(seed, suite) rates. Both ``None`` with fewer than two seeds or a seed
-    missing a suite."""
-    from rliable.metrics import aggregate_iqm
-
-    from progal.reporting.robustness import seed_bootstrap
-
-    counts: dict[int, dict[str, tuple[int, int]]] = {}
-    for suite, cell in pooled.items():
-        for seed, c in cell.get("per_seed", {}).items():
-            counts.setdefault(int(seed), {})[suite] = (c.successes, c.n)
-    ci = seed_bootstrap(counts)
-    if ci is None:
-        return {"seeds 95%": None, "IQM": None}
-    rates = [c[0] / c[1] for per in counts.values() for c in per.values()]
-    return {"seeds 95%": Interval(*ci), "IQM": float(aggregate_iqm(rates))}
-
-
 @command(
     "nominal",
     "nominal success per suite pooled over the profile's seeds (reads rollouts)",
@@ -225,6 +203,7 @@ def nominal_cmd(args: argparse.Namespace) -> int:
     counts; for ``--variant all``, a row per variant of the profile with every suite's rate
     and Wilson 95% interval. A variant without rollouts is a row of no seeds and no rates."""
     from progal.envs.episode import SUITE_NAMES
+    from progal.reporting.robustness import across_seeds
 
     profile = load_profile(args.profile)
     if args.variant == "all":

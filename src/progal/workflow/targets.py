@@ -72,6 +72,13 @@ TARGETS: dict[str, Target] = {
             "12_failure.ipynb",
         ),
         Target(
+            "nominal",
+            "table",
+            "section Ablation Studies",
+            "nominal success of every variant: ablations, controls, baselines",
+            "14_nominal.ipynb",
+        ),
+        Target(
             "cab-stats",
             "table",
             "tab:cab-stats",
