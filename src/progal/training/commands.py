@@ -203,19 +203,26 @@ def nominal_cmd(args: argparse.Namespace) -> int:
     counts; for ``--variant all``, a row per variant of the profile with every suite's rate
     and Wilson 95% interval. A variant without rollouts is a row of no seeds and no rates."""
     from progal.envs.episode import SUITE_NAMES
+    from progal.reporting.robustness import across_seeds
 
     profile = load_profile(args.profile)
     if args.variant == "all":
         rows = []
         for variant in profile.variants:
             pooled = pooled_nominal(profile, variant)
-            row = {"variant": variant, "seeds": pooled.get("all", {}).get("seeds", [])}
+            total = pooled.get("all", {})
+            row = {"variant": variant, "seeds": total.get("seeds", [])}
+            row["split"] = total.get("splits")
             for suite in (*SUITE_NAMES, "all"):
                 cell = pooled.get(suite)
                 row[suite] = cell["rate"] if cell else None
+            row.update(across_seeds(pooled))
             rows.append(row)
         print_table(
-            rows, as_json=args.json, title=f"nominal success % [Wilson 95%], profile {profile.name}"
+            rows,
+            as_json=args.json,
+            title=f"nominal success % [Wilson 95%], profile {profile.name}; across training seeds: "
+            "stratified bootstrap 95% of 'all' and the IQM of the seed x suite rates (rliable)",
         )
         return 0
     pooled = pooled_nominal(profile, args.variant)
