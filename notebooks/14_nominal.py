@@ -120,7 +120,7 @@ if len(done):
             capsize=4,
             label="training seeds (stratified bootstrap 95%)",
         )
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1, 1))
 for i, v in enumerate(names):
     if v not in set(done.variant):
         ax.text(i, 0.5, "not evaluated yet", ha="center", rotation=90, fontsize=8)
