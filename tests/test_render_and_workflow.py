@@ -55,9 +55,9 @@ def test_workflow_dry_run(profile: str, repo_root) -> None:
     assert out.returncode == 0, out.stdout + out.stderr
 
 
-@pytest.mark.slow  # a Snakemake dry run: 15-20 s
-def test_the_final_evaluation_is_part_of_the_dag(repo_root) -> None:
-    """`all` reaches every rule of evaluate.smk (a forced dry run lists every job)."""
+def _forced_smoke_dry_run(repo_root, *args: str) -> subprocess.CompletedProcess:
+    """``snakemake --dry-run --forceall`` of the smoke profile with ``args`` (targets, flags):
+    the jobs the DAG holds, whatever is built already; the run must succeed."""
     cmd = [
         SNAKEMAKE,
         "-s",
@@ -68,9 +68,17 @@ def test_the_final_evaluation_is_part_of_the_dag(repo_root) -> None:
         "1",
         "--dry-run",
         "--forceall",
+        *args,
     ]
     out = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
+    return out
+
+
+@pytest.mark.slow  # a Snakemake dry run: 15-20 s
+def test_the_final_evaluation_is_part_of_the_dag(repo_root) -> None:
+    """`all` reaches every rule of evaluate.smk (a forced dry run lists every job)."""
+    out = _forced_smoke_dry_run(repo_root)
     text = out.stdout + out.stderr
     for rule in (
         "eval_perturbations",
@@ -85,23 +93,9 @@ def test_the_final_evaluation_is_part_of_the_dag(repo_root) -> None:
 @pytest.mark.slow  # a Snakemake dry run: 15-20 s
 def test_the_perturbation_notebooks_run_after_the_perturbation_evaluation(repo_root) -> None:
     """A notebook run before eval_perturbations would report rows on their way as missing."""
-    cmd = [
-        SNAKEMAKE,
-        "-s",
-        "workflow/Snakefile",
-        "--configfile",
-        "configs/smoke.yaml",
-        "--cores",
-        "1",
-        "--dry-run",
-        "--forceall",
-        "--quiet",
-        "rules",
-        "--",
-        "results/smoke/notebooks/10_robustness.ipynb",
-    ]
-    out = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stdout + out.stderr
+    out = _forced_smoke_dry_run(
+        repo_root, "--quiet", "rules", "--", "results/smoke/notebooks/10_robustness.ipynb"
+    )
     for rule in ("eval_perturbations", "rollout_nominal", "table_robustness"):
         assert rule in out.stdout, f"{rule} is not upstream of the robustness notebook"
 
@@ -120,20 +114,7 @@ def test_a_notebook_waits_for_the_evaluation_it_reads(target: str, reads, repo_r
     """Each evaluation notebook's rule has the evaluation's outputs as inputs (a forced dry
     run of the notebook's rule alone lists the evaluation's jobs), so the workflow never
     draws it before its files exist."""
-    cmd = [
-        SNAKEMAKE,
-        "-s",
-        "workflow/Snakefile",
-        "--configfile",
-        "configs/smoke.yaml",
-        "--cores",
-        "1",
-        "--dry-run",
-        "--forceall",
-        target,
-    ]
-    out = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stdout + out.stderr
+    out = _forced_smoke_dry_run(repo_root, target)
     for rule in reads:
         assert f"rule {rule}:" in out.stdout + out.stderr, f"{target} does not wait for {rule}"
 

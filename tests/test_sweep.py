@@ -29,6 +29,16 @@ def _profile(**sweep_section):
     return profile_from_dict(data)
 
 
+def _profile_file(tmp_path, name: str, seeds: list[int], variants: list[str], **extra):
+    """A profile YAML in ``tmp_path`` (what a command's ``--profile`` reads) and its path."""
+    import yaml
+
+    cfg = tmp_path / "p.yaml"
+    data = {"name": name, "seeds": seeds, "cores": 1, "device": "cpu", "variants": variants}
+    cfg.write_text(yaml.safe_dump({**data, **extra}))
+    return cfg
+
+
 def test_grid_varies_one_axis_at_a_time_around_the_base_point() -> None:
     p = _profile(
         variants=["base_vla", "base_oft", "progal"],
@@ -185,24 +195,11 @@ def test_nominal_table_pools_seeds_and_lists_missing_variants(tmp_path, capsys) 
     import json
     import shutil
 
-    import yaml
-
     from progal.cli import main
     from progal.utils.io import atomic_write_json
 
     name = f"test-nominal-{tmp_path.name}"
-    cfg = tmp_path / "p.yaml"
-    cfg.write_text(
-        yaml.safe_dump(
-            {
-                "name": name,
-                "seeds": [0, 1],
-                "cores": 1,
-                "device": "cpu",
-                "variants": ["progal", "base_oft"],
-            }
-        )
-    )
+    cfg = _profile_file(tmp_path, name, [0, 1], ["progal", "base_oft"])
     profile = load_profile(cfg)
     try:
         for seed, k in ((0, 3), (1, 4)):
@@ -253,25 +250,17 @@ def test_training_summary_reads_train_records_and_sweep_time(tmp_path) -> None:
     network says whose, and an untrained one says so."""
     import shutil
 
-    import yaml
-
     from progal.training.commands import training_summary
     from progal.training.runs import run_dir
     from progal.utils.io import atomic_write_json
 
     name = f"test-summary-{tmp_path.name}"
-    cfg = tmp_path / "p.yaml"
-    cfg.write_text(
-        yaml.safe_dump(
-            {
-                "name": name,
-                "seeds": [0, 1],
-                "cores": 1,
-                "device": "cpu",
-                "variants": ["progal", "entropy_only", "base_oft"],
-                "sweep": {"variants": ["base_oft"]},
-            }
-        )
+    cfg = _profile_file(
+        tmp_path,
+        name,
+        [0, 1],
+        ["progal", "entropy_only", "base_oft"],
+        sweep={"variants": ["base_oft"]},
     )
     profile = load_profile(cfg)
     try:
@@ -316,22 +305,9 @@ def test_showing_the_sweep_table_writes_nothing(tmp_path, capsys) -> None:
     import json
     import os
 
-    import yaml
-
     from progal.utils.io import atomic_write_json
 
-    cfg = tmp_path / "p.yaml"
-    cfg.write_text(
-        yaml.safe_dump(
-            {
-                "name": f"show-{tmp_path.name}",
-                "seeds": [0],
-                "cores": 1,
-                "device": "cpu",
-                "variants": ["base_oft"],
-            }
-        )
-    )
+    cfg = _profile_file(tmp_path, f"show-{tmp_path.name}", [0], ["base_oft"])
     p = load_profile(cfg)
     args = argparse.Namespace(variant="base_oft", profile=str(cfg), show=True, json=True)
     with pytest.raises(ConfigError, match="run 'progal sweep-select"):
