@@ -412,3 +412,38 @@ def test_a_run_directory_stays_inside_the_repository(monkeypatch, tmp_path) -> N
             results_root()
     monkeypatch.delenv("PROGAL_RESULTS_ROOT")
     assert load_profile("smoke").results_dir == REPO_ROOT / "results" / "smoke"
+
+
+#: The committed checkpoints' total stays under what a repository may hold.
+COMMITTED_CHECKPOINT_LIMIT_MB = 50
+
+
+def test_committed_checkpoints_are_the_networks_the_committed_rollouts_ran() -> None:
+    """Seed 0's final checkpoints are committed (the backbone beside them), so any seed-0
+    evaluation cell reruns without retraining: every committed seed-0 suite file names a
+    checkpoint that is in the tree, and that checkpoint's content hash is the one the file
+    recorded when it ran. Their total stays under the repository's limit."""
+    from progal.envs.episode import SUITE_NAMES
+
+    results = REPO_ROOT / "results" / "default"
+    suite_files = [
+        p for p in sorted(results.glob("rollouts/*/seed0/*.json")) if p.stem in SUITE_NAMES
+    ]
+    if not suite_files:
+        pytest.skip("no committed seed-0 rollouts")
+    hashes: dict[Path, str] = {}
+    for path in suite_files:
+        doc = json.loads(path.read_text())
+        ckpt = REPO_ROOT / doc["checkpoint"]
+        assert ckpt.is_file(), f"{path} ran {doc['checkpoint']}, which is not committed"
+        if ckpt not in hashes:
+            _, meta = load_checkpoint(ckpt, variant=trained_as(doc["variant"]))
+            hashes[ckpt] = meta["sha256"]
+        assert hashes[ckpt] == doc["checkpoint_sha256"], f"{path}: another network ran"
+    assert (results / "checkpoints" / "backbone" / "backbone.pt").is_file()
+    committed = [
+        *results.glob("checkpoints/*/seed0/policy.pt"),
+        *results.glob("checkpoints/backbone/*.pt"),
+    ]
+    total_mb = sum(p.stat().st_size for p in committed) / 2**20
+    assert total_mb < COMMITTED_CHECKPOINT_LIMIT_MB, f"{total_mb:.1f} MB of checkpoints"
