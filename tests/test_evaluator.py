@@ -38,6 +38,9 @@ def test_profile_levels_are_validated() -> None:
     for bad in ([], [0], [6], [2, 2]):
         with pytest.raises(ConfigError, match="perturbation_levels"):
             EvalConfig(perturbation_levels=bad)
+    assert EvalConfig().max_steps == 0  # each suite's own limit
+    with pytest.raises(ConfigError, match="max_steps"):
+        EvalConfig(max_steps=-1)
 
 
 def _row(key: str, perturbation: str = "", episode: int = 0, **kw) -> dict:
@@ -88,15 +91,23 @@ def test_load_policy_errors() -> None:
 
 @pytest.mark.render
 def test_the_expert_through_the_protocol(tmp_path: Path, capsys) -> None:
-    """`progal eval --policy ...:ExpertPolicy` runs the real closed loop; a rerun adds nothing."""
-    from progal.cli import main
+    """`progal eval --policy ...:ExpertPolicy` runs the real closed loop; a rerun adds nothing.
+    The smoke profile without its episode cap: the expert needs the suite's own limit."""
+    import yaml
 
+    from progal.cli import main
+    from progal.config import REPO_ROOT
+
+    profile = yaml.safe_load((REPO_ROOT / "configs" / "smoke.yaml").read_text())
+    profile["eval"]["max_steps"] = 0
+    profile["name"] = "smoke-uncapped"
+    (tmp_path / "smoke.yaml").write_text(yaml.safe_dump(profile))
     args = [
         "eval",
         "--benchmark",
         "nominal",
         "--profile",
-        "smoke",
+        str(tmp_path / "smoke.yaml"),
         "--seeds",
         "0",
         "--episodes-per-cell",

@@ -40,10 +40,11 @@ def test_subgoal_chunk_is_cut_at_the_end_and_holds_the_gripper() -> None:
 
 
 @pytest.mark.render
-@pytest.mark.parametrize("suite", ["spatial", "long"])
-def test_rollouts_run_to_the_suite_step_limit(suite: str) -> None:
+@pytest.mark.parametrize(("suite", "cap"), [("spatial", 0), ("long", 0), ("long", 30)])
+def test_rollouts_run_to_the_suite_step_limit(suite: str, cap: int) -> None:
     """A policy that never finishes runs until the suite's own limit (Long: 400), which the
-    env's TimeLimitWrapper also enforces (its ``spec`` is None, so it cannot be read there)."""
+    env's TimeLimitWrapper also enforces (its ``spec`` is None, so it cannot be read there),
+    or until a profile's ``eval.max_steps`` cap when it sets one."""
     from progal.envs.tasks import MAX_EPISODE_STEPS
     from progal.evaluation.rollout import AgentStep, make_eval_env, run_episode
 
@@ -55,9 +56,9 @@ def test_rollouts_run_to_the_suite_step_limit(suite: str) -> None:
         def act(self, obs) -> AgentStep:
             return AgentStep(np.zeros((8, 7), np.float32))
 
-    env = make_eval_env(suite, 64)
+    env = make_eval_env(suite, 64, max_steps=cap)
     try:
         result = run_episode(env, Idle(), seed=3)
     finally:
         env.close()
-    assert result.steps == MAX_EPISODE_STEPS[suite] and not result.success
+    assert result.steps == (cap or MAX_EPISODE_STEPS[suite]) and not result.success

@@ -104,6 +104,12 @@ class EvalConfig:
         latency_episodes: nominal validation episodes the latency table times per variant.
         cab_instructions: CAB instructions per split (evenly spaced over the split, so both
             the unambiguous and the ambiguous halves appear); 0 = every instruction.
+        max_steps: a cap on every evaluation episode's env steps; 0 = each suite's own limit
+            (Long 400, the others 200: the limit the demos were recorded under), which every
+            profile that reports numbers keeps. The smoke profile caps its rollouts: its
+            4-step policies fail every episode, so each one ran to the limit, rendering
+            each frame, and that was most of the profile's time; a capped episode is cut
+            (truncated) like one that reaches the limit.
     """
 
     episodes_per_cell: int = 2
@@ -115,8 +121,13 @@ class EvalConfig:
     perturbation_levels: tuple[int, ...] = (1, 2, 3, 4, 5)
     latency_episodes: int = 20
     cab_instructions: int = 0
+    max_steps: int = 0
 
     def __post_init__(self) -> None:
+        if self.max_steps < 0:
+            raise ConfigError(
+                f"eval.max_steps={self.max_steps}: 0 (each suite's limit) or a positive cap"
+            )
         levels = tuple(self.perturbation_levels)
         if (
             not levels

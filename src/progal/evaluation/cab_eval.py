@@ -102,10 +102,12 @@ def evaluate_cab(
     final: bool = False,
     resolution: int = 128,
     limit: int | None = None,
+    max_steps: int = 0,
 ) -> list[dict]:
     """Every instruction of ``split`` (``test`` only with ``final=True``); ``limit``: N of
     them, evenly spaced within each class (unambiguous, ambiguous), half from each, so that a
-    gate fitted on them sees both classes (tests, quick looks, the smoke profile)."""
+    gate fitted on them sees both classes (tests, quick looks, the smoke profile);
+    ``max_steps``: the profile's episode cap (:func:`progal.evaluation.rollout.make_eval_env`)."""
     from progal.evaluation.rollout import make_eval_env
 
     if split == "test" and not final:
@@ -113,7 +115,7 @@ def evaluate_cab(
             "the CAB test split is read once, by the final evaluation: "
             "fit and develop on val, or pass final=True"
         )
-    env = make_eval_env("object", resolution)
+    env = make_eval_env("object", resolution, max_steps=max_steps)
     try:
         items = cab_items(split)
         if limit is not None:

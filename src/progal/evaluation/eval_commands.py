@@ -159,6 +159,7 @@ def eval_cmd(args: argparse.Namespace) -> int:
             resolution=profile.render.resolution,
             final=args.final,
             extra={"commit": git_commit()["commit"]},
+            max_steps=profile.eval.max_steps,
         )
         rows += list(files[seed].rows.values())
     print_table(summarise(rows), as_json=args.json, title=f"{name}: {args.benchmark}, {out}")
@@ -229,6 +230,7 @@ def cab_eval_cmd(args: argparse.Namespace) -> int:
             final=args.final,
             resolution=profile.render.resolution,
             limit=args.limit or profile.eval.cab_instructions or None,
+            max_steps=profile.eval.max_steps,
         )
         atomic_write_json(out / f"seed{args.seed}_{split}.json", {**identity, "rows": rows[split]})
     target = rows.get("test", rows["val"])
@@ -330,6 +332,7 @@ def latency_cmd(args: argparse.Namespace) -> int:
             seed=args.seed,
             seed_base=VALIDATION_SEED_BASE,
             resolution=profile.render.resolution,
+            max_steps=profile.eval.max_steps,
         )
     results = results[: args.episodes]
     table = latency_table(results)
@@ -425,6 +428,7 @@ def language_probes_cmd(args: argparse.Namespace) -> int:
         seed_base=split_base(args.split),
         resolution=profile.render.resolution,
         final=args.final,
+        max_steps=profile.eval.max_steps,
     )
     table = probe_table(rows)
     _save_result(profile, args, "language_probes", name, identity, table=table, rows=rows)

@@ -217,18 +217,18 @@ def build_agent(spec: AgentSpec) -> Any:
     return _AGENTS[key]
 
 
-def run_task(args: tuple[AgentSpec, list[Cell], int, bool]) -> list[tuple[Cell, Any, bool]]:
+def run_task(args: tuple[AgentSpec, list[Cell], int, bool, int]) -> list[tuple[Cell, Any, bool]]:
     """Run the cells of one (suite, perturbation) task in one env; return their results."""
     from progal.envs.perturbations import make_perturbation
     from progal.evaluation.rollout import make_eval_env, run_episode
     from progal.seeds import block_of, check_scene_seeds
 
-    spec, cells, resolution, final = args
+    spec, cells, resolution, final, max_steps = args
     suite, name = cells[0].task
     check_scene_seeds([c.scene_seed for c in cells], block_of(cells[0].scene_seed), final=final)
     agent = build_agent(spec)
     perturbation = make_perturbation(name, recalibrated=spec.recalibrated) if name else None
-    env = make_eval_env(suite, resolution, perturbation)
+    env = make_eval_env(suite, resolution, perturbation, max_steps=max_steps)
     try:
         privileged = bool(getattr(agent, "privileged", False))
         return [(c, run_episode(env, agent, c.scene_seed), privileged) for c in cells]
@@ -254,15 +254,17 @@ def run_cells(
     final: bool = False,
     progress: bool = True,
     extra: dict | None = None,
+    max_steps: int = 0,
 ) -> dict[int, RowFile]:
     """Run every missing cell, appending rows as they finish; return the row files per seed.
-    ``extra``: fields written into every new row (e.g. the git commit that ran it)."""
+    ``extra``: fields written into every new row (e.g. the git commit that ran it);
+    ``max_steps``: the profile's episode cap (:func:`progal.evaluation.rollout.make_eval_env`)."""
     from tqdm.auto import tqdm
 
     extra = extra or {}
     files = {s: RowFile(out / f"seed{s}.jsonl", identity) for s in sorted({c.seed for c in cells})}
     todo = [c for c in cells if c.key not in files[c.seed].rows]
-    jobs = [(spec, group, resolution, final) for group in tasks_of(todo)]
+    jobs = [(spec, group, resolution, final, max_steps) for group in tasks_of(todo)]
     bar = tqdm(total=len(todo), desc=spec.name, disable=not progress, leave=False)
     pool = None
     if workers > 1 and len(jobs) > 1:

@@ -63,6 +63,7 @@ def rollout_suites(
             final=split == "evaluation",
             resolution=profile.render.resolution,
             execute=execute,
+            max_steps=profile.eval.max_steps,
         )
         rate = wilson(sum(r.success for r in results), len(results))
         total_s, total_n = total_s + rate.successes, total_n + rate.n

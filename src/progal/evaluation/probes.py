@@ -45,16 +45,23 @@ def probe_episodes(spec: Any, rng: np.random.Generator) -> dict[str, Any]:
 
 
 def run_probes(
-    agent: Any, episodes: int, *, seed_base: int, resolution: int = 128, final: bool = False
+    agent: Any,
+    episodes: int,
+    *,
+    seed_base: int,
+    resolution: int = 128,
+    final: bool = False,
+    max_steps: int = 0,
 ) -> list[dict]:
-    """Rows (scene seed, probe, success, outcome, clarified) over ``episodes`` Goal scenes."""
+    """Rows (scene seed, probe, success, outcome, clarified) over ``episodes`` Goal scenes;
+    ``max_steps``: the profile's episode cap (:func:`progal.evaluation.rollout.make_eval_env`)."""
     from progal.envs.episode import sample_episode
     from progal.evaluation.rollout import make_eval_env, run_episode
     from progal.seeds import block_of, check_scene_seeds
 
     seeds = [seed_base + 600_000 + i for i in range(episodes)]
     check_scene_seeds(seeds, block_of(seed_base), final=final)
-    env = make_eval_env("goal", resolution)
+    env = make_eval_env("goal", resolution, max_steps=max_steps)
     rows = []
     try:
         for seed in seeds:

@@ -83,8 +83,17 @@ class EpisodeResult:
         return d
 
 
-def make_eval_env(suite: str, resolution: int, perturbation: Any = None, render: str = "cpu"):
-    """A state-mode env that renders on demand (``observe``), with an optional perturbation."""
+def make_eval_env(
+    suite: str,
+    resolution: int,
+    perturbation: Any = None,
+    render: str = "cpu",
+    max_steps: int = 0,
+):
+    """A state-mode env that renders on demand (``observe``), with an optional perturbation.
+
+    ``max_steps`` > 0 truncates every episode at that many env steps (``eval.max_steps``,
+    :class:`progal.config.EvalConfig`; the smoke profile's cap), else at the suite's limit."""
     import gymnasium as gym
 
     import progal.envs.tasks  # noqa: F401  (registers the suites)
@@ -92,12 +101,14 @@ def make_eval_env(suite: str, resolution: int, perturbation: Any = None, render:
     from progal.utils.render import setup_render_env
 
     setup_render_env()
+    cap = {"max_episode_steps": min(max_steps, episode_limit(suite))} if max_steps else {}
     return gym.make(
         env_id(suite),
         obs_mode="state_dict",
         render_backend=render,
         camera_resolution=resolution,
         perturbation=perturbation,
+        **cap,
     )
 
 
@@ -207,13 +218,14 @@ def evaluate(
     execute: int | None = None,
     seed_base: int = VALIDATION_SEED_BASE,
     final: bool = False,
+    max_steps: int = 0,
 ) -> list[EpisodeResult]:
     """``episodes`` rollouts on seeds ``seed_base + 10_000 * seed + i``: validation scenes by
     default; :data:`EVAL_SEED_BASE` only with ``final=True``, the final evaluation's call
-    (:func:`progal.seeds.check_scene_seeds`)."""
+    (:func:`progal.seeds.check_scene_seeds`). ``max_steps``: :func:`make_eval_env`'s cap."""
     seeds = [seed_base + 10_000 * seed + i for i in range(episodes)]
     check_scene_seeds(seeds, block_of(seed_base), final=final)
-    env = make_eval_env(suite, resolution, perturbation)
+    env = make_eval_env(suite, resolution, perturbation, max_steps=max_steps)
     results = []
     try:
         for s in tqdm(seeds, desc=f"{agent.name} {suite}", disable=not progress, leave=False):

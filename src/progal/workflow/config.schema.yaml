@@ -201,6 +201,13 @@ properties:
         minimum: 0
         default: 0
         description: CAB instructions per split, evenly spaced (0 = every instruction).
+      max_steps:
+        type: integer
+        minimum: 0
+        default: 0
+        description: >
+          A cap on every evaluation episode's env steps (0 = each suite's own limit, 400 for
+          Long and 200 for the others; profiles that report numbers keep 0).
   theory:
     type: object
     default: {}
