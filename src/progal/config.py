@@ -101,7 +101,8 @@ class EvalConfig:
         perturbation_levels: the levels (1-5) of every sub-dimension the perturbation
             benchmark rolls out; all five by default (a profile may keep fewer to fit its
             budget, and its tables then average over those levels only).
-        latency_episodes: nominal validation episodes the latency table times per variant.
+        latency_episodes: nominal validation episodes the latency table times per variant
+            (FPS over 100 episodes, as the paper reports it).
         cab_instructions: CAB instructions per split (evenly spaced over the split, so both
             the unambiguous and the ambiguous halves appear); 0 = every instruction.
         max_steps: a cap on every evaluation episode's env steps; 0 = each suite's own limit
@@ -119,7 +120,7 @@ class EvalConfig:
     li_scenes: int = 50
     li_instructions: int = 4
     perturbation_levels: tuple[int, ...] = (1, 2, 3, 4, 5)
-    latency_episodes: int = 20
+    latency_episodes: int = 100
     cab_instructions: int = 0
     max_steps: int = 0
 

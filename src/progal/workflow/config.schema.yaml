@@ -194,7 +194,7 @@ properties:
       latency_episodes:
         type: integer
         minimum: 1
-        default: 20
+        default: 100
         description: Nominal validation episodes the latency table times per variant.
       cab_instructions:
         type: integer
