@@ -357,6 +357,62 @@ def test_stage_times_from_benchmark_files(tmp_path) -> None:
     assert rows["[total]"]["wall_s"] == 45.0 and rows["[total]"]["cpu_s"] == 80.0
 
 
+_DRY_RUN = """
+[Thu Dec 17 06:05:24 2026]
+rule train_policy:
+    output: results/p/checkpoints/progal/seed0/policy.pt
+    benchmark: results/p/benchmarks/train_policy_progal_seed0.tsv
+    wildcards: variant=progal, seed=0
+    threads: 2
+[Thu Dec 17 06:05:24 2026]
+rule train_policy:
+    benchmark: results/p/benchmarks/train_policy_progal_seed1.tsv
+    wildcards: variant=progal, seed=1
+[Thu Dec 17 06:05:24 2026]
+localrule train_policy:
+    benchmark: results/p/benchmarks/train_policy_base_oft_seed0.tsv
+    wildcards: variant=base_oft, seed=0
+[Thu Dec 17 06:05:24 2026]
+rule train_policy:
+    benchmark: results/p/benchmarks/train_policy_base_vla_seed0.tsv
+    wildcards: variant=base_vla, seed=0
+[Thu Dec 17 06:05:24 2026]
+rule sweep_point:
+    benchmark: results/p/benchmarks/sweep_base_oft_lr0.001_w64_c8.tsv
+    wildcards: variant=base_oft, point=lr0.001_w64_c8
+[Thu Dec 17 06:05:24 2026]
+rule eval_latency:
+    benchmark: results/p/benchmarks/eval_latency_progal.tsv
+    wildcards: variant=progal
+[Thu Dec 17 06:05:24 2026]
+localrule all:
+    input: results/p/checkpoints/progal/seed0/policy.pt
+"""
+
+
+def test_the_budget_prices_every_planned_job_by_its_kin_and_counts_the_rest() -> None:
+    """A job's own benchmark, else another seed of its variant, else its (or its reference's)
+    sweep point for a final training; a rule nothing has measured stays unpriced."""
+    from progal.workflow.budget import parse_dry_run, price, summary
+
+    jobs = parse_dry_run(_DRY_RUN)
+    assert [j.rule for j in jobs] == ["train_policy"] * 4 + ["sweep_point", "eval_latency", "all"]
+    assert jobs[0].wildcards == {"variant": "progal", "seed": "0"} and jobs[0].threads == 2
+    measured = {"train_policy_progal_seed0": 300.0, "sweep_base_oft_lr0.001_w64_c8": 3000.0}
+    rows = {r["job"]: r for r in price(jobs, measured)}
+    assert len(rows) == 6  # `all` has no benchmark: it does no work of its own
+    assert (
+        rows["train_policy_progal_seed1"]["basis"],
+        rows["train_policy_progal_seed1"]["cpu_s"],
+    ) == ("kin", 300.0)
+    assert rows["train_policy_base_oft_seed0"]["basis"] == "sweep point"
+    assert rows["train_policy_base_vla_seed0"]["basis"] == "sweep point of base_oft"
+    assert rows["eval_latency_progal"]["basis"] == "unpriced"
+    total = summary(list(rows.values()), cores=2)[-1]
+    assert (total["measured_s"], total["estimated_s"], total["unpriced"]) == (3300.0, 6300.0, 1)
+    assert total["wall_h_lower_bound"] == 9600.0 / 3600 / 2
+
+
 def _imported_after(statement: str, modules: tuple[str, ...]) -> list[str]:
     """Which of ``modules`` a fresh interpreter has imported after running ``statement``."""
     code = (

@@ -155,6 +155,44 @@ def manifest(args: argparse.Namespace) -> int:
     return 0
 
 
+def _configure_budget(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--jobs", action="store_true", help="list every job and its price")
+    p.add_argument(
+        "--write", action="store_true", help="also write <results>/budget.json (jobs and summary)"
+    )
+
+
+@command(
+    "budget",
+    "what the profile costs from scratch: every job of its workflow priced by the stage "
+    "times it has measured (progal.workflow.budget)",
+    _configure_budget,
+    table=True,
+    profile=True,
+)
+def budget(args: argparse.Namespace) -> int:
+    from progal.workflow.budget import dry_run, parse_dry_run, price, summary
+
+    profile = load_profile(args.profile)
+    measured = {
+        j["job"]: j["cpu_s"]
+        for j in stage_times(profile.results_dir / "benchmarks")
+        if not j["job"].startswith("[") and j["cpu_s"] is not None
+    }
+    rows = price(parse_dry_run(dry_run(args.profile, profile.cores)), measured)
+    table = rows if args.jobs else summary(rows, profile.cores)
+    if args.write:
+        from progal.utils.io import atomic_write_json
+
+        doc = {"profile": profile.name, "cores": profile.cores, "jobs": rows}
+        atomic_write_json(
+            profile.results_dir / "budget.json", {**doc, "summary": summary(rows, profile.cores)}
+        )
+    title = f"profile {profile.name} from scratch, CPU seconds priced by its benchmarks"
+    print_table(table, as_json=args.json, title=f"{title} ({profile.cores} cores)")
+    return 0
+
+
 def stage_times(bench_dir) -> list[dict]:
     """Per benchmark file (one workflow job) its wall s, CPU s and peak RSS (MB); then per
     stage (the rule name: the file name up to its first wildcard value) and the total.
