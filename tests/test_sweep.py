@@ -370,3 +370,90 @@ def test_demo_subsets_are_nested_whole_episodes() -> None:
     assert torch.equal(episode_subset(arrays, 0.25)["x"], quarter["x"])  # seeded
     with pytest.raises(ConfigError, match="fraction"):
         episode_subset(arrays, 0)
+
+
+@pytest.mark.slow
+def test_the_sweep_seeds_final_run_starts_from_the_sweep_point_it_repeats(
+    monkeypatch, tmp_path
+) -> None:
+    """``progal train`` of the sweep seed at the selected point and the cap is the sweep
+    point's run: it copies the point's training state instead of training again, and its
+    policy is byte for byte the point's. Another seed trains from scratch, and so does the
+    sweep seed when the point was trained with other settings (the resume check refuses the
+    copy)."""
+    import argparse
+
+    import torch
+    import yaml
+
+    import progal.config as config_mod
+    import progal.evaluation.nominal as nominal_mod
+    import progal.training.data as data_mod
+    from progal.envs.episode import SUITE_NAMES
+    from progal.models.configuration import variant_config
+    from progal.perception.backbone import TOKEN_GRID
+    from progal.training.commands import train_cmd
+    from progal.utils.io import atomic_write_json, read_json
+
+    g = torch.Generator().manual_seed(0)
+    n, cfg = 12, variant_config("base_oft")
+    arrays = {
+        "tokens": torch.randn(n, TOKEN_GRID**2, cfg.token_dim, generator=g).half(),
+        "q": torch.randn(n, 9, generator=g) * 0.1 + 0.5,
+        "instr_id": torch.zeros(n, dtype=torch.long),
+        "actions": torch.rand(n, 8, 7, generator=g) * 2 - 1,
+        "episode": torch.arange(n) // 3,
+        "instructions": ["pick up the red mug"],
+        "source": "{}",
+    }
+
+    def fake_rollouts(profile, variant, seed, ckpt, suites, episodes, out=None, **kw):
+        for s in suites:  # what the sweep reads back: no scene is built
+            atomic_write_json(out / f"{s}.json", {"successes": 0, "n": 1})
+        return []
+
+    monkeypatch.setattr(data_mod, "training_arrays", lambda *a, **k: arrays)
+    monkeypatch.setattr(nominal_mod, "rollout_suites", fake_rollouts)
+    monkeypatch.setattr(config_mod, "results_root", lambda: tmp_path / "results")
+    path = _profile_file(
+        tmp_path,
+        "reuse",
+        [0, 1],
+        ["progal", "base_oft"],
+        train={"steps": 4, "batch_size": 4, "warmup_steps": 1},
+        sweep={
+            "variants": ["base_oft"],
+            "lr": [0.001],
+            "width": [32],
+            "chunk": [8],
+            "curve": [2, 4],
+        },
+    )
+    p = load_profile(path)
+    point = sweep.grid(p, "base_oft")[0]
+    sweep.learning_curve(p, "base_oft", point, 0.001, 32, 8, sweep.sweep_dir(p, "base_oft") / point)
+    best = {"point": point, "lr": 0.001, "width": 32, "chunk": 8, "steps": 4}
+    atomic_write_json(sweep.sweep_dir(p, "base_oft") / "best.json", best)
+
+    def train(seed: int) -> dict:
+        train_cmd(argparse.Namespace(variant="base_oft", seed=seed, profile=str(path), steps=None))
+        return read_json(p.results_dir / "checkpoints" / "base_oft" / f"seed{seed}" / "train.json")
+
+    first, second = train(0), train(1)
+    ckpt = p.results_dir / "checkpoints" / "base_oft"
+    src = sweep.sweep_dir(p, "base_oft") / point
+    assert first["resumed_from"] == 4 and first["started_from"].endswith(f"base_oft/{point}")
+    assert (ckpt / "seed0" / "policy.pt").read_bytes() == (src / "policy.pt").read_bytes()
+    assert second["resumed_from"] == 0 and "started_from" not in second
+    assert (ckpt / "seed1" / "policy.pt").read_bytes() != (src / "policy.pt").read_bytes()
+
+    # the point's run at another learning rate than the selection's: refused, retrained
+    import shutil
+
+    shutil.rmtree(ckpt / "seed0")
+    atomic_write_json(sweep.sweep_dir(p, "base_oft") / "best.json", {**best, "lr": 0.0005})
+    again = train(0)
+    assert again["resumed_from"] == 0 and "started_from" not in again
+    assert again["lr"] == 0.0005
+    assert yaml.safe_load(path.read_text())["name"] == "reuse"
+    assert SUITE_NAMES  # the fake rollouts wrote every suite the curve reads

@@ -42,11 +42,17 @@ def train_cmd(args: argparse.Namespace) -> int:
     """A swept variant trains with its sweep's selected lr, width, chunk and number of steps
     (``results/<profile>/sweep/<variant>/best.json``, :mod:`progal.training.sweep`), a
     variant of the full model that is not swept with the full model's lr and steps; the cosine
-    schedule is fitted to the selected steps. ``--steps`` overrides the step count."""
+    schedule is fitted to the selected steps. ``--steps`` overrides the step count.
+
+    The sweep seed at the selected point and the cap is the sweep point's own run: it starts
+    from the point's finished training state rather than train again
+    (:func:`progal.training.sweep.start_from_sweep`; refused and retrained from scratch when
+    the point was trained with other settings)."""
     import dataclasses
 
+    from progal.errors import CheckpointError
     from progal.models.configuration import trained_as
-    from progal.training.sweep import selected
+    from progal.training.sweep import discard_sweep_start, selected, start_from_sweep
 
     profile = load_profile(args.profile)
     if trained_as(args.variant) != args.variant:
@@ -66,14 +72,23 @@ def train_cmd(args: argparse.Namespace) -> int:
         )
     if args.steps is not None:
         tcfg = dataclasses.replace(tcfg, steps=args.steps)
-    train_variant(
-        profile,
-        args.variant,
-        args.seed,
-        run_dir(profile, args.variant, args.seed),
-        tcfg,
-        **overrides,
-    )
+    out = run_dir(profile, args.variant, args.seed)
+    origin = None
+    if args.steps is None:  # the sweep seed at the cap: the sweep point's run, not repeated
+        origin = start_from_sweep(profile, args.variant, args.seed, tcfg.steps, out)
+    if origin is not None:
+        print(
+            f"[progal] {args.variant} seed {args.seed} is the sweep's run: starting from "
+            f"{repo_relative(origin)}"
+        )
+    try:
+        train_variant(profile, args.variant, args.seed, out, tcfg, origin=origin, **overrides)
+    except CheckpointError as err:
+        if origin is None:
+            raise
+        print(f"[progal] the sweep's run differs ({err}): training from scratch")
+        discard_sweep_start(out)
+        train_variant(profile, args.variant, args.seed, out, tcfg, **overrides)
     return 0
 
 

@@ -35,6 +35,7 @@ def train_variant(
     tcfg=None,
     snapshots: tuple[int, ...] = (),
     demos_fraction: float = 1.0,
+    origin: Path | None = None,
     **overrides,
 ) -> dict:
     """Train ``variant`` (with config ``overrides``) on the profile's arrays into ``out``:
@@ -42,7 +43,9 @@ def train_variant(
     ``policy_s<N>.pt`` at every step count N of ``snapshots`` (a learning curve along one run).
     ``demos_fraction`` < 1 trains on a seeded subset of the demo episodes
     (:func:`progal.training.data.episode_subset`, the data axis of ``progal plateau-curve``).
-    Returns the train.json summary. Shared by ``progal train`` and the sweep."""
+    ``origin``: the sweep point whose finished run ``out`` started from
+    (:func:`progal.training.sweep.start_from_sweep`), recorded in train.json as
+    ``started_from``. Returns the train.json summary. Shared by ``progal train`` and the sweep."""
     import dataclasses
 
     import torch
@@ -101,6 +104,10 @@ def train_variant(
         "train_seconds": round(result.seconds, 1),
         "wall_seconds": round(time.perf_counter() - t0, 1),
     }
+    if origin is not None:
+        from progal.config import repo_relative
+
+        summary["started_from"] = repo_relative(origin)
     atomic_write_json(out / "train.json", summary)
     write_run_record(out, cfg, profile=profile.to_dict(), seed=seed)
     print(

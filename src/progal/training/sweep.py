@@ -141,6 +141,59 @@ def _configure_point(p: argparse.ArgumentParser) -> None:
     p.add_argument("--point", required=True, help="a grid point, e.g. lr0.001_w128_c1")
 
 
+#: What a final run copies from the sweep point it repeats (:func:`start_from_sweep`).
+SWEEP_RUN_FILES = ("train_state.pt", "losses.jsonl")
+
+
+def start_from_sweep(
+    profile: Profile, variant: str, seed: int, steps: int, out: Path
+) -> Path | None:
+    """Start the final run of ``(variant, seed)`` from the sweep run it would repeat.
+
+    The sweep trains its point at the sweep seed to the cap (:func:`learning_curve`), and
+    ``progal train`` of that seed, at the selected point, for the cap's number of steps is the
+    same run: the same config, data, learning-rate schedule, seed and batch order (a resumed
+    run equals an unbroken one, so the snapshots change nothing; the policies are
+    byte-identical, tested). Rather than spend the training again (about an hour of CPU for a
+    Base OFT point), the final run directory starts from a copy of the point's
+    ``train_state.pt`` and ``losses.jsonl``, and training resumes at its last step: it trains
+    nothing and writes ``policy.pt`` and ``train.json`` (``resumed_from`` = the cap,
+    ``started_from`` = the point). The resume still compares the config, training settings
+    and data (:func:`progal.training.trainer.train`): a point trained on anything else is
+    refused there, and the caller then trains from scratch.
+
+    Returns the point directory copied from, or None when the final run is not the sweep's
+    (another seed, a budget below the cap, no sweep) or ``out`` already holds a run."""
+    import shutil
+
+    if variant not in profile.sweep.variants or seed != profile.sweep.seed:
+        return None
+    best_path = sweep_dir(profile, variant) / "best.json"
+    if not best_path.exists():
+        return None
+    best = read_json(best_path)
+    if not (int(best["steps"]) == steps == curve(profile)[-1]) or "point" not in best:
+        return None
+    src = sweep_dir(profile, variant) / str(best["point"])
+    if not (src / SWEEP_RUN_FILES[0]).exists():
+        return None
+    if any((out / name).exists() for name in (*SWEEP_RUN_FILES, "policy.pt")):
+        return None
+    out.mkdir(parents=True, exist_ok=True)
+    for name in SWEEP_RUN_FILES:
+        if (src / name).exists():
+            part = out / f".{name}.part"
+            shutil.copyfile(src / name, part)
+            part.replace(out / name)
+    return src
+
+
+def discard_sweep_start(out: Path) -> None:
+    """Undo :func:`start_from_sweep` (its copies refused by the resume check)."""
+    for name in SWEEP_RUN_FILES:
+        (out / name).unlink(missing_ok=True)
+
+
 @command(
     "sweep-point",
     "train one sweep point to the cap and score its learning-curve snapshots on validation scenes",
