@@ -408,6 +408,13 @@ def test_the_budget_prices_every_planned_job_by_its_kin_and_counts_the_rest() ->
     assert rows["train_policy_base_oft_seed0"]["basis"] == "sweep point"
     assert rows["train_policy_base_vla_seed0"]["basis"] == "sweep point of base_oft"
     assert rows["eval_latency_progal"]["basis"] == "unpriced"
+    # the sweep seed's final run of a variant selected at the cap is the sweep's own run
+    again = {r["job"]: r for r in price(jobs, measured, frozenset({"train_policy_base_oft_seed0"}))}
+    assert (
+        again["train_policy_base_oft_seed0"]["basis"],
+        again["train_policy_base_oft_seed0"]["cpu_s"],
+    ) == ("the sweep's run", 0.0)
+    assert again["train_policy_progal_seed0"]["basis"] == "measured"
     total = summary(list(rows.values()), cores=2)[-1]
     assert (total["measured_s"], total["estimated_s"], total["unpriced"]) == (3300.0, 6300.0, 1)
     assert total["wall_h_lower_bound"] == 9600.0 / 3600 / 2

@@ -439,6 +439,11 @@ def test_the_sweep_seeds_final_run_starts_from_the_sweep_point_it_repeats(
         train_cmd(argparse.Namespace(variant="base_oft", seed=seed, profile=str(path), steps=None))
         return read_json(p.results_dir / "checkpoints" / "base_oft" / f"seed{seed}" / "train.json")
 
+    from progal.workflow.budget import reused_trainings
+
+    assert reused_trainings(p) == {
+        "train_policy_base_oft_seed0"
+    }  # what `progal budget` prices at 0
     first, second = train(0), train(1)
     ckpt = p.results_dir / "checkpoints" / "base_oft"
     src = sweep.sweep_dir(p, "base_oft") / point

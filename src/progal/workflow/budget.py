@@ -13,6 +13,9 @@ reads the same files):
 - ``kin of R`` / ``sweep point of R``: the same, for the variant's reference R
   (:func:`progal.models.configuration.reference_of`: Base OFT for Base VLA and for
   base_oft_oracle, whose networks are of its kind), when the variant itself has none;
+- ``the sweep's run``: the final training of the sweep seed of a swept variant whose selection
+  is at the sweep's cap starts from the sweep point's finished run and trains nothing
+  (:func:`progal.training.sweep.start_from_sweep`): priced at 0 until its own benchmark exists;
 - ``rule``: the median of the measured jobs of the same rule (other variants: a rough guess,
   which the table flags);
 - ``unpriced``: no job of the rule has run on this profile; counted, not guessed.
@@ -100,9 +103,12 @@ def dry_run(name_or_path: str, cores: int) -> str:
     return out.stdout
 
 
-def price(jobs: list[PlannedJob], measured: dict[str, float]) -> list[dict]:
+def price(
+    jobs: list[PlannedJob], measured: dict[str, float], reused: frozenset[str] = frozenset()
+) -> list[dict]:
     """One row per planned job: its CPU seconds and the basis of the price (module docstring).
-    ``measured``: CPU seconds per benchmark file stem."""
+    ``measured``: CPU seconds per benchmark file stem; ``reused``: the stems of final trainings
+    that start from their sweep point's finished run (:func:`reused_trainings`)."""
 
     def stem(job: PlannedJob) -> str | None:
         return Path(job.benchmark).stem if job.benchmark else None
@@ -132,6 +138,8 @@ def price(jobs: list[PlannedJob], measured: dict[str, float]) -> list[dict]:
         if j.benchmark is None:
             continue  # aggregate rules (all, sweep_select) do no work of their own
         basis, cpu = "measured", measured.get(stem(j))
+        if cpu is None and stem(j) in reused:
+            basis, cpu = "the sweep's run", 0.0
         if cpu is None and j.variant is not None:
             basis, cpu = from_relatives(j)
         if cpu is None:
@@ -149,6 +157,20 @@ def price(jobs: list[PlannedJob], measured: dict[str, float]) -> list[dict]:
             }
         )
     return rows
+
+
+def reused_trainings(profile) -> frozenset[str]:
+    """The benchmark stems of the final trainings that will start from their sweep point's
+    run: the sweep seed of each swept variant whose recorded selection is at the cap."""
+    from progal.training.sweep import curve, sweep_dir
+    from progal.utils.io import read_json
+
+    out = set()
+    for v in profile.sweep.variants:
+        best = sweep_dir(profile, v) / "best.json"
+        if best.exists() and int(read_json(best)["steps"]) == curve(profile)[-1]:
+            out.add(f"train_policy_{v}_seed{profile.sweep.seed}")
+    return frozenset(out)
 
 
 def summary(rows: list[dict], cores: int) -> list[dict]:

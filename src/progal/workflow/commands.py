@@ -171,7 +171,7 @@ def _configure_budget(p: argparse.ArgumentParser) -> None:
     profile=True,
 )
 def budget(args: argparse.Namespace) -> int:
-    from progal.workflow.budget import dry_run, parse_dry_run, price, summary
+    from progal.workflow.budget import dry_run, parse_dry_run, price, reused_trainings, summary
 
     profile = load_profile(args.profile)
     measured = {
@@ -179,7 +179,8 @@ def budget(args: argparse.Namespace) -> int:
         for j in stage_times(profile.results_dir / "benchmarks")
         if not j["job"].startswith("[") and j["cpu_s"] is not None
     }
-    rows = price(parse_dry_run(dry_run(args.profile, profile.cores)), measured)
+    jobs = parse_dry_run(dry_run(args.profile, profile.cores))
+    rows = price(jobs, measured, reused_trainings(profile))
     table = rows if args.jobs else summary(rows, profile.cores)
     if args.write:
         from progal.utils.io import atomic_write_json
