@@ -372,28 +372,20 @@ def test_demo_subsets_are_nested_whole_episodes() -> None:
         episode_subset(arrays, 0)
 
 
-@pytest.mark.slow
-def test_the_sweep_seeds_final_run_starts_from_the_sweep_point_it_repeats(
-    monkeypatch, tmp_path
-) -> None:
-    """``progal train`` of the sweep seed at the selected point and the cap is the sweep
-    point's run: it copies the point's training state instead of training again, and its
-    policy is byte for byte the point's. Another seed trains from scratch, and so does the
-    sweep seed when the point was trained with other settings (the resume check refuses the
-    copy)."""
-    import argparse
-
+@pytest.fixture
+def swept_point(monkeypatch, tmp_path):
+    """A tiny profile whose Base OFT sweep point has really trained (on 12 made-up rows of
+    backbone tokens) and been "rolled out" by a stand-in that builds no scene but records,
+    as the real rollouts do, the checkpoint it ran. Returns (profile file, profile, point)."""
     import torch
-    import yaml
 
     import progal.config as config_mod
     import progal.evaluation.nominal as nominal_mod
     import progal.training.data as data_mod
-    from progal.envs.episode import SUITE_NAMES
+    from progal.models.checkpoint import load_checkpoint
     from progal.models.configuration import variant_config
     from progal.perception.backbone import TOKEN_GRID
-    from progal.training.commands import train_cmd
-    from progal.utils.io import atomic_write_json, read_json
+    from progal.utils.io import atomic_write_json
 
     g = torch.Generator().manual_seed(0)
     n, cfg = 12, variant_config("base_oft")
@@ -408,8 +400,9 @@ def test_the_sweep_seeds_final_run_starts_from_the_sweep_point_it_repeats(
     }
 
     def fake_rollouts(profile, variant, seed, ckpt, suites, episodes, out=None, **kw):
-        for s in suites:  # what the sweep reads back: no scene is built
-            atomic_write_json(out / f"{s}.json", {"successes": 0, "n": 1})
+        sha = load_checkpoint(ckpt, variant=variant)[1]["sha256"]
+        for s in suites:  # what the sweep reads back
+            atomic_write_json(out / f"{s}.json", {"successes": 0, "n": 1, "checkpoint_sha256": sha})
         return []
 
     monkeypatch.setattr(data_mod, "training_arrays", lambda *a, **k: arrays)
@@ -432,6 +425,24 @@ def test_the_sweep_seeds_final_run_starts_from_the_sweep_point_it_repeats(
     p = load_profile(path)
     point = sweep.grid(p, "base_oft")[0]
     sweep.learning_curve(p, "base_oft", point, 0.001, 32, 8, sweep.sweep_dir(p, "base_oft") / point)
+    return path, p, point
+
+
+@pytest.mark.slow
+def test_the_sweep_seeds_final_run_starts_from_the_sweep_point_it_repeats(swept_point) -> None:
+    """``progal train`` of the sweep seed at the selected point and the cap is the sweep
+    point's run: it copies the point's training state instead of training again, and its
+    policy is byte for byte the point's. Another seed trains from scratch, and so does the
+    sweep seed when the point was trained with other settings (the resume check refuses the
+    copy)."""
+    import argparse
+    import shutil
+
+    from progal.training.commands import train_cmd
+    from progal.utils.io import atomic_write_json, read_json
+    from progal.workflow.budget import reused_trainings
+
+    path, p, point = swept_point
     best = {"point": point, "lr": 0.001, "width": 32, "chunk": 8, "steps": 4}
     atomic_write_json(sweep.sweep_dir(p, "base_oft") / "best.json", best)
 
@@ -439,11 +450,7 @@ def test_the_sweep_seeds_final_run_starts_from_the_sweep_point_it_repeats(
         train_cmd(argparse.Namespace(variant="base_oft", seed=seed, profile=str(path), steps=None))
         return read_json(p.results_dir / "checkpoints" / "base_oft" / f"seed{seed}" / "train.json")
 
-    from progal.workflow.budget import reused_trainings
-
-    assert reused_trainings(p) == {
-        "train_policy_base_oft_seed0"
-    }  # what `progal budget` prices at 0
+    assert reused_trainings(p) == {"train_policy_base_oft_seed0"}  # `progal budget` prices it at 0
     first, second = train(0), train(1)
     ckpt = p.results_dir / "checkpoints" / "base_oft"
     src = sweep.sweep_dir(p, "base_oft") / point
@@ -453,12 +460,53 @@ def test_the_sweep_seeds_final_run_starts_from_the_sweep_point_it_repeats(
     assert (ckpt / "seed1" / "policy.pt").read_bytes() != (src / "policy.pt").read_bytes()
 
     # the point's run at another learning rate than the selection's: refused, retrained
-    import shutil
-
     shutil.rmtree(ckpt / "seed0")
     atomic_write_json(sweep.sweep_dir(p, "base_oft") / "best.json", {**best, "lr": 0.0005})
     again = train(0)
     assert again["resumed_from"] == 0 and "started_from" not in again
     assert again["lr"] == 0.0005
-    assert yaml.safe_load(path.read_text())["name"] == "reuse"
-    assert SUITE_NAMES  # the fake rollouts wrote every suite the curve reads
+
+
+@pytest.mark.slow
+def test_a_points_lost_checkpoints_are_restored_only_if_they_are_the_networks_it_ran(
+    swept_point,
+) -> None:
+    """A clone has a point's records but not its .pt files, which sweep-select scores:
+    ``sweep-point --restore`` retrains them and keeps them only when each has the content
+    hash its recorded rollouts name; the records are left untouched, and a mismatch keeps
+    nothing."""
+    import argparse
+
+    from progal.errors import CheckpointError
+    from progal.utils.io import atomic_write_json, read_json
+
+    path, p, point = swept_point
+    out = sweep.sweep_dir(p, "base_oft") / point
+    records = {f: (out / f).read_bytes() for f in ("point.json", "train.json", "losses.jsonl")}
+    original = (out / "policy_s2.pt").read_bytes()
+    for f in ("policy_s2.pt", "policy.pt", "train_state.pt"):
+        (out / f).unlink()
+    with pytest.raises(ConfigError, match="--restore"):
+        sweep.sweep_select_cmd(
+            argparse.Namespace(variant="base_oft", show=False, profile=str(path))
+        )
+    args = argparse.Namespace(
+        variant="base_oft", point=point, restore=True, profile=str(path), json=True
+    )
+    assert sweep.sweep_point_cmd(args) == 0
+    assert (out / "policy_s2.pt").read_bytes() == original
+    assert (out / "policy.pt").exists() and (out / "train_state.pt").exists()
+    assert not (out / ".restore").exists()
+    assert {f: (out / f).read_bytes() for f in records} == records
+
+    rec = read_json(out / "s2" / "goal.json")  # a record that names another network
+    atomic_write_json(out / "s2" / "goal.json", {**rec, "checkpoint_sha256": "0" * 64})
+    for f in ("policy_s2.pt", "policy.pt"):
+        (out / f).unlink()
+    with pytest.raises(CheckpointError, match="different checkpoints"):
+        sweep.sweep_point_cmd(args)
+    for s in ("goal", "long", "object", "spatial"):
+        atomic_write_json(out / "s2" / f"{s}.json", {**rec, "checkpoint_sha256": "0" * 64})
+    with pytest.raises(CheckpointError, match="not the network its rollouts ran"):
+        sweep.sweep_point_cmd(args)
+    assert not (out / "policy_s2.pt").exists() and not (out / "policy.pt").exists()

@@ -139,6 +139,12 @@ def selected(profile: Profile, variant: str) -> dict | None:
 def _configure_point(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", required=True, help="a swept variant (the profile's sweep)")
     p.add_argument("--point", required=True, help="a grid point, e.g. lr0.001_w128_c1")
+    p.add_argument(
+        "--restore",
+        action="store_true",
+        help="retrain a recorded point's checkpoints (not committed; sweep-select reads them) "
+        "and keep them only if each is the network its recorded rollouts ran; no rollout reruns",
+    )
 
 
 #: What a final run copies from the sweep point it repeats (:func:`start_from_sweep`).
@@ -207,6 +213,10 @@ def sweep_point_cmd(args: argparse.Namespace) -> int:
         raise ConfigError(f"profile {profile.name!r} does not sweep {args.variant!r}")
     lr, width, chunk = parse_point(profile, args.variant, args.point)
     out = sweep_dir(profile, args.variant) / args.point
+    if args.restore:
+        rows = restore_point(profile, args.variant, lr, width, chunk, out)
+        print_table(rows, as_json=args.json, title=f"{args.variant} {args.point}: restored")
+        return 0
     rows = learning_curve(profile, args.variant, args.point, lr, width, chunk, out)
     print_table(
         rows,
@@ -214,6 +224,85 @@ def sweep_point_cmd(args: argparse.Namespace) -> int:
         title=f"{args.variant} {args.point}, validation scenes: success % [Wilson 95%]",
     )
     return 0
+
+
+def _train_point(
+    profile: Profile,
+    variant: str,
+    lr: float,
+    width: int,
+    chunk: int,
+    out: Path,
+    steps: tuple[int, ...],
+    demos_fraction: float = 1.0,
+) -> dict:
+    """Train a point once to the cap (``steps[-1]``) with a snapshot at every other step
+    count: the training of :func:`learning_curve` and :func:`restore_point`."""
+    from progal.training.runs import train_variant
+
+    tcfg = dataclasses.replace(
+        profile.train,
+        lr=lr,
+        steps=steps[-1],
+        warmup_steps=min(profile.train.warmup_steps, steps[-1]),
+    )
+    return train_variant(
+        profile,
+        variant,
+        profile.sweep.seed,
+        out,
+        tcfg,
+        snapshots=steps[:-1],
+        demos_fraction=demos_fraction,
+        **point_overrides(variant, width, chunk),
+    )
+
+
+def restore_point(
+    profile: Profile, variant: str, lr: float, width: int, chunk: int, out: Path
+) -> list[dict]:
+    """Retrain a recorded point's checkpoints, which are not committed (``.pt`` files are
+    git-ignored) and which ``sweep-select`` scores again: the point's training is deterministic,
+    so the retrained snapshots are the networks its recorded rollouts ran. Each is checked
+    against the ``checkpoint_sha256`` (the content hash of config and weights) that every
+    suite file of its snapshot recorded; only then are they moved into ``out``. The
+    committed records (``point.json``, ``train.json``, ``losses.jsonl``, the rollouts) are
+    left as they are. A mismatch is an error, and nothing is kept: then the point has to be
+    rerun whole (``sweep-point`` without ``--restore``, after moving its folder away)."""
+    import shutil
+
+    from progal.envs.episode import SUITE_NAMES
+    from progal.errors import CheckpointError
+    from progal.models.checkpoint import load_checkpoint
+
+    steps = curve(profile)
+    if not (out / "point.json").exists():
+        raise ConfigError(f"{out}/point.json does not exist: there is no recorded point to restore")
+    recorded = {}
+    for n in steps:
+        hashes = {read_json(out / f"s{n}" / f"{s}.json")["checkpoint_sha256"] for s in SUITE_NAMES}
+        if len(hashes) != 1:
+            raise CheckpointError(f"{out}/s{n}: its suite files ran different checkpoints")
+        recorded[n] = hashes.pop()
+    work = out / ".restore"  # an interrupted restore resumes there
+    _train_point(profile, variant, lr, width, chunk, work, steps)
+    rows = []
+    for n in steps:
+        path = snapshot_path(work, n, steps[-1])
+        got = load_checkpoint(path, variant=variant)[1].get("sha256")
+        rows.append({"steps": n, "recorded": recorded[n][:12], "retrained": str(got)[:12]})
+        if got != recorded[n]:
+            raise CheckpointError(
+                f"{out}: the retrained {path.name} ({got}) is not the network its rollouts ran "
+                f"({recorded[n]}): the training is not reproducible here; rerun the point whole "
+                f"(move {out} away, then progal sweep-point)"
+            )
+    for n in steps:
+        path = snapshot_path(work, n, steps[-1])
+        path.replace(out / path.name)
+    (work / "train_state.pt").replace(out / "train_state.pt")
+    shutil.rmtree(work)
+    return [{**r, "kept": "yes"} for r in rows]
 
 
 def learning_curve(
@@ -233,25 +322,9 @@ def learning_curve(
     demo episodes (both for ``progal plateau-curve``; the sweep uses neither)."""
     from progal.envs.episode import SUITE_NAMES
     from progal.evaluation.nominal import rollout_suites
-    from progal.training.runs import train_variant
 
     seed, steps = profile.sweep.seed, steps or curve(profile)
-    tcfg = dataclasses.replace(
-        profile.train,
-        lr=lr,
-        steps=steps[-1],
-        warmup_steps=min(profile.train.warmup_steps, steps[-1]),
-    )
-    summary = train_variant(
-        profile,
-        variant,
-        seed,
-        out,
-        tcfg,
-        snapshots=steps[:-1],
-        demos_fraction=demos_fraction,
-        **point_overrides(variant, width, chunk),
-    )
+    summary = _train_point(profile, variant, lr, width, chunk, out, steps, demos_fraction)
     rows, results = [], []
     for n in steps:
         rows += [
@@ -287,7 +360,7 @@ def learning_curve(
             "width": width,
             "chunk": chunk,
             "seed": seed,
-            "batch_size": tcfg.batch_size,
+            "batch_size": summary["batch_size"],
             "samples": summary["samples"],
             "demos": summary["demos"],
             "demos_fraction": demos_fraction,
@@ -528,8 +601,21 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
         raise ConfigError(f"sweep points not run yet for {args.variant}: {', '.join(missing)}")
     from progal.models.checkpoint import load_checkpoint
 
-    varrays = load_validation_arrays(profile)
     cap = curve(profile)[-1]
+    lost = [
+        p
+        for p in names
+        if any(not snapshot_path(root / p, n, cap).exists() for n in curve(profile))
+    ]
+    if lost:
+        raise ConfigError(
+            f"the checkpoints of {args.variant}'s sweep points {', '.join(lost)} are missing "
+            "(a clone has the points' records, not their .pt files): restore them with "
+            f"'progal sweep-point --variant {args.variant} --point POINT --restore "
+            f"--profile {profile.name}' (it retrains and checks them against the recorded "
+            "rollouts)"
+        )
+    varrays = load_validation_arrays(profile)
     rows = []
     for name in names:
         point = read_json(root / name / "point.json")
