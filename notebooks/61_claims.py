@@ -15,10 +15,13 @@
 # # Claims: each quantitative claim of the paper, the paper's value, ours, and the verdict
 #
 # The claims (abstract, results section, supplement's extended results) and the verdict
-# rule are fixed in `progal.reporting.claims`, before any result of ours is read. Our numbers
-# come from a JSON file produced by the evaluation notebooks and commands
-# (`{claim_id: {"value": x, "interval": [lo, hi], "source": "..."}}`); a claim absent from
-# it is "not testable here".
+# rule are fixed in `progal.reporting.claims`, before any result of ours is read. Our number
+# for each claim is computed from the result files by `progal.reporting.ours` (the same
+# quantity as the paper's: subject minus reference, or the ratio for "3x-4x"; its 95%
+# interval a two-level bootstrap over training seeds and then the episodes, instructions or
+# scenes within each) and written to `<results_dir>/claims/ours.json`
+# (`{claim_id: {"value": x, "interval": [lo, hi], "source": "..."}}`); a claim whose
+# variants have no result files is "not testable here".
 
 # %%
 from dataclasses import asdict
@@ -34,17 +37,26 @@ from progal.reporting.claims import (
     load_ours,
     write_claims,
 )
+from progal.reporting.ours import ours_from_results
+from progal.utils.io import atomic_write_json
 
 # %% tags=["parameters"]
 # The profile's results directory.
 results_dir: str = "results/default"
 # Where claims.csv and claims.json are written; None: <results_dir>/claims.
 out_dir: str | None = None
-# Our numbers per claim id; None: <results_dir>/claims/ours.json (absent -> nothing tested).
+# Our numbers per claim id, read from this file; None: computed from results_dir's result
+# files and written to <results_dir>/claims/ours.json.
 ours_path: str | None = None
+# Bootstrap replicates of each interval (seeded).
+boot: int = 2000
 
 # %%
-source = Path(ours_path) if ours_path else Path(results_dir) / "claims" / "ours.json"
+if ours_path:
+    source = Path(ours_path)
+else:
+    source = Path(results_dir) / "claims" / "ours.json"
+    atomic_write_json(source, ours_from_results(results_dir, boot=boot))
 ours = load_ours(source)
 rows = claims_table(ours)
 out = Path(out_dir) if out_dir else Path(results_dir) / "claims"
