@@ -381,9 +381,13 @@ def test_train_variant_sets_proprio_stats_from_the_training_arrays(monkeypatch, 
         "source": "{}",
     }
     monkeypatch.setattr(data_mod, "training_arrays", lambda *a, **k: arrays)
+    from progal.training.runs import TRAIN_THREADS
+
     profile = load_profile("smoke")
     tcfg = TrainConfig(steps=2, batch_size=4, warmup_steps=1)
+    torch.set_num_threads(2)  # what OMP_NUM_THREADS=2 gives a job granted two cores
     train_variant(profile, "base_oft", 0, tmp_path, tcfg, dim=32, chunk=8)
+    assert torch.get_num_threads() == TRAIN_THREADS  # fixed: the weights' bits depend on it
     policy, _ = load_checkpoint(tmp_path / "policy.pt")
     assert torch.allclose(policy.backbone.proprio_mean, arrays["q"].mean(0), atol=1e-6)
     assert torch.allclose(policy.backbone.proprio_std, arrays["q"].std(0), atol=1e-6)

@@ -2,9 +2,12 @@
 # (progal.training). The shared visual backbone is pretrained once on the demo frames
 # (pretrain_backbone); the GSM runs once over the demos per detector (build_arrays: learned,
 # and oracle where a control variant needs it); each train job resumes from its
-# train_state.pt when rerun. Training jobs take both cores (threads: 2); rollouts, bound by
-# the single-threaded renderer, take one each.
+# train_state.pt when rerun. The backbone's pretraining takes both cores and every policy
+# training one (progal.training.runs.TRAIN_THREADS, BACKBONE_THREADS: fixed in the code,
+# since the weights' bits depend on the thread count, so two trainings share the two cores);
+# rollouts, bound by the single-threaded renderer, take one each.
 from progal.models.configuration import detector_of, trained_as, variant_config
+from progal.training.runs import BACKBONE_THREADS, TRAIN_THREADS
 
 
 rule pretrain_backbone:
@@ -16,7 +19,7 @@ rule pretrain_backbone:
         f"{LOGS}/pretrain_backbone.log",
     benchmark:
         f"{RESULTS}/benchmarks/pretrain_backbone.tsv"
-    threads: 2
+    threads: BACKBONE_THREADS
     shell:
         "OMP_NUM_THREADS={threads} progal pretrain-backbone --profile {CONFIGFILE} > {log} 2>&1"
 
@@ -74,7 +77,7 @@ rule sweep_point:
         f"{LOGS}/sweep/{{variant}}_{{point}}.log",
     benchmark:
         f"{RESULTS}/benchmarks/sweep_{{variant}}_{{point}}.tsv"
-    threads: 2
+    threads: TRAIN_THREADS
     shell:
         "OMP_NUM_THREADS={threads} progal sweep-point --variant {wildcards.variant} --point {wildcards.point} "
         "--profile {CONFIGFILE} > {log} 2>&1"
@@ -115,7 +118,7 @@ rule train_policy:
         f"{LOGS}/train_policy/{{variant}}_seed{{seed}}.log",
     benchmark:
         f"{RESULTS}/benchmarks/train_policy_{{variant}}_seed{{seed}}.tsv"
-    threads: 2
+    threads: TRAIN_THREADS
     shell:
         "OMP_NUM_THREADS={threads} progal train --variant {wildcards.variant} --seed {wildcards.seed} "
         "--profile {CONFIGFILE} > {log} 2>&1"

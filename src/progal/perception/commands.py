@@ -168,13 +168,14 @@ def pretrain_backbone_cmd(args: argparse.Namespace) -> int:
         save_backbone,
     )
     from progal.training.data import backbone_path, demo_dirs
+    from progal.training.runs import BACKBONE_THREADS
     from progal.training.trainer import seed_everything, train
     from progal.utils.io import atomic_write_json
 
     profile = load_profile(args.profile)
     cfg = profile.backbone
     out = backbone_path(profile).parent
-    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+    torch.set_num_threads(BACKBONE_THREADS)  # fixed, whatever the job's cores: same bits
     dirs = demo_dirs(profile)
     t0 = time.perf_counter()
     frames = pretraining_frames(dirs, cfg)

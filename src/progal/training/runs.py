@@ -22,6 +22,16 @@ from progal.utils.io import atomic_write_json
 
 CHUNK = 8  # action-chunk length stored in the arrays (>= every variant's chunk)
 
+#: Torch intra-op threads of every policy training (the sweep's, the final runs', the
+#: plateau records') and of the backbone's pretraining. Fixed here, not taken from the cores
+#: Snakemake grants a job (``OMP_NUM_THREADS``): the float reductions, and so the weights'
+#: bits, depend on the thread count, and a run on one core must give the checkpoints a run
+#: on two does. One thread per training lets two trainings share the two cores; the
+#: pretraining is one job on the critical path, so it takes two. (The rollouts, the demos and
+#: the theory checks run single-threaded already.)
+TRAIN_THREADS = 1
+BACKBONE_THREADS = 2
+
 
 def run_dir(profile, variant: str, seed: int) -> Path:
     return profile.results_dir / "checkpoints" / variant / f"seed{seed}"
@@ -58,7 +68,7 @@ def train_variant(
 
     cfg = variant_config(variant, **overrides)
     tcfg = tcfg or profile.train
-    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+    torch.set_num_threads(TRAIN_THREADS)  # fixed, whatever the job's cores: same bits
     arrays = training_arrays(profile, chunk=CHUNK, detector=detector_of(cfg))
     arrays = episode_subset(arrays, demos_fraction)
     if cfg.encoder == "backbone" and "tokens" in arrays:  # the profile's backbone's width
