@@ -447,3 +447,36 @@ def test_committed_checkpoints_are_the_networks_the_committed_rollouts_ran() -> 
     ]
     total_mb = sum(p.stat().st_size for p in committed) / 2**20
     assert total_mb < COMMITTED_CHECKPOINT_LIMIT_MB, f"{total_mb:.1f} MB of checkpoints"
+
+
+def test_an_executed_notebook_keeps_no_clock_readings_and_numbers_its_cells() -> None:
+    """The same run gives the same notebook bytes: papermill's and the kernel's timestamps
+    go to the notebook's timing file, and the random cell ids become cell-000, ..."""
+    import copy
+
+    from progal.workflow.commands import split_timings
+
+    def run(t: str, ids: tuple[str, str]) -> dict:
+        stamp = {"start_time": t, "end_time": t, "duration": 0.5}
+        return {
+            "metadata": {"papermill": {**stamp, "parameters": {"results_dir": "results/x"}}},
+            "cells": [
+                {
+                    "id": ids[0],
+                    "metadata": {"papermill": {**stamp, "status": "completed"}, "tags": []},
+                    "outputs": [{"text": "42"}],
+                },
+                {"id": ids[1], "metadata": {"execution": {"iopub.status.idle": t}}},
+            ],
+        }
+
+    a, b = run("2026-01-01T00:00:00", ("x1", "y1")), run("2026-02-02T00:00:00", ("x2", "y2"))
+    before = copy.deepcopy(a)
+    ta, tb = split_timings(a), split_timings(b)
+    assert a == b  # the notebooks now have the same content
+    assert a["cells"][0]["id"] == "cell-000" and a["cells"][0]["outputs"] == [{"text": "42"}]
+    assert a["metadata"]["papermill"] == {"parameters": {"results_dir": "results/x"}}
+    assert a["cells"][0]["metadata"]["papermill"] == {"status": "completed"}
+    assert ta["notebook"]["start_time"] == before["metadata"]["papermill"]["start_time"]
+    assert ta["cells"][1]["execution"] == {"iopub.status.idle": "2026-01-01T00:00:00"}
+    assert ta != tb

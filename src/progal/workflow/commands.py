@@ -88,6 +88,7 @@ def run_notebook(target, profile):  # -> Path
     from papermill.exceptions import PapermillExecutionError
 
     from progal.config import REPO_ROOT, repo_relative
+    from progal.utils.io import atomic_write_json
 
     out = profile.results_dir / "notebooks" / f"{target.stem}.ipynb"
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -125,9 +126,34 @@ def run_notebook(target, profile):  # -> Path
         nb.setdefault("metadata", {}).setdefault("papermill", {}).update(
             input_path=repo_relative(target.source), output_path=repo_relative(out)
         )
+        timing = split_timings(nb)
         partial.write_text(json.dumps(nb, indent=1, ensure_ascii=False) + "\n")
+        atomic_write_json(out.with_suffix(".timing.json"), timing)
         os.replace(partial, out)
     return out
+
+
+#: The clock readings papermill and the kernel stamp on a notebook and on each cell.
+TIMING_KEYS = ("start_time", "end_time", "duration")
+
+
+def split_timings(nb: dict) -> dict:
+    """Take the clock readings out of an executed notebook (papermill's start, end and
+    duration of the run and of each cell, the kernel's per-cell ``execution`` stamps) and
+    number its cells ``cell-000``, ... (jupytext and papermill draw random cell ids): the same
+    run then gives the same notebook bytes, and its timings go to a file of their own,
+    returned here. Nothing a cell printed is touched."""
+    meta = nb.setdefault("metadata", {}).setdefault("papermill", {})
+    timing: dict = {"notebook": {k: meta.pop(k) for k in TIMING_KEYS if k in meta}, "cells": []}
+    for i, cell in enumerate(nb.get("cells", [])):
+        cell["id"] = f"cell-{i:03d}"
+        cm = cell.setdefault("metadata", {})
+        pm = cm.get("papermill", {})
+        stamps = {k: pm.pop(k) for k in TIMING_KEYS if k in pm}
+        if "execution" in cm:
+            stamps["execution"] = cm.pop("execution")
+        timing["cells"].append({"id": cell["id"], **stamps})
+    return timing
 
 
 def _configure_manifest(p: argparse.ArgumentParser) -> None:
