@@ -44,7 +44,7 @@ out_dir = "results/default/robustness"
 out = rb.output_dir(out_dir)
 records = rb.robustness(results_dir)
 evaluated = rb.evaluated_variants(records)
-COLUMNS = list(rb.TABLE_COLUMNS)
+COLUMNS = [*rb.TABLE_COLUMNS, rb.RECALIBRATED_COLUMN]
 status = pd.DataFrame(
     [
         {
@@ -85,7 +85,10 @@ with pd.option_context("display.max_columns", None, "display.width", 250):
 # **Caption.** Success of each variant under each perturbation dimension of the benchmark, on
 # the evaluation block's scenes, pooled over training seeds, sub-dimensions and the levels the
 # profile evaluates (the `levels` column above); `Total` is the micro average, `Mean of dims`
-# the unweighted mean of the dimensions evaluated, `Nominal` the unperturbed rollouts. The
+# the unweighted mean of the dimensions evaluated, `Nominal` the unperturbed rollouts,
+# `Camera (recalibrated)` the Camera dimension again with the GSM given each perturbed
+# camera's true calibration (a labelled second mode, in neither total; the image baselines
+# read no calibration, so their cell is "not applicable"). The
 # paper's rows are printed as reported, for reference: they are LIBERO-Plus numbers of other
 # models on another simulator, not rows this replication reproduces cell by cell, and the
 # paper does not say which average its Total is (the audit notebook checks both readings).

@@ -98,7 +98,9 @@ def test_a_variant_without_row_files_is_a_not_evaluated_row_with_no_number(tmp_p
     records = rb.robustness(tmp_path)
     assert [r["variant"] for r in _by(records, column="Camera")] == rb.compared_variants()
     for rec in [r for r in records if r["variant"] != "progal"]:
-        assert rec["status"] == rb.NOT_EVALUATED
+        # the recalibrated Camera mode: not applicable to a variant that reads no calibration
+        assert rec["status"] in (rb.NOT_EVALUATED, rb.NOT_APPLICABLE)
+        assert rec["status"] == rb.NOT_EVALUATED or rec["column"] == rb.RECALIBRATED_COLUMN
         assert all(rec[k] is None for k in ("rate", "successes", "wilson_low", "seed_low"))
     table = rb.wide(records, (*rb.COLUMN_OF_DIMENSION.values(), R.LIBERO_TOTAL))
     base_vla = next(r for r in table if r["variant"] == "base_vla")
@@ -107,7 +109,7 @@ def test_a_variant_without_row_files_is_a_not_evaluated_row_with_no_number(tmp_p
 
 def test_no_result_files_at_all_give_only_not_evaluated_records(tmp_path) -> None:
     for collect in (rb.robustness, rb.breakdown, rb.breakdown_levels, rb.failure_modes, rb.suites):
-        records = collect(tmp_path)
+        records = [r for r in collect(tmp_path) if r["column"] != rb.RECALIBRATED_COLUMN]
         assert records and {r["status"] for r in records} == {rb.NOT_EVALUATED}
 
 
@@ -273,3 +275,41 @@ def test_the_column_maps_agree_with_the_registry_and_the_papers_tables() -> None
     assert set(R.FAILURE_COLUMNS) <= set(rb.OUTCOME_COLUMNS.values())
     for table, names in rb.PAPER_ROWS.items():
         assert set(names.values()) <= set(R.rows(table))
+
+
+def test_the_recalibrated_camera_mode_is_its_own_column_and_in_no_total(tmp_path) -> None:
+    """``progal eval --recalibrated`` rows (eval/perturbations_recalibrated) fill the labelled
+    Camera (recalibrated) column of the GSM-reading variants; the totals and the Camera column
+    stay the nominal-calibration rows'; a baseline, which reads no calibration, is not
+    applicable."""
+    _rows(
+        tmp_path,
+        "progal",
+        0,
+        [("camera/viewpoint:5", "spatial", 5, [F, F]), ("robot/drift:5", "long", 5, [S])],
+    )
+    folder = rb.row_dir(tmp_path, "progal", benchmark=rb.RECALIBRATED)
+    folder.mkdir(parents=True)
+    row = {
+        "seed": 0,
+        "perturbation": "camera/viewpoint:5",
+        "dimension": "camera",
+        "sub": "viewpoint",
+        "level": 5,
+        "suite": "spatial",
+    }
+    recal = [{**row, "key": f"k{i}", "episode": i, "success": True, "outcome": S} for i in range(3)]
+    (folder / "seed0.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recal))
+    records = rb.robustness(tmp_path)
+    mine = _by(records, variant="progal", column=rb.RECALIBRATED_COLUMN)[0]
+    assert (mine["successes"], mine["n"], mine["status"]) == (3, 3, rb.EVALUATED)
+    assert _by(records, variant="progal", column="Camera")[0]["successes"] == 0
+    assert _by(records, variant="progal", column=R.LIBERO_TOTAL)[0]["n"] == 3  # 2 + 1, not 6
+    assert (
+        _by(records, variant="base_oft", column=rb.RECALIBRATED_COLUMN)[0]["status"]
+        == rb.NOT_APPLICABLE
+    )
+    assert (
+        _by(records, variant="progal_oracle", column=rb.RECALIBRATED_COLUMN)[0]["status"]
+        == rb.NOT_EVALUATED
+    )

@@ -27,6 +27,24 @@ rule eval_perturbations:
         "&& mv {output}.part {output}"
 
 
+rule eval_camera_recalibrated:
+    # the Camera dimension again, the GSM given each perturbed camera's true calibration
+    input:
+        seed_policies,
+        rules.pretrain_backbone.output,
+    output:
+        f"{RESULTS}/eval/perturbations_recalibrated/evaluation/{{variant}}/table.json",
+    log:
+        f"{LOGS}/eval/perturbations_recalibrated_{{variant}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/eval_camera_recalibrated_{{variant}}.tsv"
+    threads: 2
+    shell:
+        "progal eval --benchmark perturbations --variant {wildcards.variant} --split evaluation "
+        "--only camera --recalibrated --final --workers {threads} --profile {CONFIGFILE} --json "
+        "> {output}.part 2> {log} && mv {output}.part {output}"
+
+
 rule eval_cab:
     input:
         trained_policy,
@@ -94,6 +112,10 @@ SEEDS = config["seeds"]
 rule evaluations:
     input:
         expand(rules.eval_perturbations.output, variant=evaluated("perturbations", VARIANTS)),
+        expand(
+            rules.eval_camera_recalibrated.output,
+            variant=evaluated("camera_recalibrated", VARIANTS),
+        ),
         expand(rules.eval_cab.output, variant=evaluated("cab", VARIANTS), seed=SEEDS),
         expand(
             rules.eval_language_ignorance.output,

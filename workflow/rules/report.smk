@@ -11,6 +11,9 @@ REPORT_TARGETS = [t for t in TARGETS.values() if t.built]
 PERTURBATION_RESULTS = [
     *expand(rules.eval_perturbations.output, variant=evaluated("perturbations", VARIANTS)),
     *expand(
+        rules.eval_camera_recalibrated.output, variant=evaluated("camera_recalibrated", VARIANTS)
+    ),
+    *expand(
         rules.rollout_nominal.output, variant=evaluated("perturbations", VARIANTS), seed=SEEDS
     ),
 ]
@@ -40,6 +43,18 @@ NOTEBOOK_INPUTS.update({
     "theory": THEORY_OUTPUTS
     + [f for f in _LI if f.split("/")[-2] in ("progal", "base_vla", "no_gac", "lang_to_fast")],
 })
+# the claims read every table's files (progal.reporting.ours)
+NOTEBOOK_INPUTS["claims"] = list(
+    dict.fromkeys(
+        [
+            *PERTURBATION_RESULTS,
+            *NOTEBOOK_INPUTS["nominal"],
+            *_CAB,
+            *NOTEBOOK_INPUTS["retrieval"],
+            *NOTEBOOK_INPUTS["success-li"],
+        ]
+    )
+)
 
 for _target in REPORT_TARGETS:
 

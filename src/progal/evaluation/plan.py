@@ -12,6 +12,8 @@ evaluation             paper tables / figures                variants (when the 
 =====================  ====================================  ===================================
 ``perturbations``      tab:libero-robustness, breakdown,     the ProGAL stack and the image
                        failure modes, fig:libero_robustness  baselines, with both oracle controls
+``camera_recalibrated`` tab:libero-robustness's labelled     the variants whose GSM lifts
+                       Camera mode (true calibration)        detections with a calibration
 ``cab``                tab:cab-ambiguity, fig:risk_coverage  ProGAL, w/o L_GAC, entropy-only,
                                                              Base VLA (action-token entropy)
 ``language_ignorance`` tab:core (LI), fig:success_LI         every policy whose Lambda the
@@ -52,6 +54,7 @@ EVALUATIONS: dict[str, tuple[str, ...]] = {
         "base_vla",
         "base_oft",
     ),
+    "camera_recalibrated": ("progal", "progal_oracle"),
     "retrieval": ("progal", "no_gac", "lang_to_fast", "no_slow"),
     "latency": ("progal", "base_vla", "base_oft"),
 }

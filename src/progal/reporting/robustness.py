@@ -66,6 +66,14 @@ TOTAL_COLUMNS: dict[str, str] = {"micro": R.LIBERO_TOTAL, "mean of dimensions": 
 NOMINAL_COLUMN = "Nominal"
 #: The columns of our tab:libero-robustness (and of fig:libero_robustness's groups).
 TABLE_COLUMNS: tuple[str, ...] = (*R.LIBERO_COLUMNS, *TOTAL_COLUMNS.values(), NOMINAL_COLUMN)
+#: The Camera dimension's second, labelled mode: the GSM is given each perturbed camera's true
+#: calibration (``progal eval --recalibrated``; rows under ``eval/perturbations_recalibrated``),
+#: where the Camera column keeps the nominal one, as a fixed calibration would in the paper's
+#: setting. Only the variants that lift detections to 3-D read a calibration
+#: (``plan.EVALUATIONS["camera_recalibrated"]``); the image baselines' cell says so.
+RECALIBRATED = "perturbations_recalibrated"
+RECALIBRATED_COLUMN = "Camera (recalibrated)"
+NOT_APPLICABLE = "not applicable: reads no camera calibration"
 #: The sub-dimension (``dimension/sub``) behind each column of tab:robustness_breakdown.
 BREAKDOWN_SUBS: dict[str, str] = {
     "Joint Drift": "robot/drift",
@@ -120,22 +128,48 @@ def label(variant: str) -> str:
     return ORACLE if oracle_perception(variant) else OURS
 
 
-def row_dir(results_dir: str | Path, variant: str, split: str = SPLIT) -> Path:
-    return Path(results_dir) / "eval" / BENCHMARK / split / variant
+def row_dir(
+    results_dir: str | Path, variant: str, split: str = SPLIT, benchmark: str = BENCHMARK
+) -> Path:
+    return Path(results_dir) / "eval" / benchmark / split / variant
 
 
-def row_files(results_dir: str | Path, variant: str, split: str = SPLIT) -> list[Path]:
+def row_files(
+    results_dir: str | Path, variant: str, split: str = SPLIT, benchmark: str = BENCHMARK
+) -> list[Path]:
     """The per-seed row files ``seed<k>.jsonl`` of a variant (timing files left out)."""
-    folder = row_dir(results_dir, variant, split)
+    folder = row_dir(results_dir, variant, split, benchmark)
     found = [p for p in folder.glob("seed*.jsonl") if _ROW_FILE.fullmatch(p.name)]
     return sorted(found, key=lambda p: int(_ROW_FILE.fullmatch(p.name).group(1)))
 
 
-def load_rows(results_dir: str | Path, variant: str, split: str = SPLIT) -> list[dict]:
-    """Every episode row of the variant's row files (none when there are no files)."""
+def load_rows(
+    results_dir: str | Path, variant: str, split: str = SPLIT, benchmark: str = BENCHMARK
+) -> list[dict]:
+    """Every episode row of the variant's row files (none when there are no files);
+    ``benchmark`` :data:`RECALIBRATED` reads the Camera dimension's recalibrated mode."""
     from progal.utils.io import read_jsonl
 
-    return [row for path in row_files(results_dir, variant, split) for row in read_jsonl(path)]
+    files = row_files(results_dir, variant, split, benchmark)
+    return [row for path in files for row in read_jsonl(path)]
+
+
+def recalibrated_record(results_dir: str | Path, variant: str, split: str = SPLIT) -> dict:
+    """The :data:`RECALIBRATED_COLUMN` cell of tab:libero-robustness for one variant."""
+    from progal.evaluation.plan import EVALUATIONS
+
+    rows = [r for r in load_rows(results_dir, variant, split, RECALIBRATED)]
+    extra = {
+        "levels": _levels(rows),
+        "source": row_dir(".", variant, split, RECALIBRATED).as_posix(),
+    }
+    if variant not in EVALUATIONS["camera_recalibrated"]:
+        return {
+            **_record(R.LIBERO, variant, RECALIBRATED_COLUMN, None, **extra),
+            "status": NOT_APPLICABLE,
+        }
+    cells = {e["dimension"]: e for e in summary_cells(rows)}
+    return _record(R.LIBERO, variant, RECALIBRATED_COLUMN, cells.get("camera"), **extra)
 
 
 def nominal_rows(results_dir: str | Path, variant: str, split: str = SPLIT) -> list[dict]:
@@ -383,6 +417,7 @@ def robustness(results_dir: str | Path, split: str = SPLIT) -> list[dict]:
                 source=source,
             )
         )
+        out.append(recalibrated_record(results_dir, variant, split))
     return out
 
 
