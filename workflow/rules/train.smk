@@ -34,6 +34,7 @@ rule build_arrays:
         f"{LOGS}/build_arrays_{{detector}}.log",
     benchmark:
         f"{RESULTS}/benchmarks/build_arrays_{{detector}}.tsv"
+    threads: BACKBONE_THREADS
     shell:
         "progal arrays --profile {CONFIGFILE} --detector {wildcards.detector} > {log} 2>&1"
 

@@ -113,9 +113,12 @@ def arrays_cmd(args: argparse.Namespace) -> int:
     import torch
 
     from progal.training.data import arrays_path, training_arrays
+    from progal.training.runs import BACKBONE_THREADS
 
     profile = load_profile(args.profile)
-    torch.set_num_threads(max(1, min(2, profile.cores)))  # the backbone's batched passes
+    # the backbone's and the text encoder's batched passes, at a fixed thread count (the
+    # embeddings' last bits depend on it: at the profile's cores, 1 or 2, they differed)
+    torch.set_num_threads(BACKBONE_THREADS)
     t0 = time.perf_counter()
     arrays = training_arrays(profile, chunk=CHUNK, detector=args.detector)
     where = arrays_path(profile, args.detector)

@@ -23,7 +23,9 @@ from progal.utils.io import atomic_write_json
 CHUNK = 8  # action-chunk length stored in the arrays (>= every variant's chunk)
 
 #: Torch intra-op threads of every policy training (the sweep's, the final runs', the
-#: plateau records') and of the backbone's pretraining. Fixed here, not taken from the cores
+#: plateau records') and of the backbone's pretraining and batched passes over the demos
+#: (``progal arrays``: the tokens, the GSM and the instruction embeddings). Fixed here, not
+#: taken from the cores
 #: Snakemake grants a job (``OMP_NUM_THREADS``): the float reductions, and so the weights'
 #: bits, depend on the thread count, and a run on one core must give the checkpoints a run
 #: on two does. One thread per training lets two trainings share the two cores; the
