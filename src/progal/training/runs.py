@@ -22,6 +22,18 @@ from progal.utils.io import atomic_write_json
 
 CHUNK = 8  # action-chunk length stored in the arrays (>= every variant's chunk)
 
+#: Torch intra-op threads of every policy training (the sweep's, the final runs', the
+#: plateau records') and of the backbone's pretraining and batched passes over the demos
+#: (``progal arrays``: the tokens, the GSM and the instruction embeddings). Fixed here, not
+#: taken from the cores
+#: Snakemake grants a job (``OMP_NUM_THREADS``): the float reductions, and so the weights'
+#: bits, depend on the thread count, and a run on one core must give the checkpoints a run
+#: on two does. One thread per training lets two trainings share the two cores; the
+#: pretraining is one job on the critical path, so it takes two. (The rollouts, the demos and
+#: the theory checks run single-threaded already.)
+TRAIN_THREADS = 1
+BACKBONE_THREADS = 2
+
 
 def run_dir(profile, variant: str, seed: int) -> Path:
     return profile.results_dir / "checkpoints" / variant / f"seed{seed}"
@@ -35,6 +47,7 @@ def train_variant(
     tcfg=None,
     snapshots: tuple[int, ...] = (),
     demos_fraction: float = 1.0,
+    origin: Path | None = None,
     **overrides,
 ) -> dict:
     """Train ``variant`` (with config ``overrides``) on the profile's arrays into ``out``:
@@ -42,7 +55,9 @@ def train_variant(
     ``policy_s<N>.pt`` at every step count N of ``snapshots`` (a learning curve along one run).
     ``demos_fraction`` < 1 trains on a seeded subset of the demo episodes
     (:func:`progal.training.data.episode_subset`, the data axis of ``progal plateau-curve``).
-    Returns the train.json summary. Shared by ``progal train`` and the sweep."""
+    ``origin``: the sweep point whose finished run ``out`` started from
+    (:func:`progal.training.sweep.start_from_sweep`), recorded in train.json as
+    ``started_from``. Returns the train.json summary. Shared by ``progal train`` and the sweep."""
     import dataclasses
 
     import torch
@@ -55,7 +70,7 @@ def train_variant(
 
     cfg = variant_config(variant, **overrides)
     tcfg = tcfg or profile.train
-    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+    torch.set_num_threads(TRAIN_THREADS)  # fixed, whatever the job's cores: same bits
     arrays = training_arrays(profile, chunk=CHUNK, detector=detector_of(cfg))
     arrays = episode_subset(arrays, demos_fraction)
     if cfg.encoder == "backbone" and "tokens" in arrays:  # the profile's backbone's width
@@ -101,6 +116,10 @@ def train_variant(
         "train_seconds": round(result.seconds, 1),
         "wall_seconds": round(time.perf_counter() - t0, 1),
     }
+    if origin is not None:
+        from progal.config import repo_relative
+
+        summary["started_from"] = repo_relative(origin)
     atomic_write_json(out / "train.json", summary)
     write_run_record(out, cfg, profile=profile.to_dict(), seed=seed)
     print(
