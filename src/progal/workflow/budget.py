@@ -161,14 +161,16 @@ def price(
 
 def reused_trainings(profile) -> frozenset[str]:
     """The benchmark stems of the final trainings that will start from their sweep point's
-    run: the sweep seed of each swept variant whose recorded selection is at the cap."""
-    from progal.training.sweep import curve, sweep_dir
+    run: the sweep seed of each swept variant whose recorded selection is at the cap. (The
+    sweep's layout and cap as :mod:`progal.training.sweep` defines them, read here without
+    importing it: the workflow layer sits below the training layer.)"""
     from progal.utils.io import read_json
 
+    cap = (profile.sweep.curve or (profile.train.steps,))[-1]
     out = set()
     for v in profile.sweep.variants:
-        best = sweep_dir(profile, v) / "best.json"
-        if best.exists() and int(read_json(best)["steps"]) == curve(profile)[-1]:
+        best = profile.results_dir / "sweep" / v / "best.json"
+        if best.exists() and int(read_json(best)["steps"]) == cap:
             out.add(f"train_policy_{v}_seed{profile.sweep.seed}")
     return frozenset(out)
 
