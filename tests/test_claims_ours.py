@@ -101,3 +101,28 @@ def test_cab_values_are_the_tables_per_seed_metrics_averaged(tmp_path) -> None:
     chance = ours["cab-aupr-vs-chance"]
     aupr = np.mean([t["aupr"] for t in per_variant["progal"]])
     assert chance["value"] == pytest.approx(aupr - 0.5)
+
+
+def test_a_ratio_with_a_zero_language_ignorance_has_no_value(tmp_path) -> None:
+    """li-factor-*: OpenVLA / ProGAL; a Lambda of 0 (nothing ignored) makes it undefined, and
+    the claim stays not testable rather than failing the claims table."""
+    import math
+
+    for variant in ("progal", "base_vla"):
+        folder = tmp_path / "eval" / "language_ignorance" / "evaluation" / variant
+        folder.mkdir(parents=True)
+        k = 4  # information log k: Lambda 0 in every scene
+        probe = {
+            "classes": ["a", "b", "c", "d"],
+            "instructions": ["w", "x", "y", "z"],
+            "kind": "simple",
+            "scene_seed": 1,
+        }
+        doc = {"table": [{"kind": "simple", "k": k}], "probes": {"simple": [probe] * 3}}
+        (folder / "seed0.json").write_text(json.dumps(doc))
+    units = O.lambda_units(tmp_path, "progal", ["simple"])
+    assert len(units) == 1 and np.allclose(units[0], 0.0)
+    assert O.claim_value(tmp_path, C.BY_ID["li-factor-simple"], boot=50) is None
+    diff = O.claim_value(tmp_path, C.BY_ID["li-simple-vs-no-gac"], boot=50)
+    assert diff is None  # no no_gac files
+    assert not math.isnan(O.two_level_bootstrap(units, units, O._pooled_mean, boot=20)[0])

@@ -23,6 +23,8 @@ How each table's metric is computed, fixed before any number is read:
   measured on one training seed's frames and store only Recall@1 and the number of queries,
   so their interval is Newcombe's for two independent proportions (statsmodels) over the
   queries, without the seed level;
+- a ratio whose interval reaches 0 or infinity (a Lambda of 0 on either side, as a policy
+  that ignores nothing or a tiny run gives) has no value: the claim stays "not testable here";
 - tab:cab-ambiguity: the metric of the variant's paper row gate
   (:data:`progal.reporting.results.CAB_PAPER_ROWS`) recomputed from each seed's test rows, its
   gate fitted on that seed's val rows (:func:`progal.evaluation.cab_eval.gated_scores`),
@@ -108,7 +110,8 @@ def bootstrap_effects(
 
     def effect(x: Groups, y: Groups) -> np.ndarray:
         s, r = np.atleast_1d(stat(x)), np.atleast_1d(ref(y))
-        return r / s if ratio else s - r
+        with np.errstate(divide="ignore", invalid="ignore"):  # a 0 Lambda: inf / nan, dropped
+            return r / s if ratio else s - r
 
     value = effect(a, b if b is not None else a)
     reps = []
@@ -118,9 +121,12 @@ def bootstrap_effects(
     return value, np.asarray(reps)
 
 
-def percentile_interval(value: float, reps: np.ndarray) -> tuple[float, float]:
-    """The 95% percentile interval of the finite replicates, widened to reach ``value``."""
+def percentile_interval(value: float, reps: np.ndarray) -> tuple[float, float] | None:
+    """The 95% percentile interval of the finite replicates, widened to reach ``value``; None
+    when no replicate is finite."""
     reps = reps[np.isfinite(reps)]
+    if not len(reps):
+        return None
     lo, hi = np.percentile(reps, [2.5, 97.5])
     return float(min(lo, value)), float(max(hi, value))
 
@@ -140,7 +146,8 @@ def two_level_bootstrap(
     value, reps = bootstrap_effects(
         a, b, stat, ratio=ratio, reference=reference, boot=boot, seed=seed
     )
-    return float(value[0]), percentile_interval(float(value[0]), reps[:, 0])
+    ci = percentile_interval(float(value[0]), reps[:, 0])
+    return float(value[0]), ci if ci is not None else (math.nan, math.nan)
 
 
 def _pooled_mean(groups: Groups) -> float:
@@ -340,9 +347,12 @@ def claim_value(
         cache[key] = effects
     value, reps = cache[key]
     v = float(value[column])
-    if not math.isfinite(v):
+    ci = percentile_interval(v, reps[:, column]) if math.isfinite(v) else None
+    if ci is None:
         return None
-    return Ours(v, percentile_interval(v, reps[:, column]), source)
+    if claim.kind == "ratio" and not (ci[0] > 0 and math.isfinite(ci[1])):
+        return None  # a ratio of language-ignorance scores is undefined where one can be 0
+    return Ours(v, ci, source)
 
 
 def ours_from_results(
