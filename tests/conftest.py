@@ -130,3 +130,29 @@ def tiny_backbone(tmp_path_factory) -> Path:
     torch.manual_seed(0)
     path = tmp_path_factory.mktemp("backbone") / "backbone.pt"
     return save_backbone(path, DenseBackbone(cfg.channels), cfg, {"data": "untrained (test)"})
+
+
+@pytest.fixture
+def token_arrays():
+    """Made-up training arrays of backbone tokens for Base OFT (what
+    ``progal.training.data.training_arrays`` returns), 12 rows: ``episodes`` demo episodes of
+    equal length. A factory, so a test picks the episode split."""
+    import torch
+
+    from progal.models.configuration import variant_config
+    from progal.perception.backbone import TOKEN_GRID
+
+    def make(episodes: int = 1) -> dict:
+        g = torch.Generator().manual_seed(0)
+        n, cfg = 12, variant_config("base_oft")
+        return {
+            "tokens": torch.randn(n, TOKEN_GRID**2, cfg.token_dim, generator=g).half(),
+            "q": torch.randn(n, 9, generator=g) * 0.1 + 0.5,
+            "instr_id": torch.zeros(n, dtype=torch.long),
+            "actions": torch.rand(n, 8, 7, generator=g) * 2 - 1,
+            "episode": torch.arange(n) // (n // episodes),
+            "instructions": ["pick up the red mug"],
+            "source": "{}",
+        }
+
+    return make

@@ -363,23 +363,15 @@ def test_baselines_standardise_proprio_with_saved_training_stats(name: str, tmp_
     assert torch.isfinite(_outputs(policy, batch)).all()
 
 
-def test_train_variant_sets_proprio_stats_from_the_training_arrays(monkeypatch, tmp_path) -> None:
+def test_train_variant_sets_proprio_stats_from_the_training_arrays(
+    monkeypatch, tmp_path, token_arrays
+) -> None:
     """``progal train`` and the sweep standardise q_t by the arrays they train on."""
     import progal.training.data as data_mod
     from progal.config import TrainConfig, load_profile
     from progal.training.runs import train_variant
 
-    g = torch.Generator().manual_seed(0)
-    n, cfg = 12, variant_config("base_oft")
-    arrays = {
-        "tokens": torch.randn(n, TOKEN_GRID**2, cfg.token_dim, generator=g).half(),
-        "q": torch.randn(n, 9, generator=g) * 0.1 + 0.5,
-        "instr_id": torch.zeros(n, dtype=torch.long),
-        "actions": torch.rand(n, 8, 7, generator=g) * 2 - 1,
-        "episode": torch.zeros(n, dtype=torch.long),
-        "instructions": ["pick up the red mug"],
-        "source": "{}",
-    }
+    arrays = token_arrays(episodes=1)
     monkeypatch.setattr(data_mod, "training_arrays", lambda *a, **k: arrays)
     from progal.training.runs import TRAIN_THREADS
 

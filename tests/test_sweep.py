@@ -373,31 +373,18 @@ def test_demo_subsets_are_nested_whole_episodes() -> None:
 
 
 @pytest.fixture
-def swept_point(monkeypatch, tmp_path):
+def swept_point(monkeypatch, tmp_path, token_arrays):
     """A tiny profile whose Base OFT sweep point has really trained (on 12 made-up rows of
     backbone tokens) and been "rolled out" by a stand-in that builds no scene but records,
     as the real rollouts do, the checkpoint it ran. Returns (profile file, profile, point)."""
-    import torch
 
     import progal.config as config_mod
     import progal.evaluation.nominal as nominal_mod
     import progal.training.data as data_mod
     from progal.models.checkpoint import load_checkpoint
-    from progal.models.configuration import variant_config
-    from progal.perception.backbone import TOKEN_GRID
     from progal.utils.io import atomic_write_json
 
-    g = torch.Generator().manual_seed(0)
-    n, cfg = 12, variant_config("base_oft")
-    arrays = {
-        "tokens": torch.randn(n, TOKEN_GRID**2, cfg.token_dim, generator=g).half(),
-        "q": torch.randn(n, 9, generator=g) * 0.1 + 0.5,
-        "instr_id": torch.zeros(n, dtype=torch.long),
-        "actions": torch.rand(n, 8, 7, generator=g) * 2 - 1,
-        "episode": torch.arange(n) // 3,
-        "instructions": ["pick up the red mug"],
-        "source": "{}",
-    }
+    arrays = token_arrays(episodes=4)
 
     def fake_rollouts(profile, variant, seed, ckpt, suites, episodes, out=None, **kw):
         sha = load_checkpoint(ckpt, variant=variant)[1]["sha256"]

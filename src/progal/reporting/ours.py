@@ -299,8 +299,6 @@ def _units(results_dir: Path, claim: Claim, row: str) -> tuple[Groups, Callable,
     if t == R.CAB:
         gates = [g for (v, g), r in CAB_PAPER_ROWS.items() if v == variant and r == row]
         if not gates:
-            gates = [g for (v, g) in CAB_PAPER_ROWS if v == variant]
-        if not gates:
             return None
         return cab_units(results_dir, variant, gates[0]), cab_stat, "eval/cab"
     if t == "fig:success_LI":

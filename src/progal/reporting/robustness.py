@@ -158,7 +158,7 @@ def recalibrated_record(results_dir: str | Path, variant: str, split: str = SPLI
     """The :data:`RECALIBRATED_COLUMN` cell of tab:libero-robustness for one variant."""
     from progal.evaluation.plan import EVALUATIONS
 
-    rows = [r for r in load_rows(results_dir, variant, split, RECALIBRATED)]
+    rows = load_rows(results_dir, variant, split, RECALIBRATED)
     extra = {
         "levels": _levels(rows),
         "source": row_dir(".", variant, split, RECALIBRATED).as_posix(),
