@@ -480,3 +480,58 @@ def test_an_executed_notebook_keeps_no_clock_readings_and_numbers_its_cells() ->
     assert ta["notebook"]["start_time"] == before["metadata"]["papermill"]["start_time"]
     assert ta["cells"][1]["execution"] == {"iopub.status.idle": "2026-01-01T00:00:00"}
     assert ta != tb
+
+
+def test_records_keep_their_seconds_in_timing_files_and_old_ones_are_moved_out(tmp_path) -> None:
+    """A training record's bytes hold no clock reading: its seconds go to ``<stem>.timing.json``
+    and come back when read. A record in the old layout reads the same, and
+    ``move_timings_out`` (scripts/split_timings.py) moves its seconds out, keeping the mtime
+    so the workflow reruns nothing: a flat record, a sweep's best.json table, a loss log."""
+    from progal.utils.io import (
+        atomic_write_json,
+        move_timings_out,
+        read_json,
+        read_record,
+        read_timed_jsonl,
+        timing_path,
+        write_record,
+    )
+
+    rec = {"steps": 40, "train_seconds": 12.5, "wall_seconds": 13.0}
+    write_record(tmp_path / "a" / "train.json", rec)
+    write_record(tmp_path / "b" / "train.json", {**rec, "train_seconds": 99.0})
+    assert (tmp_path / "a" / "train.json").read_bytes() == (
+        tmp_path / "b" / "train.json"
+    ).read_bytes()
+    assert read_json(tmp_path / "a" / "train.timing.json") == {
+        "train_seconds": 12.5,
+        "wall_seconds": 13.0,
+    }
+    assert read_record(tmp_path / "a" / "train.json") == rec
+
+    old = tmp_path / "old" / "train.json"
+    atomic_write_json(old, rec)
+    assert read_record(old) == rec  # the old layout reads the same
+    os.utime(old, ns=(1_000_000_000, 1_000_000_000))
+    assert move_timings_out(old) and not move_timings_out(old)  # once, then nothing to move
+    assert old.read_bytes() == (tmp_path / "a" / "train.json").read_bytes()
+    assert read_record(old) == rec
+    assert old.stat().st_mtime_ns == timing_path(old).stat().st_mtime_ns == 1_000_000_000
+
+    best = tmp_path / "best.json"
+    table = [
+        {"point": "p1", "steps": 4, "train s": 3.0},
+        {"point": "p1", "steps": 8, "train s": 3.0},
+    ]
+    atomic_write_json(best, {"point": "p1", "table": table})
+    assert move_timings_out(best)
+    assert read_json(best)["table"] == [{"point": "p1", "steps": 4}, {"point": "p1", "steps": 8}]
+    assert read_json(timing_path(best)) == {"train_seconds": {"p1": 3.0}}
+
+    log = tmp_path / "losses.jsonl"
+    rows = [{"step": s, "lr": 0.1, "seconds": s / 10, "losses": {"a": 1.0}} for s in (5, 10)]
+    log.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert move_timings_out(log)
+    assert "seconds" not in log.read_text()
+    assert read_timed_jsonl(log) == rows
+    assert timing_path(log).name == "losses.timing.jsonl"

@@ -246,13 +246,14 @@ def test_nominal_table_pools_seeds_and_lists_missing_variants(tmp_path, capsys) 
 
 def test_training_summary_reads_train_records_and_sweep_time(tmp_path) -> None:
     """``progal train-summary`` rows: demos, frames, steps and batch and per-seed seconds from
-    ``train.json``; the sweep's summed seconds from ``best.json``; a variant sharing another's
-    network says whose, and an untrained one says so."""
+    ``train.json`` and its timing file; the sweep's summed seconds from its points' records,
+    in either layout (seconds beside them or, written before they moved out, inside); a
+    variant sharing another's network says whose, and an untrained one says so."""
     import shutil
 
     from progal.training.commands import training_summary
     from progal.training.runs import run_dir
-    from progal.utils.io import atomic_write_json
+    from progal.utils.io import atomic_write_json, read_json, write_record
 
     name = f"test-summary-{tmp_path.name}"
     cfg = _profile_file(
@@ -265,14 +266,14 @@ def test_training_summary_reads_train_records_and_sweep_time(tmp_path) -> None:
     profile = load_profile(cfg)
     try:
         for seed, secs in ((0, 10.0), (1, 12.4)):
-            atomic_write_json(
+            write_record(
                 run_dir(profile, "progal", seed) / "train.json",
                 {"samples": 900, "demos": 30, "steps": 50, "batch_size": 8, "train_seconds": secs},
             )
-        atomic_write_json(
-            sweep.sweep_dir(profile, "base_oft") / "best.json",
-            {"table": [{"train s": 3.2}, {"train s": 4.1}]},
-        )
+        assert "train_seconds" not in read_json(run_dir(profile, "progal", 0) / "train.json")
+        points = sweep.sweep_dir(profile, "base_oft")
+        write_record(points / "lr0.001_w64_c8" / "train.json", {"train_seconds": 3.2})
+        atomic_write_json(points / "lr0.0003_w64_c8" / "train.json", {"train_seconds": 4.1})
         rows = {r["variant"]: r for r in training_summary(profile)}
         assert rows["progal"] == {
             "variant": "progal",
@@ -305,7 +306,7 @@ def test_showing_the_sweep_table_writes_nothing(tmp_path, capsys) -> None:
     import json
     import os
 
-    from progal.utils.io import atomic_write_json
+    from progal.utils.io import atomic_write_json, move_timings_out, read_json
 
     cfg = _profile_file(tmp_path, f"show-{tmp_path.name}", [0], ["base_oft"])
     p = load_profile(cfg)
@@ -325,12 +326,17 @@ def test_showing_the_sweep_table_writes_nothing(tmp_path, capsys) -> None:
     }
     path = sweep.sweep_dir(p, "base_oft") / "best.json"
     try:
-        atomic_write_json(path, {"budget_steps": 50, "table": [row]})
+        atomic_write_json(path, {"budget_steps": 50, "table": [row]})  # seconds in the table
         os.utime(path, (1_000_000, 1_000_000))
         assert sweep.sweep_select_cmd(args) == 0
         count = {"successes": 1, "n": 4, "rate": 0.25}  # recorded as "1/4", printed typed
         assert json.loads(capsys.readouterr().out) == [{**row, "validation success": count}]
         assert path.stat().st_mtime == 1_000_000
+        assert move_timings_out(path)  # the current layout: the seconds in best.timing.json
+        assert "train s" not in read_json(path)["table"][0]
+        assert path.stat().st_mtime == 1_000_000
+        assert sweep.sweep_select_cmd(args) == 0
+        assert json.loads(capsys.readouterr().out) == [{**row, "validation success": count}]
     finally:
         import shutil
 

@@ -16,7 +16,7 @@ from progal.config import CONFIG_DIR, ConfigError, TrainConfig, validate_profile
 from progal.errors import Terminated
 from progal.models.checkpoint import CheckpointError, torch_bytes
 from progal.training.trainer import LOSS_LOG, load_train_state, lr_lambda, train
-from progal.utils.io import read_jsonl
+from progal.utils.io import read_json, read_jsonl, read_timed_jsonl, timing_path
 
 
 class Regressor(nn.Module):
@@ -186,7 +186,10 @@ def test_the_loss_log_has_a_row_per_window_and_at_the_last_step(tmp_path) -> Non
     assert [r["lr"] for r in rows] == pytest.approx(
         [CFG.lr * schedule(s - 1) for s in (15, 30, 40)]
     )
-    assert 0 < rows[0]["seconds"] <= rows[1]["seconds"] <= rows[2]["seconds"]
+    assert not any("seconds" in r for r in rows)  # the log's bytes hold no clock reading
+    timed = read_timed_jsonl(tmp_path / "w15" / LOSS_LOG)
+    assert [r["step"] for r in timed] == [15, 30, 40]
+    assert 0 < timed[0]["seconds"] <= timed[1]["seconds"] <= timed[2]["seconds"]
     _fit(tmp_path / "w1", cfg=dataclasses.replace(CFG, log_every=1))  # a row per step
     each = [r["losses"]["action"] for r in _log(tmp_path / "w1")]
     assert len(each) == CFG.steps
@@ -194,13 +197,10 @@ def test_the_loss_log_has_a_row_per_window_and_at_the_last_step(tmp_path) -> Non
     assert rows[2]["losses"]["action"] == pytest.approx(sum(each[30:]) / 10)
 
 
-def _without_seconds(rows: list[dict]) -> list[dict]:
-    return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
-
-
 def test_logged_runs_are_deterministic_and_resume_under_another_log_every(tmp_path) -> None:
-    """The same seed and config give the same weights (to the byte) and the same rows but for
-    the seconds; log_every changes no weight, so a state resumes under another one."""
+    """The same seed and config give the same weights, loss log and training state, to the
+    byte (the seconds are in their timing files); log_every changes no weight, so a state
+    resumes under another one."""
 
     def run(where, cfg, stop_at=None):
         torch.manual_seed(123)
@@ -221,7 +221,9 @@ def test_logged_runs_are_deterministic_and_resume_under_another_log_every(tmp_pa
     a, _ = run(tmp_path / "a", CFG)
     b, _ = run(tmp_path / "b", CFG)
     assert torch_bytes(a.state_dict()) == torch_bytes(b.state_dict())
-    assert _without_seconds(_log(tmp_path / "a")) == _without_seconds(_log(tmp_path / "b"))
+    for name in (LOSS_LOG, "s.pt"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    assert read_json(tmp_path / "a" / "s.timing.json")["step"] == CFG.steps
     run(tmp_path / "c", CFG, stop_at=20)
     _, res = run(tmp_path / "c", dataclasses.replace(CFG, log_every=7))
     assert res.resumed_from == 20
@@ -249,9 +251,11 @@ def test_a_resumed_run_neither_duplicates_nor_loses_rows(tmp_path) -> None:
 
     full = read_jsonl(tmp_path / "full" / LOSS_LOG)
     assert [r["step"] for r in full] == [10, 20, 30, 40]
-    assert _without_seconds(read_jsonl(log)) == _without_seconds(full)
+    assert log.read_bytes() == (tmp_path / "full" / LOSS_LOG).read_bytes()
+    timing = [r["step"] for r in read_jsonl(timing_path(log))]
+    assert timing == [10, 20, 30, 40]  # the crashed run's timing rows were dropped with its rows
     _fit(tmp_path / "part", cfg=cfg)  # already finished: trains and logs nothing more
-    assert _without_seconds(read_jsonl(log)) == _without_seconds(full)
+    assert log.read_bytes() == (tmp_path / "full" / LOSS_LOG).read_bytes()
 
 
 def test_log_every_is_validated() -> None:

@@ -170,7 +170,7 @@ def pretrain_backbone_cmd(args: argparse.Namespace) -> int:
     from progal.training.data import backbone_path, demo_dirs
     from progal.training.runs import BACKBONE_THREADS
     from progal.training.trainer import seed_everything, train
-    from progal.utils.io import atomic_write_json
+    from progal.utils.io import write_record
 
     profile = load_profile(args.profile)
     cfg = profile.backbone
@@ -206,7 +206,7 @@ def pretrain_backbone_cmd(args: argparse.Namespace) -> int:
         "train_seconds": round(result.seconds, 1),
         "parameters": sum(p.numel() for p in model.net.parameters()),
     }
-    atomic_write_json(out / "pretrain.json", summary)
+    write_record(out / "pretrain.json", summary)  # the seconds to pretrain.timing.json
     write_run_record(out, cfg, profile=profile.to_dict(), train=dataclasses.asdict(tcfg))
     print(
         f"[progal] backbone: {result.steps} steps in {result.seconds:.0f} s; "

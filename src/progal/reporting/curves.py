@@ -91,12 +91,12 @@ def loss_curves(results_dir: str | Path) -> list[dict[str, Any]]:
     """One row per (run, logged step, loss term): the run (the log's folder relative to
     ``results_dir``), step, term, the term's mean over the window, the window's length, the
     learning rate and the training seconds so far."""
-    from progal.utils.io import read_jsonl
+    from progal.utils.io import read_timed_jsonl
 
     rows = []
     for path in loss_files(results_dir):
         run = path.parent.relative_to(results_dir).as_posix()
-        for row in sorted(read_jsonl(path), key=lambda r: r["step"]):
+        for row in sorted(read_timed_jsonl(path), key=lambda r: r["step"]):
             rows += [
                 {
                     "run": run,
@@ -105,7 +105,7 @@ def loss_curves(results_dir: str | Path) -> list[dict[str, Any]]:
                     "value": value,
                     "window": row["window"],
                     "lr": row["lr"],
-                    "seconds": row["seconds"],
+                    "seconds": row.get("seconds"),  # losses.timing.jsonl's
                 }
                 for term, value in sorted(row["losses"].items())
             ]

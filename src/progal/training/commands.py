@@ -268,9 +268,9 @@ def nominal_cmd(args: argparse.Namespace) -> int:
 
 def training_summary(profile) -> list[dict]:
     """One row per variant of the profile: the demos and frames it trained on, its gradient
-    steps x batch, the training seconds of each seed (``train.json``), and for a swept
-    baseline the sweep's points and their summed training seconds (``best.json``, or the
-    points' own ``train.json`` before selection). This is the fairness record:
+    steps x batch, the training seconds of each seed (``train.json`` and its timing file), and
+    for a swept baseline the sweep's points and their summed training seconds (each point's
+    ``train.json``; None where one has no seconds). This is the fairness record:
     every variant sees the same demos and the same step budget (a variant that
     evaluates another's network, such as ``entropy_only``, says whose). Reads files only;
     ``demos`` falls back to the profile's demo index for checkpoints written before
@@ -278,7 +278,7 @@ def training_summary(profile) -> list[dict]:
     from progal.models.configuration import trained_as
     from progal.training.data import demo_count
     from progal.training.sweep import sweep_dir
-    from progal.utils.io import read_json
+    from progal.utils.io import read_record
 
     rows, fallback = [], None
     for variant in profile.variants:
@@ -286,7 +286,7 @@ def training_summary(profile) -> list[dict]:
             rows.append({"variant": variant, "seeds": f"{trained_as(variant)}'s network"})
             continue
         runs = {
-            seed: read_json(f)
+            seed: read_record(f)
             for seed in profile.seeds
             if (f := run_dir(profile, variant, seed) / "train.json").exists()
         }
@@ -298,17 +298,16 @@ def training_summary(profile) -> list[dict]:
         row["frames"] = first["samples"] if first else None
         row["steps"] = first["steps"] if first else None
         row["batch"] = first["batch_size"] if first else None
-        row["train s per seed"] = {seed: round(r["train_seconds"]) for seed, r in runs.items()}
+        row["train s per seed"] = {
+            seed: None if r.get("train_seconds") is None else round(r["train_seconds"])
+            for seed, r in runs.items()
+        }
         sdir = sweep_dir(profile, variant)
         if variant in profile.sweep.variants and sdir.exists():
-            if (sdir / "best.json").exists():
-                table = read_json(sdir / "best.json")["table"]  # a row per (point, snapshot)
-                trained = {p.get("point", i): p["train s"] for i, p in enumerate(table)}
-                points, secs = len(trained), sum(trained.values())
-            else:
-                done = [read_json(f) for f in sorted(sdir.glob("*/train.json"))]
-                points, secs = len(done), sum(t["train_seconds"] for t in done)
-            row["sweep points"], row["sweep train s"] = points, round(secs)
+            done = [read_record(f) for f in sorted(sdir.glob("*/train.json"))]  # a point each
+            secs = [t.get("train_seconds") for t in done]
+            row["sweep points"] = len(done)
+            row["sweep train s"] = None if None in secs else round(sum(secs))
         else:
             row["sweep points"], row["sweep train s"] = None, None
         rows.append(row)

@@ -2,9 +2,9 @@
 
 Layout: ``results/<profile>/checkpoints/<variant>/seed<S>/`` (:func:`run_dir`) holds
 ``policy.pt`` (the final policy with its resolved config and commit), ``train_state.pt`` (for
-resume), ``train.json`` (last losses, steps, wall time, number of samples), ``losses.jsonl``
-(the loss curve: a row every ``train.log_every`` steps, :class:`progal.training.trainer.LossLog`)
-and ``run.json`` (profile, config, machine).
+resume), ``train.json`` (last losses, steps, number of samples; its training and wall seconds
+in ``train.timing.json``), ``losses.jsonl`` (the loss curve: a row every ``train.log_every``
+steps, :class:`progal.training.trainer.LossLog`) and ``run.json`` (profile, config, machine).
 
 Shared by ``progal train`` (:mod:`progal.training.commands`) and the sweep
 (:mod:`progal.training.sweep`), which both sit above it in the import layers: neither imports the
@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from progal.config import write_run_record
-from progal.utils.io import atomic_write_json
+from progal.utils.io import write_record
 
 CHUNK = 8  # action-chunk length stored in the arrays (>= every variant's chunk)
 
@@ -120,7 +120,7 @@ def train_variant(
         from progal.config import repo_relative
 
         summary["started_from"] = repo_relative(origin)
-    atomic_write_json(out / "train.json", summary)
+    write_record(out / "train.json", summary)  # the seconds to train.timing.json
     write_run_record(out, cfg, profile=profile.to_dict(), seed=seed)
     print(
         f"[progal] {variant} seed {seed}: {result.steps} steps on {n} samples in "

@@ -24,8 +24,10 @@ Layout: ``results/<profile>/sweep/validation_demos/<suite>/`` the validation dem
 ``results/<profile>/sweep/<variant>/<point>/`` holds the point's checkpoint and snapshots
 (``policy_s<N>.pt``), ``train.json``, ``losses.jsonl`` (the training losses every
 ``train.log_every`` steps), ``run.json``, the validation rollouts of each snapshot
-(``s<N>/<suite>.json``) and ``point.json`` (the curve);
-``results/<profile>/sweep/<variant>/best.json`` the selection with the whole table.
+(``s<N>/<suite>.json``) and ``point.json`` (the curve); ``results/<profile>/sweep/<variant>/
+best.json`` the selection with the whole table. The points' training seconds live in timing
+files beside them (``train.timing.json``, ``point.timing.json``, ``best.timing.json``), so
+every record is the same bytes for the same seed and config.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from pathlib import Path
 
 from progal.command_registry import command
 from progal.config import ConfigError, Profile, load_profile, repo_relative
-from progal.utils.io import atomic_write_json, read_json
+from progal.utils.io import read_json, read_record, timing_path, write_record
 from progal.utils.tables import Count, print_table
 
 POINT_RE = re.compile(r"^lr(?P<lr>[0-9.e+-]+)_w(?P<width>\d+)_c(?P<chunk>\d+)$")
@@ -148,7 +150,12 @@ def _configure_point(p: argparse.ArgumentParser) -> None:
 
 
 #: What a final run copies from the sweep point it repeats (:func:`start_from_sweep`).
-SWEEP_RUN_FILES = ("train_state.pt", "losses.jsonl")
+SWEEP_RUN_FILES = (
+    "train_state.pt",
+    "losses.jsonl",
+    "train_state.timing.json",
+    "losses.timing.jsonl",
+)
 
 
 def start_from_sweep(
@@ -300,7 +307,9 @@ def restore_point(
     for n in steps:
         path = snapshot_path(work, n, steps[-1])
         path.replace(out / path.name)
-    (work / "train_state.pt").replace(out / "train_state.pt")
+    for name in ("train_state.pt", timing_path("train_state.pt").name):
+        if (work / name).exists():
+            (work / name).replace(out / name)
     shutil.rmtree(work)
     return [{**r, "kept": "yes"} for r in rows]
 
@@ -351,7 +360,7 @@ def learning_curve(
                 "per_suite": per_suite,
             }
         )
-    atomic_write_json(
+    write_record(  # its seconds to point.timing.json
         out / "point.json",
         {
             "variant": variant,
@@ -521,11 +530,15 @@ TABLE_COLUMNS = (
 )
 
 
-def recorded_row(row: dict) -> dict:
+def recorded_row(row: dict, seconds: dict | None = None) -> dict:
     """A row of ``best.json``'s table as ``sweep-select`` prints it: the columns of
     :data:`TABLE_COLUMNS` (None where the file has none), its ``validation success`` (recorded
-    as the text ``5/10``, the format every best.json has) a :class:`Count` again."""
+    as the text ``5/10``, the format every best.json has) a :class:`Count` again, and its
+    ``train s`` from ``seconds`` (the point's, recorded in ``best.timing.json``; a table
+    written before timings moved out carries them in its rows)."""
     out = {k: row.get(k) for k in TABLE_COLUMNS}
+    if out["train s"] is None and seconds:
+        out["train s"] = seconds.get(row.get("point"))
     score = out["validation success"]
     if isinstance(score, str) and score.count("/") == 1:
         successes, n = score.split("/")
@@ -586,8 +599,9 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
                 f"{path} does not exist: run 'progal sweep-select --variant "
                 f"{args.variant} --profile {profile.name}' first"
             )
-        best = read_json(path)
-        rows = [recorded_row(row) for row in best["table"]]
+        best = read_record(path)
+        seconds = best.get("train_seconds", {})
+        rows = [recorded_row(row, seconds) for row in best["table"]]
         print_table(
             rows,
             as_json=args.json,
@@ -618,7 +632,7 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     varrays = load_validation_arrays(profile)
     rows = []
     for name in names:
-        point = read_json(root / name / "point.json")
+        point = read_record(root / name / "point.json")
         for c in point["curve"]:  # scored here, from each snapshot, for every point alike
             policy = load_checkpoint(
                 snapshot_path(root / name, c["steps"], cap), variant=args.variant
@@ -656,8 +670,14 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
         }
         for r in rows
     ]
-    recorded = [{**t, "validation success": t["validation success"].text()} for t in table]
-    atomic_write_json(
+    recorded = [
+        {
+            **{k: v for k, v in t.items() if k != "train s"},
+            "validation success": t["validation success"].text(),
+        }
+        for t in table
+    ]
+    write_record(  # the points' seconds to best.timing.json
         root / "best.json",
         {
             "variant": args.variant,
@@ -668,6 +688,7 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
             "steps": best["steps"],
             "budget_steps": cap,
             "table": recorded,
+            "train_seconds": {r["point"]: r["train_seconds"] for r in rows},
         },
     )
     print_table(

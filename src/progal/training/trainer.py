@@ -6,12 +6,14 @@ their own imitation losses. The loop knows nothing of the variant, so every mode
 same budget: the same demos, the same number of gradient steps and batch size, as a fair
 baseline needs.
 
-Resume: a training state (model, optimiser, scheduler, step, the training seconds and last
-losses so far) is written atomically every ``checkpoint_every`` steps and at the end;
-rerunning the same command continues from it.
+Resume: a training state (model, optimiser, scheduler, step and last losses so far) is
+written atomically every ``checkpoint_every`` steps and at the end; rerunning the same command
+continues from it. The training seconds so far go beside it, to ``train_state.timing.json``
+(:func:`progal.utils.io.timing_path`), so the state's bytes depend only on the computation.
 Loss curve: ``losses.jsonl`` beside the state gets a row every ``log_every`` steps and at the
-last (:class:`LossLog`); a resumed run keeps the rows up to its step and drops the later ones
-of the run it replaces, so the file equals an unbroken run's but for the seconds.
+last (:class:`LossLog`), its seconds in ``losses.timing.jsonl``; a resumed run keeps the rows
+up to its step and drops the later ones of the run it replaces, so the file equals an unbroken
+run's byte for byte.
 Determinism: one seed fixes initialisation and batch order; the CPU path uses deterministic
 algorithms, so the same seed and config give the same weights.
 """
@@ -37,7 +39,15 @@ from tqdm.auto import tqdm
 from progal.config import TrainConfig
 from progal.errors import Terminated
 from progal.models.checkpoint import CheckpointError, torch_bytes
-from progal.utils.io import atomic_write_bytes, atomic_write_text, read_jsonl
+from progal.utils.io import (
+    append_timed_row,
+    atomic_write_bytes,
+    atomic_write_json,
+    atomic_write_text,
+    read_json,
+    read_jsonl,
+    timing_path,
+)
 
 Batch = Mapping[str, torch.Tensor]
 
@@ -118,7 +128,8 @@ class TrainResult:
 class LossLog:
     """``losses.jsonl``: a row every ``every`` completed steps and at the last step, with the
     mean of each loss term over the steps since the previous row (``window`` of them), the
-    learning rate of the window's last step, the step and the training seconds so far.
+    learning rate of the window's last step and the step; the training seconds so far go to the
+    same step's row of ``losses.timing.jsonl``.
 
     The open window (sums and count) travels in the training state, so a run stopped or
     interrupted between rows resumes into the same rows. A row is appended with one ``write``
@@ -131,9 +142,10 @@ class LossLog:
     def __init__(self, path: Path, every: int, start: int, window: Mapping[str, Any]) -> None:
         self.path, self.every = path, every
         path.parent.mkdir(parents=True, exist_ok=True)
-        if path.exists():
-            kept = [row for row in read_jsonl(path) if row["step"] <= start]
-            atomic_write_text(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in kept))
+        for log in (path, timing_path(path)):
+            if log.exists():
+                kept = [row for row in read_jsonl(log) if row["step"] <= start]
+                atomic_write_text(log, "".join(json.dumps(r, sort_keys=True) + "\n" for r in kept))
         self.sums = {k: float(v) for k, v in window.get("sums", {}).items()}
         self.count = int(window.get("count", 0))
 
@@ -155,8 +167,7 @@ class LossLog:
             "losses": {k: v / self.count for k, v in self.sums.items()},
         }
         self.sums, self.count = {}, 0  # first: an interrupt may lose a row, never count twice
-        with open(self.path, "a") as f:
-            f.write(json.dumps(row, sort_keys=True) + "\n")
+        append_timed_row(self.path, row)  # its seconds to losses.timing.jsonl
 
 
 def _weights_meta(key: str, value: Any) -> Any:
@@ -164,6 +175,15 @@ def _weights_meta(key: str, value: Any) -> Any:
     if key == "train" and isinstance(value, dict):
         return {k: v for k, v in value.items() if k not in LOG_ONLY_KEYS}
     return value
+
+
+def _state_seconds(ckpt_path: Path, ckpt: Mapping[str, Any]) -> float:
+    """The training seconds that built a saved state: its timing file's (a state saved before
+    timings moved out carries them itself; a state without either counts from 0)."""
+    timing = timing_path(ckpt_path)
+    if timing.exists():
+        return float(read_json(timing)["seconds"])
+    return float(ckpt.get("seconds", 0.0))
 
 
 def load_train_state(path: str | Path) -> dict[str, Any]:
@@ -245,7 +265,7 @@ def train(
             opt.load_state_dict(ckpt["optimizer"])
             sched.load_state_dict(ckpt["scheduler"])
         start = int(ckpt["step"])
-        before, losses = float(ckpt.get("seconds", 0.0)), dict(ckpt.get("losses", {}))
+        before, losses = _state_seconds(ckpt_path, ckpt), dict(ckpt.get("losses", {}))
         window = ckpt.get("loss_window", {})
     log = LossLog(
         Path(log_path) if log_path else ckpt_path.parent / LOSS_LOG, cfg.log_every, start, window
@@ -264,12 +284,12 @@ def train(
             "optimizer": opt.state_dict(),
             "scheduler": sched.state_dict(),
             "step": step,
-            "seconds": spent,
             "losses": losses,
             "loss_window": log.state(),
             **meta,
         }
         atomic_write_bytes(ckpt_path, torch_bytes(state))  # same state -> same bytes
+        atomic_write_json(timing_path(ckpt_path), {"seconds": spent, "step": step})
         return spent
 
     t0 = time.perf_counter()

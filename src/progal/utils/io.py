@@ -3,6 +3,10 @@
 Every results file is written to a temporary sibling and moved into place with
 ``os.replace``, so an interrupted run never leaves a half-written file that a later
 stage would read, and never destroys the previous version.
+
+Timings live apart from results (:func:`write_record`, :func:`timing_path`): a record's bytes
+then depend only on the computation, so the same seed and config give the same file whatever
+the machine's load or worker count, and its seconds sit in ``<stem>.timing.json`` beside it.
 """
 
 from __future__ import annotations
@@ -115,9 +119,90 @@ def read_jsonl(path: str | os.PathLike[str]) -> list[Any]:
     return rows
 
 
+#: The keys of a record that measure time: :func:`write_record` keeps them in its timing file.
+TIMING_KEYS = frozenset({"train_seconds", "wall_seconds", "frame_load_seconds", "seconds"})
+
+
+def timing_path(path: str | os.PathLike[str]) -> Path:
+    """Where ``path``'s timings live: ``<stem>.timing.json`` beside it (``.timing.jsonl`` for
+    a JSON-lines log, whose timing rows carry the key of the row they time)."""
+    path = Path(path)
+    suffix = ".jsonl" if path.suffix == ".jsonl" else ".json"
+    return path.with_name(f"{path.stem}.timing{suffix}")
+
+
+def write_record(path: str | os.PathLike[str], record: Mapping[str, Any]) -> Path:
+    """Write a results record as JSON without its :data:`TIMING_KEYS`, which go to its timing
+    file (:func:`timing_path`), written first: a record on disk always has its timings."""
+    timed = {k: v for k, v in record.items() if k in TIMING_KEYS}
+    if timed:
+        atomic_write_json(timing_path(path), timed)
+    return atomic_write_json(path, {k: v for k, v in record.items() if k not in TIMING_KEYS})
+
+
+def read_record(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """A record written by :func:`write_record`, its timings merged back in (a record written
+    before timings moved out carries them itself; it reads the same)."""
+    record = dict(read_json(path))
+    if (timing := timing_path(path)).exists():
+        record.update(read_json(timing))
+    return record
+
+
+def append_timed_row(path: Path, row: Mapping[str, Any], key: str = "step") -> None:
+    """Append ``row`` to a JSON-lines log, its :data:`TIMING_KEYS` to the log's timing file
+    (with the row's ``key``; timing row first). Each row is one ``write`` of a whole line."""
+    timed = {k: v for k, v in row.items() if k in TIMING_KEYS}
+    if timed:
+        with open(timing_path(path), "a") as f:
+            f.write(json.dumps({key: row[key], **timed}, sort_keys=True) + "\n")
+    rest = {k: v for k, v in row.items() if k not in TIMING_KEYS}
+    with open(path, "a") as f:
+        f.write(json.dumps(rest, sort_keys=True) + "\n")
+
+
+def read_timed_jsonl(path: str | os.PathLike[str], key: str = "step") -> list[dict[str, Any]]:
+    """The rows of a log written by :func:`append_timed_row`, each with its timings merged back
+    by ``key`` (rows of a log written before timings moved out carry them themselves)."""
+    timings = {r[key]: r for r in read_jsonl(timing_path(path))}
+    return [{**timings.get(r[key], {}), **r} for r in read_jsonl(path)]
+
+
 def _jsonable(obj: Any) -> Any:
     if hasattr(obj, "tolist"):
         return obj.tolist()
     if isinstance(obj, Path):
         return str(obj)
     raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+def move_timings_out(path: str | os.PathLike[str]) -> bool:
+    """Rewrite a record or loss log written before timings moved out into the current layout:
+    its :data:`TIMING_KEYS` to its timing file, a ``best.json`` table's ``train s`` column to a
+    ``train_seconds`` mapping by point. Both files keep the record's modification time, so a
+    workflow that compares times sees nothing new. Returns whether anything moved."""
+    path = Path(path)
+    stat = path.stat()
+    if path.suffix == ".jsonl":
+        rows = read_jsonl(path)
+        if not any(TIMING_KEYS & set(r) for r in rows):
+            return False
+        timing = timing_path(path)
+        for p in (timing, path):
+            atomic_write_text(p, "")
+        for row in rows:
+            append_timed_row(path, row)
+        written = [path, timing]
+    else:
+        record = dict(read_json(path))
+        table = record.get("table")
+        if isinstance(table, list) and any("train s" in r for r in table):
+            record["train_seconds"] = {r["point"]: r["train s"] for r in table if "train s" in r}
+            record["table"] = [{k: v for k, v in r.items() if k != "train s"} for r in table]
+        if not TIMING_KEYS & set(record):
+            return False
+        write_record(path, record)
+        written = [path, timing_path(path)]
+    for p in written:
+        os.utime(p, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    return True
