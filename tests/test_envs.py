@@ -367,3 +367,47 @@ def test_panda_lite_draws_collision_meshes() -> None:
         assert env.unwrapped.agent.uid == "panda_lite"
     finally:
         env.close()
+
+
+_TWO_ENVS = """
+import sys, time
+import numpy as np
+from progal.evaluation.rollout import make_eval_env
+from progal.utils import render
+if sys.argv[1] == "drop":
+    render.keep_render_context = lambda backend: None  # SAPIEN's own behaviour
+pictures, first = [], []
+for k in range(2):
+    env = make_eval_env("spatial", resolution=32)
+    env.reset(seed=3)
+    t = time.perf_counter()
+    pictures.append(env.unwrapped.observe()["sensor_data"]["base_camera"]["rgb"].numpy())
+    first.append(time.perf_counter() - t)
+    env.close()
+    del env
+np.save(sys.argv[2], np.stack(pictures))
+print(first[1])
+"""
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_a_kept_render_context_spares_each_new_env_its_shader_compile(tmp_path) -> None:
+    """With the process's render system kept (``keep_render_context``), an env made after the
+    previous one closed takes its first picture without recompiling the shaders; the
+    pictures are the same bytes as SAPIEN renders without it."""
+    import subprocess
+    import sys
+
+    seconds = {}
+    for mode in ("keep", "drop"):
+        out = subprocess.run(
+            [sys.executable, "-c", _TWO_ENVS, mode, str(tmp_path / f"{mode}.npy")],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+        seconds[mode] = float(out.strip().splitlines()[-1])
+    kept, dropped = np.load(tmp_path / "keep.npy"), np.load(tmp_path / "drop.npy")
+    assert np.array_equal(kept, dropped) and np.array_equal(kept[0], kept[1])
+    assert seconds["keep"] < 1.5, seconds  # 0.01-0.02 s on lavapipe; 6.5 s when recompiled

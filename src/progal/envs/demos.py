@@ -212,11 +212,12 @@ def make_demo_env(suite: str, settings: DemoSettings, obs_mode: str = IMAGE_MODE
     import gymnasium as gym
 
     from progal.envs.tasks import env_id
-    from progal.utils.render import setup_render_env
+    from progal.utils.render import keep_render_context, setup_render_env
 
     setup_render_env()
     single_thread_simulation()
     backend = "none" if obs_mode in ("state", "state_dict") else "cpu"
+    keep_render_context(backend)
     return gym.make(
         env_id(suite),
         obs_mode=obs_mode,

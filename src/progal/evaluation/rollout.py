@@ -98,9 +98,10 @@ def make_eval_env(
 
     import progal.envs.tasks  # noqa: F401  (registers the suites)
     from progal.envs.tasks import env_id
-    from progal.utils.render import setup_render_env
+    from progal.utils.render import keep_render_context, setup_render_env
 
     setup_render_env()
+    keep_render_context(render)  # the next task's env reuses the compiled shaders
     cap = {"max_episode_steps": min(max_steps, episode_limit(suite))} if max_steps else {}
     return gym.make(
         env_id(suite),

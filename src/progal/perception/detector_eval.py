@@ -119,9 +119,10 @@ def evaluate_detectors(
     from progal.envs.expert import ScriptedExpert
     from progal.envs.tasks import env_id
     from progal.seeds import VALIDATION_SEED_BASE
-    from progal.utils.render import setup_render_env
+    from progal.utils.render import keep_render_context, setup_render_env
 
     setup_render_env()
+    keep_render_context("cpu")
     pooled: dict[str, dict[str, list]] = {n: defaultdict(list) for n in detectors}
     for suite in suites:
         env = gym.make(

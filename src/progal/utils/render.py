@@ -40,6 +40,31 @@ def setup_render_env() -> None:
         os.environ["XDG_RUNTIME_DIR"] = str(path)
 
 
+#: The render systems :func:`keep_render_context` holds, one per render backend.
+_KEPT: dict[str, object] = {}
+
+
+def keep_render_context(backend: str) -> None:
+    """Hold one SAPIEN render system for the life of the process, so that compiled shaders
+    outlive each environment.
+
+    SAPIEN frees its Vulkan context, and with it every compiled shader pipeline, when its last
+    render system dies. A process that closes one env before it makes the next (every
+    evaluation task does: one env per (suite, perturbation)) then compiles them all again for
+    the next env's first picture: measured on lavapipe at 6.5-6.8 s, against 0.01-0.02 s with
+    a render system kept. The image baselines' perturbation jobs spent most of their CPU time
+    there (ProGAL's did not: its agent holds the previous env until the next reset). The kept
+    system holds no scene, and pictures are the same bytes with it or without it (tested).
+    ``backend`` "none" renders nothing and keeps nothing."""
+    if backend == "none" or backend in _KEPT:
+        return
+    import sapien
+    from mani_skill.envs.utils.system.backend import parse_sim_and_render_backend
+
+    device = parse_sim_and_render_backend("physx_cpu", backend).render_device
+    _KEPT[backend] = sapien.render.RenderSystem(device)
+
+
 def check_render_device(prefer: str = "auto") -> RenderDevice:
     """Return the device SAPIEN renders with, or raise :class:`NoRenderDeviceError`.
 
