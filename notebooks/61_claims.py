@@ -77,10 +77,12 @@ with pd.option_context("display.max_rows", None, "display.max_colwidth", 70):
 # **What the table shows.** One row per comparison the paper makes: the paper's effect
 # (computed from its printed cells: a difference, a ratio for "3x-4x", or only a direction
 # where a figure prints no numbers), our value of the same quantity with its interval, and
-# the verdict of the pre-stated rule: *replicates* (our interval holds the paper's value, or
-# our effect has its sign, is at least half of it and our interval excludes zero), *direction
-# only* (right sign, interval excluding zero, under half), *does not replicate*, or *not
-# testable here* (no result, no interval, or hardware-bound like latency).
+# the verdict of the pre-stated rule: *replicates* (our interval excludes zero, and it holds
+# the paper's value or our effect has its sign and is at least half of it), *direction only*
+# (right sign, interval excluding zero, under half), *does not replicate* (the other sign, or
+# an interval holding zero: one that also holds the paper's value is inconclusive at our n,
+# and its reason says so), or *not testable here* (no result, no interval, or hardware-bound
+# like latency).
 #
 # **What it does not show.** Whether our stand-ins are comparable to the paper's systems
 # (7B OpenVLA and OpenVLA-OFT+ against small models trained here: see the README and

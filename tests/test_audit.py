@@ -209,6 +209,7 @@ def _claim(value: float | None, kind: C.Kind = "difference", direction: int = 1)
     ("paper", "ours", "interval", "expected"),
     [
         (10.0, 9.0, (8.0, 11.0), "replicates"),  # interval contains the paper's value
+        (10.0, 4.0, (-1.0, 12.0), "does not replicate"),  # holds the paper's value and zero
         (10.0, 6.0, (5.0, 7.0), "replicates"),  # >= half, excludes zero
         (10.0, 5.0, (4.0, 6.0), "replicates"),  # exactly half
         (10.0, 3.0, (1.0, 4.0), "direction only"),  # same sign, below half

@@ -11,11 +11,13 @@ The verdict rule is fixed here, before any of our numbers are read:
 - **difference** and **ratio** claims (the effect is ``ours - reference``, or for ratios
   ``log(ratio)``, so that "half the effect" means half on the log scale):
 
-  - *replicates*: our interval contains the paper's value, or our effect has the paper's
-    sign, is at least :data:`REPLICATE_FRACTION` (half) of the paper's effect, and our
-    interval excludes zero;
+  - *replicates*: our interval excludes zero, and it contains the paper's value or our
+    effect has the paper's sign and is at least :data:`REPLICATE_FRACTION` (half) of it;
   - *direction only*: the paper's sign, interval excluding zero, effect below half;
-  - *does not replicate*: anything else (interval containing zero, or the opposite sign).
+  - *does not replicate*: anything else: the opposite sign, or an interval containing zero
+    (also when it contains the paper's value: that is inconclusive at our n, not a
+    replication, and the reason says so). An interval that holds zero never replicates: the
+    data then cannot tell the paper's effect from none.
 
 - **non-inferiority** claims ("without harming unambiguous success"): *replicates* when our
   interval's lower end is above ``-margin`` (:data:`NON_INFERIORITY_MARGIN`, in the metric's
@@ -139,8 +141,14 @@ def decide(
         return "does not replicate", "interval includes zero or has the other sign"
 
     paper = _effect(claim, claim.paper_value)
-    if lo <= claim.paper_value <= hi:
-        return "replicates", "our interval contains the paper's value"
+    contains_paper = lo <= claim.paper_value <= hi
+    if contains_paper and excludes_zero:
+        return "replicates", "our interval contains the paper's value and excludes zero"
+    if contains_paper:
+        return (
+            "does not replicate",
+            "inconclusive at this n: our interval holds the paper's value and zero",
+        )
     same_sign = e * paper > 0
     if same_sign and excludes_zero and abs(e) >= REPLICATE_FRACTION * abs(paper):
         return "replicates", f"same sign, >= {REPLICATE_FRACTION:g} of the paper's effect"
