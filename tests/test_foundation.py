@@ -418,6 +418,17 @@ def test_the_budget_prices_every_planned_job_by_its_kin_and_counts_the_rest() ->
     total = summary(list(rows.values()), cores=2)[-1]
     assert (total["measured_s"], total["estimated_s"], total["unpriced"]) == (3300.0, 6300.0, 1)
     assert total["wall_h_lower_bound"] == 9600.0 / 3600 / 2
+    # a resumed training's benchmark measured its last leg; its record sums every leg
+    resumed = {"train_policy_progal_seed0": 1200.0, "sweep_base_oft_lr0.001_w64_c8": 10.0}
+    third = {r["job"]: r for r in price(jobs, measured, resumed=resumed)}
+    assert (
+        third["train_policy_progal_seed0"]["basis"],
+        third["train_policy_progal_seed0"]["cpu_s"],
+    ) == ("measured, resumed", 1200.0)
+    assert third["train_policy_progal_seed1"]["cpu_s"] == 1200.0  # its kin's corrected price
+    assert third["sweep_base_oft_lr0.001_w64_c8"]["basis"] == "measured"  # the larger stays
+    resumed_total = summary(list(third.values()), cores=2)[-1]
+    assert resumed_total["measured_s"] == 4200.0
 
 
 def _imported_after(statement: str, modules: tuple[str, ...]) -> list[str]:

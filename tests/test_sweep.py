@@ -503,3 +503,48 @@ def test_a_points_lost_checkpoints_are_restored_only_if_they_are_the_networks_it
     with pytest.raises(CheckpointError, match="not the network its rollouts ran"):
         sweep.sweep_point_cmd(args)
     assert not (out / "policy_s2.pt").exists() and not (out / "policy.pt").exists()
+
+
+def test_the_budget_reads_the_summed_seconds_of_resumed_trainings(tmp_path) -> None:
+    """A training resumed from its own earlier legs is priced by the seconds its record sums;
+    one started from a sweep point's run, or never resumed, is not corrected."""
+    import shutil
+
+    from progal.training.runs import run_dir
+    from progal.utils.io import write_record
+    from progal.workflow.budget import PlannedJob, resumed_training_seconds
+
+    profile = load_profile(
+        _profile_file(tmp_path, f"resumed-{tmp_path.name}", [0, 1], ["base_oft"])
+    )
+    point = sweep.sweep_dir(profile, "base_oft") / "lr0.001_w64_c8"
+    try:
+        write_record(point / "train.json", {"resumed_from": 3000, "train_seconds": 4382.2})
+        write_record(
+            run_dir(profile, "base_oft", 0) / "train.json",
+            {"resumed_from": 6000, "started_from": "x", "train_seconds": 4382.2},
+        )
+        write_record(
+            run_dir(profile, "base_oft", 1) / "train.json",
+            {"resumed_from": 0, "train_seconds": 9.0},
+        )
+        jobs = [
+            PlannedJob(
+                "sweep_point",
+                {"variant": "base_oft", "point": "lr0.001_w64_c8"},
+                "b/sweep_base_oft_lr0.001_w64_c8.tsv",
+            ),
+            PlannedJob(
+                "train_policy",
+                {"variant": "base_oft", "seed": "0"},
+                "b/train_policy_base_oft_seed0.tsv",
+            ),
+            PlannedJob(
+                "train_policy",
+                {"variant": "base_oft", "seed": "1"},
+                "b/train_policy_base_oft_seed1.tsv",
+            ),
+        ]
+        assert resumed_training_seconds(profile, jobs) == {"sweep_base_oft_lr0.001_w64_c8": 4382.2}
+    finally:
+        shutil.rmtree(profile.results_dir, ignore_errors=True)

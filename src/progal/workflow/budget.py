@@ -16,6 +16,10 @@ reads the same files):
 - ``the sweep's run``: the final training of the sweep seed of a swept variant whose selection
   is at the sweep's cap starts from the sweep point's finished run and trains nothing
   (:func:`progal.training.sweep.start_from_sweep`): priced at 0 until its own benchmark exists;
+- ``measured, resumed``: a training job (a sweep point, a final training) that was
+  interrupted and resumed measured only its last leg in its benchmark file; its price is the
+  larger of that and the training seconds its record sums over every leg (``train.json``'s
+  timing file, :func:`resumed_training_seconds`);
 - ``rule``: the median of the measured jobs of the same rule (other variants: a rough guess,
   which the table flags);
 - ``unpriced``: no job of the rule has run on this profile; counted, not guessed.
@@ -104,11 +108,17 @@ def dry_run(name_or_path: str, cores: int) -> str:
 
 
 def price(
-    jobs: list[PlannedJob], measured: dict[str, float], reused: frozenset[str] = frozenset()
+    jobs: list[PlannedJob],
+    measured: dict[str, float],
+    reused: frozenset[str] = frozenset(),
+    resumed: dict[str, float] | None = None,
 ) -> list[dict]:
     """One row per planned job: its CPU seconds and the basis of the price (module docstring).
     ``measured``: CPU seconds per benchmark file stem; ``reused``: the stems of final trainings
-    that start from their sweep point's finished run (:func:`reused_trainings`)."""
+    that start from their sweep point's finished run (:func:`reused_trainings`); ``resumed``:
+    the summed training seconds of resumed trainings (:func:`resumed_training_seconds`)."""
+    resumed = {k: v for k, v in (resumed or {}).items() if k in measured and v > measured[k]}
+    measured = {**measured, **resumed}  # kin prices read the corrected figures too
 
     def stem(job: PlannedJob) -> str | None:
         return Path(job.benchmark).stem if job.benchmark else None
@@ -138,6 +148,8 @@ def price(
         if j.benchmark is None:
             continue  # aggregate rules (all, sweep_select) do no work of their own
         basis, cpu = "measured", measured.get(stem(j))
+        if stem(j) in resumed:
+            basis = "measured, resumed"
         if cpu is None and stem(j) in reused:
             basis, cpu = "the sweep's run", 0.0
         if cpu is None and j.variant is not None:
@@ -175,6 +187,37 @@ def reused_trainings(profile) -> frozenset[str]:
     return frozenset(out)
 
 
+def resumed_training_seconds(profile, jobs: list[PlannedJob]) -> dict[str, float]:
+    """Benchmark stem -> the training seconds summed over every leg, for each planned training
+    job whose record says it resumed (``resumed_from`` > 0) from its own earlier legs, not
+    from a sweep point's run (``started_from``, priced as reused). The records' layout is
+    :mod:`progal.training.runs`' and :mod:`progal.training.sweep`'s, read here without
+    importing them (the workflow layer sits below the training layer)."""
+    from progal.utils.io import read_record
+
+    out = {}
+    for j in jobs:
+        w = j.wildcards
+        if j.rule == "sweep_point":
+            path = profile.results_dir / "sweep" / w["variant"] / w["point"] / "train.json"
+        elif j.rule == "train_policy":
+            path = (
+                profile.results_dir
+                / "checkpoints"
+                / w["variant"]
+                / f"seed{w['seed']}"
+                / "train.json"
+            )
+        else:
+            continue
+        if not (j.benchmark and path.exists()):
+            continue
+        rec = read_record(path)
+        if rec.get("resumed_from") and "started_from" not in rec and "train_seconds" in rec:
+            out[Path(j.benchmark).stem] = float(rec["train_seconds"])
+    return out
+
+
 def summary(rows: list[dict], cores: int) -> list[dict]:
     """Per rule: jobs, CPU seconds by basis, and the unpriced jobs; then the total with the
     perfectly packed wall time on ``cores`` (a lower bound)."""
@@ -187,7 +230,7 @@ def summary(rows: list[dict], cores: int) -> list[dict]:
         s["jobs"] += 1
         if r["basis"] == "unpriced":
             s["unpriced"] += 1
-        elif r["basis"] == "measured":
+        elif r["basis"].startswith("measured"):
             s["measured_s"] += r["cpu_s"]
         else:
             s["estimated_s"] += r["cpu_s"]

@@ -197,7 +197,14 @@ def _configure_budget(p: argparse.ArgumentParser) -> None:
     profile=True,
 )
 def budget(args: argparse.Namespace) -> int:
-    from progal.workflow.budget import dry_run, parse_dry_run, price, reused_trainings, summary
+    from progal.workflow.budget import (
+        dry_run,
+        parse_dry_run,
+        price,
+        resumed_training_seconds,
+        reused_trainings,
+        summary,
+    )
 
     profile = load_profile(args.profile)
     measured = {
@@ -206,7 +213,7 @@ def budget(args: argparse.Namespace) -> int:
         if not j["job"].startswith("[") and j["cpu_s"] is not None
     }
     jobs = parse_dry_run(dry_run(args.profile, profile.cores))
-    rows = price(jobs, measured, reused_trainings(profile))
+    rows = price(jobs, measured, reused_trainings(profile), resumed_training_seconds(profile, jobs))
     table = rows if args.jobs else summary(rows, profile.cores)
     if args.write:
         from progal.utils.io import atomic_write_json
