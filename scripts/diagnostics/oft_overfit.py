@@ -81,8 +81,8 @@ def main() -> None:
     train_s = time.perf_counter() - t0
     policy.eval()
     with torch.no_grad():
-        pred = policy.predict(data)
-        l1 = float((pred - data["actions"][:, : cfg.chunk]).abs().mean())
+        pred = policy.predict_chunk(data)  # Base OFT's regression, Base VLA's decoded tokens
+        l1 = float((pred - data["actions"][:, : pred.shape[1]]).abs().mean())
         l1_first = (pred[:, 0] - data["actions"][:, 0]).abs().mean(0).tolist()
     seeds = [int(m["episode_seed"]) for _, m in chosen]
     check_scene_seeds(seeds, "demos")  # training scenes only (never validation/evaluation)
