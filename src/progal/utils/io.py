@@ -188,10 +188,12 @@ def move_timings_out(path: str | os.PathLike[str]) -> bool:
         if not any(TIMING_KEYS & set(r) for r in rows):
             return False
         timing = timing_path(path)
-        for p in (timing, path):
-            atomic_write_text(p, "")
-        for row in rows:
-            append_timed_row(path, row)
+        timed = [
+            {"step": r["step"], **{k: v for k, v in r.items() if k in TIMING_KEYS}} for r in rows
+        ]
+        rest = [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in rows]
+        for p, lines in ((timing, timed), (path, rest)):  # each whole, atomically: timing first
+            atomic_write_text(p, "".join(json.dumps(r, sort_keys=True) + "\n" for r in lines))
         written = [path, timing]
     else:
         record = dict(read_json(path))
