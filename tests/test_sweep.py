@@ -382,7 +382,9 @@ def test_demo_subsets_are_nested_whole_episodes() -> None:
 def swept_point(monkeypatch, tmp_path, token_arrays):
     """A tiny profile whose Base OFT sweep point has really trained (on 12 made-up rows of
     backbone tokens) and been "rolled out" by a stand-in that builds no scene but records,
-    as the real rollouts do, the checkpoint it ran. Returns (profile file, profile, point)."""
+    as the real rollouts do, the checkpoint it ran; its snapshots' validation losses are
+    recorded, on made-up validation arrays. Returns (profile file, profile, point)."""
+    import torch
 
     import progal.config as config_mod
     import progal.evaluation.nominal as nominal_mod
@@ -416,8 +418,13 @@ def swept_point(monkeypatch, tmp_path, token_arrays):
         },
     )
     p = load_profile(path)
+    validation = {**token_arrays(episodes=2), "source": "validation demos (test)"}
+    sweep.validation_arrays_path(p).parent.mkdir(parents=True, exist_ok=True)
+    torch.save(validation, sweep.validation_arrays_path(p))
+    monkeypatch.setattr(data_mod, "demo_count", lambda profile: 4)
     point = sweep.grid(p, "base_oft")[0]
-    sweep.learning_curve(p, "base_oft", point, 0.001, 32, 8, sweep.sweep_dir(p, "base_oft") / point)
+    out = sweep.sweep_dir(p, "base_oft") / point
+    sweep.learning_curve(p, "base_oft", point, 0.001, 32, 8, out, score=True)
     return path, p, point
 
 
@@ -475,7 +482,9 @@ def test_a_points_lost_checkpoints_are_restored_only_if_they_are_the_networks_it
 
     path, p, point = swept_point
     out = sweep.sweep_dir(p, "base_oft") / point
-    records = {f: (out / f).read_bytes() for f in ("point.json", "train.json", "losses.jsonl")}
+    names = ("point.json", "train.json", "losses.jsonl", sweep.LOSSES_FILE)
+    records = {f: (out / f).read_bytes() for f in names}
+    (out / sweep.LOSSES_FILE).unlink()  # a point recorded before its losses were
     original = (out / "policy_s2.pt").read_bytes()
     for f in ("policy_s2.pt", "policy.pt", "train_state.pt"):
         (out / f).unlink()
@@ -490,7 +499,7 @@ def test_a_points_lost_checkpoints_are_restored_only_if_they_are_the_networks_it
     assert (out / "policy_s2.pt").read_bytes() == original
     assert (out / "policy.pt").exists() and (out / "train_state.pt").exists()
     assert not (out / ".restore").exists()
-    assert {f: (out / f).read_bytes() for f in records} == records
+    assert {f: (out / f).read_bytes() for f in records} == records  # the same losses again
 
     rec = read_json(out / "s2" / "goal.json")  # a record that names another network
     atomic_write_json(out / "s2" / "goal.json", {**rec, "checkpoint_sha256": "0" * 64})
@@ -548,3 +557,48 @@ def test_the_budget_reads_the_summed_seconds_of_resumed_trainings(tmp_path) -> N
         assert resumed_training_seconds(profile, jobs) == {"sweep_base_oft_lr0.001_w64_c8": 4382.2}
     finally:
         shutil.rmtree(profile.results_dir, ignore_errors=True)
+
+
+@pytest.mark.slow
+def test_the_selection_reads_the_recorded_validation_losses_of_the_networks_that_ran(
+    swept_point,
+) -> None:
+    """A finished point records each snapshot's validation loss beside the content hash of
+    the network scored, so ``sweep-select`` needs no ``.pt`` file (a clone has none); a
+    record that scored another network than the rollouts ran counts as none."""
+    import argparse
+
+    from progal.utils.io import atomic_write_json, read_json
+
+    path, p, point = swept_point
+    out = sweep.sweep_dir(p, "base_oft") / point
+    rec = read_json(out / sweep.LOSSES_FILE)
+    ran = sweep.recorded_networks(out, (2, 4))
+    assert [(r["steps"], r["checkpoint_sha256"]) for r in rec["curve"]] == sorted(ran.items())
+    for f in ("policy_s2.pt", "policy.pt", "train_state.pt"):
+        (out / f).unlink()
+    args = argparse.Namespace(variant="base_oft", show=False, profile=str(path), json=True)
+    assert sweep.sweep_select_cmd(args) == 0
+    best = read_json(sweep.sweep_dir(p, "base_oft") / "best.json")
+    losses = [round(r["validation_loss"], 4) for r in rec["curve"]]
+    assert [r["validation loss"] for r in best["table"]] == losses
+    assert best["steps"] == [2, 4][losses.index(min(losses))]  # both 0/4: the lower loss
+
+    atomic_write_json(
+        out / sweep.LOSSES_FILE,
+        {**rec, "curve": [{**r, "checkpoint_sha256": "0" * 64} for r in rec["curve"]]},
+    )
+    assert sweep.recorded_losses(out, (2, 4), None) is None
+    with pytest.raises(ConfigError, match="--restore"):
+        sweep.sweep_select_cmd(args)
+    atomic_write_json(out / sweep.LOSSES_FILE, rec)
+    assert sweep.recorded_losses(out, (2, 4), "other validation arrays") is None
+
+
+def test_only_rows_at_the_highest_success_need_a_validation_loss() -> None:
+    """The loss breaks ties at the top, so a point that cannot win needs no score (a clone
+    need not retrain it); a row at the top without one is refused."""
+    rows = [_point("a", 0.5, 100), {**_point("b", 0.25, 100), "validation_loss": None}]
+    assert sweep.select(rows, 100)["point"] == "a"
+    with pytest.raises(ConfigError, match="no validation loss"):
+        sweep.select([{**rows[0], "validation_loss": None}, rows[1]], 100)

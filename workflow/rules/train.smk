@@ -72,6 +72,7 @@ def selection(wc):
 rule sweep_point:
     input:
         variant_arrays,
+        f"{RESULTS}/sweep/validation_arrays.pt",  # each snapshot's validation loss is recorded
     output:
         f"{RESULTS}/sweep/{{variant}}/{{point}}/point.json",
     log:

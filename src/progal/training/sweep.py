@@ -15,25 +15,31 @@ success; ties go to the lower *validation loss* (the variant's own objective on 
 demonstrations of those same validation scenes, ``sweep-validation``), then to fewer steps,
 the lower learning rate, the smaller width and the shorter chunk. (The loss tie-break exists
 because every point of the first Base OFT sweep scored 0/20: a fixed order alone would have
-picked a point that had learned nothing.) ``progal train`` then trains every seed of the
-variant with the selected lr, width and chunk for the selected number of steps; a variant of
-the full model that is not swept itself trains for the full model's selected budget.
+picked a point that had learned nothing.) Each point records its snapshots' validation losses
+(``validation_loss.json``, with the content hash of each network scored), so the selection
+reads records only; a point recorded before that is scored from its snapshots, and only when
+it ties at the highest success (the one place the loss decides), which a clone without the
+``.pt`` files gets back with ``sweep-point --restore``. ``progal train`` then trains every seed
+of the variant with the selected lr, width and chunk for the selected number of steps; a
+variant of the full model that is not swept itself trains for the full model's selected budget.
 
 Layout: ``results/<profile>/sweep/validation_demos/<suite>/`` the validation demos and
 ``results/<profile>/sweep/validation_arrays.pt`` their arrays;
 ``results/<profile>/sweep/<variant>/<point>/`` holds the point's checkpoint and snapshots
 (``policy_s<N>.pt``), ``train.json``, ``losses.jsonl`` (the training losses every
 ``train.log_every`` steps), ``run.json``, the validation rollouts of each snapshot
-(``s<N>/<suite>.json``) and ``point.json`` (the curve); ``results/<profile>/sweep/<variant>/
-best.json`` the selection with the whole table. The points' training seconds live in timing
-files beside them (``train.timing.json``, ``point.timing.json``, ``best.timing.json``), so
-every record is the same bytes for the same seed and config.
+(``s<N>/<suite>.json``), ``validation_loss.json`` and ``point.json`` (the curve);
+``results/<profile>/sweep/<variant>/best.json`` the selection with the whole table. The
+points' training seconds live in timing files beside them (``train.timing.json``,
+``point.timing.json``, ``best.timing.json``), so every record is the same bytes for the same
+seed and config.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import re
 from pathlib import Path
 
@@ -224,7 +230,7 @@ def sweep_point_cmd(args: argparse.Namespace) -> int:
         rows = restore_point(profile, args.variant, lr, width, chunk, out)
         print_table(rows, as_json=args.json, title=f"{args.variant} {args.point}: restored")
         return 0
-    rows = learning_curve(profile, args.variant, args.point, lr, width, chunk, out)
+    rows = learning_curve(profile, args.variant, args.point, lr, width, chunk, out, score=True)
     print_table(
         rows,
         as_json=args.json,
@@ -278,19 +284,13 @@ def restore_point(
     rerun whole (``sweep-point`` without ``--restore``, after moving its folder away)."""
     import shutil
 
-    from progal.envs.episode import SUITE_NAMES
     from progal.errors import CheckpointError
     from progal.models.checkpoint import load_checkpoint
 
     steps = curve(profile)
     if not (out / "point.json").exists():
         raise ConfigError(f"{out}/point.json does not exist: there is no recorded point to restore")
-    recorded = {}
-    for n in steps:
-        hashes = {read_json(out / f"s{n}" / f"{s}.json")["checkpoint_sha256"] for s in SUITE_NAMES}
-        if len(hashes) != 1:
-            raise CheckpointError(f"{out}/s{n}: its suite files ran different checkpoints")
-        recorded[n] = hashes.pop()
+    recorded = recorded_networks(out, steps)
     work = out / ".restore"  # an interrupted restore resumes there
     _train_point(profile, variant, lr, width, chunk, work, steps)
     rows = []
@@ -311,7 +311,89 @@ def restore_point(
         if (work / name).exists():
             (work / name).replace(out / name)
     shutil.rmtree(work)
-    return [{**r, "kept": "yes"} for r in rows]
+    losses = score_point(profile, variant, out, steps)
+    return [{**r, "kept": "yes", "validation loss": round(losses[r["steps"]], 4)} for r in rows]
+
+
+def recorded_networks(out: Path, steps: tuple[int, ...]) -> dict[int, str]:
+    """``{steps: checkpoint_sha256}``: the network each snapshot's validation rollouts ran, as
+    every suite file of ``out/s<steps>/`` recorded it (the content hash of config and
+    weights, :func:`progal.models.checkpoint.save_checkpoint`)."""
+    from progal.envs.episode import SUITE_NAMES
+    from progal.errors import CheckpointError
+
+    recorded = {}
+    for n in steps:
+        hashes = {read_json(out / f"s{n}" / f"{s}.json")["checkpoint_sha256"] for s in SUITE_NAMES}
+        if len(hashes) != 1:
+            raise CheckpointError(f"{out}/s{n}: its suite files ran different checkpoints")
+        recorded[n] = hashes.pop()
+    return recorded
+
+
+#: A point's validation losses, one per snapshot (:func:`score_point`); a record, committed.
+LOSSES_FILE = "validation_loss.json"
+
+
+def score_point(
+    profile: Profile, variant: str, out: Path, steps: tuple[int, ...], varrays: dict | None = None
+) -> dict[int, float]:
+    """Score every snapshot of the point in ``out`` on the validation demos
+    (:func:`validation_loss`) and record the losses in ``out/validation_loss.json``, each with
+    the content hash of the network it scored and the validation arrays' source.
+
+    ``sweep-select`` ranks the points by validation success, then by this loss; with it on
+    record the selection reads records only, so a clone (which has no ``.pt`` file) reruns the
+    selection without retraining a point. A snapshot that is not the network its rollouts ran
+    is an error: a score must belong to the rolled-out policy."""
+    from progal.errors import CheckpointError
+    from progal.models.checkpoint import load_checkpoint
+
+    varrays = load_validation_arrays(profile) if varrays is None else varrays
+    ran = recorded_networks(out, steps)
+    losses, networks = {}, {}
+    for n in steps:
+        policy, meta = load_checkpoint(snapshot_path(out, n, steps[-1]), variant=variant)
+        if meta.get("sha256") != ran[n]:
+            raise CheckpointError(
+                f"{out}: the snapshot at {n} steps ({meta.get('sha256')}) is not the network "
+                f"its validation rollouts ran ({ran[n]}): restore it with 'progal sweep-point "
+                f"--restore' or rerun the point"
+            )
+        losses[n] = validation_loss(policy, varrays)
+        networks[n] = ran[n]
+    write_record(
+        out / LOSSES_FILE,
+        {
+            "variant": variant,
+            "validation_arrays": str(varrays.get("source")),
+            "curve": [
+                {"steps": n, "validation_loss": losses[n], "checkpoint_sha256": networks[n]}
+                for n in steps
+            ],
+        },
+    )
+    return losses
+
+
+def recorded_losses(
+    out: Path, steps: tuple[int, ...], source: str | None
+) -> dict[int, float] | None:
+    """The validation losses :func:`score_point` recorded for the point in ``out``, or None
+    when there are none, or they scored other networks than its rollouts ran, or other
+    validation arrays than those whose ``source`` is given (None: not checked). Then
+    ``sweep-select`` needs the snapshots to score the point again."""
+    path = out / LOSSES_FILE
+    if not path.exists():
+        return None
+    rec = read_json(path)
+    ran = recorded_networks(out, steps)
+    rows = {int(r["steps"]): r for r in rec["curve"]}
+    if set(rows) != set(steps) or any(rows[n]["checkpoint_sha256"] != ran[n] for n in steps):
+        return None
+    if source is not None and source != rec["validation_arrays"]:
+        return None
+    return {n: float(rows[n]["validation_loss"]) for n in steps}
 
 
 def learning_curve(
@@ -324,11 +406,14 @@ def learning_curve(
     out: Path,
     steps: tuple[int, ...] | None = None,
     demos_fraction: float = 1.0,
+    score: bool = False,
 ) -> list[dict]:
     """Train ``variant`` once to the cap with snapshots at every ``curve`` step, roll each
     snapshot out on the validation scenes, write ``out/point.json``; return the rows.
     ``steps`` replaces the profile's curve and ``demos_fraction`` trains on a subset of the
-    demo episodes (both for ``progal plateau-curve``; the sweep uses neither)."""
+    demo episodes (both for ``progal plateau-curve``; the sweep uses neither). ``score``
+    (``sweep-point``) also records each snapshot's validation loss (:func:`score_point`),
+    before ``point.json``, so that a finished point always has the selection's tie-break."""
     from progal.envs.episode import SUITE_NAMES
     from progal.evaluation.nominal import rollout_suites
 
@@ -360,6 +445,8 @@ def learning_curve(
                 "per_suite": per_suite,
             }
         )
+    if score:
+        score_point(profile, variant, out, steps)
     write_record(  # its seconds to point.timing.json
         out / "point.json",
         {
@@ -559,15 +646,19 @@ def _configure_select(p: argparse.ArgumentParser) -> None:
 def select(rows: list[dict], budget: int) -> dict:
     """The best (point, steps) within ``budget`` steps (profiles refuse curves over it; this
     guards hand-made files): highest validation success, ties to the lower validation loss,
-    then fewer steps, lower learning rate, smaller width, shorter chunk (a fixed order)."""
+    then fewer steps, lower learning rate, smaller width, shorter chunk (a fixed order).
+    A row below the highest success needs no loss (None); one at it must have one."""
     eligible = [r for r in rows if r["steps"] <= budget]
     if not eligible:
         raise ConfigError(f"no sweep point fits the training budget of {budget} steps")
+    top = max(r["validation_rate"] for r in eligible)
+    if any(r["validation_rate"] == top and r["validation_loss"] is None for r in eligible):
+        raise ConfigError("a row at the highest validation success has no validation loss")
     return max(
         eligible,
         key=lambda r: (
             r["validation_rate"],
-            -r["validation_loss"],
+            -(math.inf if r["validation_loss"] is None else r["validation_loss"]),
             -r["steps"],
             -r["lr"],
             -r["width"],
@@ -613,48 +704,41 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     missing = [p for p in names if not (root / p / "point.json").exists()]
     if missing:
         raise ConfigError(f"sweep points not run yet for {args.variant}: {', '.join(missing)}")
-    from progal.models.checkpoint import load_checkpoint
-
-    cap = curve(profile)[-1]
-    lost = [
-        p
-        for p in names
-        if any(not snapshot_path(root / p, n, cap).exists() for n in curve(profile))
-    ]
-    if lost:
-        raise ConfigError(
-            f"the checkpoints of {args.variant}'s sweep points {', '.join(lost)} are missing "
-            "(a clone has the points' records, not their .pt files): restore them with "
-            f"'progal sweep-point --variant {args.variant} --point POINT --restore "
-            f"--profile {profile.name}' (it retrains and checks them against the recorded "
-            "rollouts)"
-        )
+    steps = curve(profile)
     varrays = load_validation_arrays(profile)
+    source = str(varrays.get("source"))
+    losses = {name: recorded_losses(root / name, steps, source) for name in names}
     rows = []
     for name in names:
         point = read_record(root / name / "point.json")
-        for c in point["curve"]:  # scored here, from each snapshot, for every point alike
-            policy = load_checkpoint(
-                snapshot_path(root / name, c["steps"], cap), variant=args.variant
-            )[0]
-            rows.append(
-                {
-                    **{
-                        k: point[k]
-                        for k in (
-                            "point",
-                            "lr",
-                            "width",
-                            "chunk",
-                            "samples",
-                            "batch_size",
-                            "train_seconds",
-                        )
-                    },
-                    **c,
-                    "validation_loss": validation_loss(policy, varrays),
-                }
-            )
+        keys = ("point", "lr", "width", "chunk", "samples", "batch_size", "train_seconds")
+        rows += [{**{k: point[k] for k in keys}, **c} for c in point["curve"]]
+    # the loss only breaks ties at the top: a point with a row there is scored from its
+    # snapshots when it has no recorded losses; the others' losses are shown when recorded
+    eligible = [r for r in rows if r["steps"] <= profile.train.steps]
+    top = max((r["validation_rate"] for r in eligible), default=None)
+    contenders = sorted({r["point"] for r in eligible if r["validation_rate"] == top})
+    lost = [
+        p
+        for p in contenders
+        if losses[p] is None
+        and any(not snapshot_path(root / p, n, steps[-1]).exists() for n in steps)
+    ]
+    if lost:
+        raise ConfigError(
+            f"{args.variant}'s sweep points {', '.join(lost)} tie at the highest validation "
+            f"success, have no recorded validation loss ({LOSSES_FILE}) and their checkpoints "
+            "are missing (a clone has the points' records, not their .pt files): restore them "
+            f"with 'progal sweep-point --variant {args.variant} --point POINT --restore "
+            f"--profile {profile.name}' (it retrains them, checks them against the recorded "
+            "rollouts and records their validation losses)"
+        )
+    for name in contenders:
+        if losses[name] is None:  # a point recorded before its losses were: score it now
+            losses[name] = score_point(profile, args.variant, root / name, steps, varrays)
+    for r in rows:
+        known = losses[r["point"]]
+        r["validation_loss"] = None if known is None else known[int(r["steps"])]
     best = select(rows, profile.train.steps)
     table = [
         {
@@ -664,7 +748,9 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
             "chunk": r["chunk"],
             "steps": r["steps"],
             "validation success": Count(r["validation_successes"], r["validation_episodes"]),
-            "validation loss": round(r["validation_loss"], 4),
+            "validation loss": None
+            if r["validation_loss"] is None
+            else round(r["validation_loss"], 4),
             "train s": r["train_seconds"],
             "selected": "yes" if r is best else "",
         }
@@ -686,7 +772,7 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
             "width": best["width"],
             "chunk": best["chunk"],
             "steps": best["steps"],
-            "budget_steps": cap,
+            "budget_steps": steps[-1],
             "table": recorded,
             "train_seconds": {r["point"]: r["train_seconds"] for r in rows},
         },
