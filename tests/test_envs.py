@@ -356,6 +356,22 @@ def test_demos_are_written_atomically_and_resume(tmp_path) -> None:
 
 
 @pytest.mark.render
+def test_a_shard_is_the_same_bytes_whatever_its_worker_recorded_before(tmp_path) -> None:
+    """An episode's physics depends on what its env ran before (ManiSkill reuses the PhysX
+    scene across resets), so every shard gets an env of its own: a shard recorded after
+    another in the same process is the shard recorded first, byte for byte. (A worker that
+    kept its env recorded other trajectories for the same seeds, depending on the pool's
+    scheduling: the default profile's demos then differed between two runs.)"""
+    from progal.envs.demos import DemoSettings, collect_demos
+
+    settings = DemoSettings(resolution=RES, episodes_per_shard=1, noise_fraction=1.0)
+    collect_demos("long", 3, tmp_path / "after", settings=settings, progress=False)
+    collect_demos("long", 1, tmp_path / "first", 2, settings=settings, progress=False)
+    after = (tmp_path / "after" / "long" / "shard_0002.h5").read_bytes()
+    assert after == (tmp_path / "first" / "long" / "shard_0000.h5").read_bytes()
+
+
+@pytest.mark.render
 def test_panda_lite_draws_collision_meshes() -> None:
     from progal.envs.robot import PandaLite, lite_urdf_path
 

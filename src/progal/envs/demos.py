@@ -229,7 +229,17 @@ def make_demo_env(suite: str, settings: DemoSettings, obs_mode: str = IMAGE_MODE
 def write_shard(
     suite: str, shard: int, seeds: list[int], out: Path, settings: DemoSettings, env=None
 ) -> dict:
-    """Record the episodes of one shard and move ``shard_XXXX.{h5,json}`` into place."""
+    """Record the episodes of one shard and move ``shard_XXXX.{h5,json}`` into place.
+
+    The recording workflow gives every shard an env of its own (``env=None``): an episode's
+    physics depends on the episodes its env ran before (ManiSkill reuses the PhysX scene
+    across resets), so a worker that kept its env between shards recorded other trajectories
+    for the same seeds depending on which shards it had drawn before, which the pool's
+    scheduling decides (measured: one shard re-recorded after another shard in the same env
+    differed in 50 of its arrays, actions included, from the same shard recorded first). With
+    an env per shard a shard is a function of its seeds and settings, whatever the worker
+    count or the order. A new env is cheap since the render context is kept
+    (:func:`progal.utils.render.keep_render_context`)."""
     import h5py
 
     from progal.envs.tasks import MAX_EPISODE_STEPS, env_id
@@ -284,17 +294,10 @@ def shard_seeds(episodes: int, seed_offset: int, per_shard: int) -> list[list[in
     return [seeds[i : i + per_shard] for i in range(0, episodes, per_shard)]
 
 
-_WORKER_ENVS: dict[tuple[str, int], Any] = {}
-
-
 def _shard_job(job: tuple) -> dict:
-    """One shard in a worker process, which keeps its env between shards (a new env costs
-    seconds: the first render in a process compiles shaders)."""
+    """One shard in a worker process, in an env of its own (:func:`write_shard`)."""
     suite, shard, seeds, out, settings = job
-    key = (suite, settings.resolution)
-    if key not in _WORKER_ENVS:
-        _WORKER_ENVS[key] = make_demo_env(suite, settings)
-    return write_shard(suite, shard, seeds, Path(out), settings, env=_WORKER_ENVS[key])
+    return write_shard(suite, shard, seeds, Path(out), settings)
 
 
 def collect_demos(
@@ -342,14 +345,9 @@ def collect_demos(
             for _ in pool.imap_unordered(_shard_job, jobs):
                 bar.update(1)
     else:
-        env = make_demo_env(suite, settings) if jobs else None
-        try:
-            for suite_, k, seeds, o, s in jobs:
-                write_shard(suite_, k, seeds, Path(o), s, env=env)
-                bar.update(1)
-        finally:
-            if env is not None:
-                env.close()
+        for job in jobs:
+            _shard_job(job)
+            bar.update(1)
     bar.close()
     return write_index(out, plan, settings)
 
