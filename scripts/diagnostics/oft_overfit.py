@@ -104,7 +104,8 @@ def main() -> None:
               "train_seconds": round(train_s, 1), "final_train_l1": res.final_losses,
               "eval_l1_all_chunk": l1,
               "eval_l1_first_action_per_dim": [round(x, 4) for x in l1_first],
-              "successes": sum(e["success"] for e in episodes), "episodes": episodes}  # fmt: skip
+              "successes": sum(e["success"] for e in episodes), "episodes": episodes,
+              "data_key": json.loads(arrays["source"])["key"]}  # fmt: skip
     with open(args.out, "w") as f:
         json.dump(report, f, indent=2)
     print(json.dumps(report, indent=2))
