@@ -15,6 +15,7 @@ import dataclasses
 import json
 import time
 
+import numpy as np
 import torch
 
 
@@ -30,6 +31,13 @@ def main() -> None:
     ap.add_argument("--execute", type=int, default=None)
     ap.add_argument("--profile", default="default")
     ap.add_argument("--override", action="append", default=[], help="config key=value (int)")
+    ap.add_argument(
+        "--trace",
+        action="store_true",
+        help="per episode, where the closed-loop TCP path leaves the demo's (first frame whose "
+        "TCP lies > 2 cm from every demo TCP position) and the action there against the "
+        "expert's at the nearest demo frame",
+    )
     args = ap.parse_args()
     torch.set_num_threads(1)
 
@@ -89,14 +97,43 @@ def main() -> None:
     env = make_eval_env(args.suite, profile.render.resolution)
     agent = make_agent(policy, args.variant, backbone=backbone_path(profile))
     episodes = []
+    from progal.evaluation.agents import proprio
+
+    seen = []  # the TCP position at every frame the agent acts on, and its first action
+    act = agent.act
+
+    def traced(obs):
+        step = act(obs)
+        seen.append((proprio(obs)[:3].copy(), np.asarray(step.actions)[0].copy()))
+        return step
+
+    if args.trace:
+        agent.act = traced
     try:
         for (ep, meta), seed in zip(chosen, seeds, strict=True):
+            seen.clear()
             r = run_episode(env, agent, seed, execute=args.execute)
+            trace = {}
+            if args.trace:
+                demo = (arrays["episode"] == ep).nonzero().flatten()
+                demo_tcp = arrays["q"][demo, :3].numpy()
+                demo_act = arrays["actions"][demo, 0].numpy()
+                dist = [float(np.linalg.norm(demo_tcp - pos, axis=1).min()) for pos, _ in seen]
+                off = next((i for i, d in enumerate(dist) if d > 0.02), None)
+                trace = {"frames_traced": len(seen), "max_dist_m": round(max(dist), 4),
+                         "first_frame_off_path": off}  # fmt: skip
+                if off is not None:
+                    pos, a = seen[off]
+                    near = int(np.linalg.norm(demo_tcp - pos, axis=1).argmin())
+                    trace["demo_frame_nearest"] = near
+                    trace["action_there"] = [round(float(x), 3) for x in a]
+                    trace["expert_action_there"] = [round(float(x), 3) for x in demo_act[near]]
+                    trace["dist_before_m"] = [round(d, 4) for d in dist[max(0, off - 5) : off + 1]]
             episodes.append({"arrays_episode": ep, "seed": seed,
                              "demo_steps": meta["elapsed_steps"],
                              "instruction_matches": r.instruction == meta["instruction"],
                              **{k: getattr(r, k) for k in ("success", "outcome", "steps",
-                                                            "frames")}})  # fmt: skip
+                                                            "frames")}, **trace})  # fmt: skip
     finally:
         env.close()
     report = {"variant": args.variant, "suite": args.suite, "overrides": overrides,
