@@ -351,7 +351,7 @@ def score_point(
 
     varrays = load_validation_arrays(profile) if varrays is None else varrays
     ran = recorded_networks(out, steps)
-    losses, networks = {}, {}
+    losses = {}
     for n in steps:
         policy, meta = load_checkpoint(snapshot_path(out, n, steps[-1]), variant=variant)
         if meta.get("sha256") != ran[n]:
@@ -361,14 +361,13 @@ def score_point(
                 f"--restore' or rerun the point"
             )
         losses[n] = validation_loss(policy, varrays)
-        networks[n] = ran[n]
     write_record(
         out / LOSSES_FILE,
         {
             "variant": variant,
             "validation_arrays": str(varrays.get("source")),
             "curve": [
-                {"steps": n, "validation_loss": losses[n], "checkpoint_sha256": networks[n]}
+                {"steps": n, "validation_loss": losses[n], "checkpoint_sha256": ran[n]}
                 for n in steps
             ],
         },
