@@ -136,7 +136,7 @@ def test_cab_errors_refusals_and_the_table_aurc(tmp_path):
 
 def test_cli_writes_json_csv_and_provenance(tmp_path, capsys):
     from progal.cli import main
-    from progal.training.data import file_digest
+    from progal.utils.io import file_digest
 
     rows = [cab_row(i, float(i), int(i < 8)) for i in range(12)]
     cab = write_cab(tmp_path, rows)

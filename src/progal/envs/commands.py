@@ -205,6 +205,71 @@ def demos(args: argparse.Namespace) -> int:
     return 0
 
 
+def _configure_data_check(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--write",
+        action="store_true",
+        help="record the checkout's demos as the profile's manifest (refused over a different "
+        "recorded one unless --replace)",
+    )
+    p.add_argument(
+        "--replace", action="store_true", help="with --write: replace a different manifest"
+    )
+
+
+@command(
+    "data-check",
+    "compare the profile's demos with its recorded manifest (the shards' sha256)",
+    _configure_data_check,
+    table=True,
+    profile=True,
+)
+def data_check(args: argparse.Namespace) -> int:
+    """Exit 0 when the checkout's demos are the recorded ones (or none is recorded), 1 when
+    they differ: results trained on other demos will not match the committed results, even
+    with the same seeds and code (:func:`progal.envs.demos.manifest_differences`)."""
+    from progal.config import ConfigError, load_profile, repo_relative
+    from progal.envs.demos import demo_manifest, manifest_differences
+    from progal.training.data import demo_groups, manifest_path
+    from progal.utils.io import atomic_write_json, read_json
+
+    profile = load_profile(args.profile)
+    current = demo_manifest(demo_groups(profile))
+    path = manifest_path(profile)
+    recorded = read_json(path) if path.exists() else None
+    differences = manifest_differences(current, recorded) if recorded else []
+    if args.write:
+        if differences and not args.replace:
+            raise ConfigError(
+                f"{repo_relative(path)} records other demos ({len(differences)} differences): "
+                "pass --replace to record these instead"
+            )
+        atomic_write_json(path, current)
+        recorded, differences = current, []
+    rows = [
+        {
+            "demos": f"{group}/{suite}",
+            "episodes": index["episodes"],
+            "steps": index["steps"],
+            "shards": len(index["shards"]),
+            "recorded": "none"
+            if recorded is None
+            else (
+                "different"
+                if any(d.startswith(f"{group}/{suite}:") for d in differences)
+                else "same"
+            ),
+        }
+        for group, suites in current.items()
+        for suite, index in suites.items()
+    ]
+    where = repo_relative(path) if recorded is not None else "no manifest recorded"
+    print_table(rows, as_json=args.json, title=f"demos of profile {profile.name} ({where})")
+    for line in differences:
+        print(f"  {line}")
+    return 1 if differences else 0
+
+
 def _configure_frames(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="results/figures", help="the folder of the PNGs")
     p.add_argument("--seed", type=int, default=0, help="the scene seed of every suite")

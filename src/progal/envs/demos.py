@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from progal.errors import DemoError
-from progal.utils.io import atomic_path, atomic_write_json, read_json
+from progal.utils.io import atomic_path, atomic_write_json, file_digest, read_json
 
 IMAGE_MODE = "rgb+depth+segmentation"
 
@@ -378,6 +378,7 @@ def write_index(out: Path, plan: list[list[int]], settings: DemoSettings) -> dic
                 "skipped_seeds": rec["skipped_seeds"],
                 "steps": sum(e["elapsed_steps"] for e in rec["episodes"]),
                 "bytes": (out / f"shard_{k:04d}.h5").stat().st_size,
+                "sha256": file_digest(out / f"shard_{k:04d}.h5"),
             }
         )
     index = {
@@ -391,6 +392,52 @@ def write_index(out: Path, plan: list[list[int]], settings: DemoSettings) -> dic
     }
     atomic_write_json(out / "index.json", index)
     return index
+
+
+#: The committed record of a profile's canonical demos: every suite's index (its shards'
+#: sizes and sha256), under ``results/<profile>/data/`` (the demos themselves are never
+#: committed). ``progal data-check`` compares a checkout's demos with it.
+MANIFEST_NAME = "demos_manifest.json"
+
+
+def demo_manifest(groups: dict[str, list[Path]]) -> dict:
+    """``{group: {suite: index}}`` of finished suite folders (their ``index.json``), e.g. the
+    training demos and the sweep's validation demos."""
+    return {
+        group: {Path(d).name: read_json(Path(d) / "index.json") for d in dirs}
+        for group, dirs in groups.items()
+    }
+
+
+def manifest_differences(current: dict, recorded: dict) -> list[str]:
+    """What differs between two demo manifests, one line per suite and field (empty when the
+    demos are the same bytes): a group or suite only one side has, its settings, its episode
+    or step counts, and the shards whose sha256 differ (an index written before shards
+    carried a sha256 compares by size)."""
+    lines = []
+    for group in sorted(set(current) | set(recorded)):
+        cur, rec = current.get(group, {}), recorded.get(group, {})
+        for suite in sorted(set(cur) | set(rec)):
+            name = f"{group}/{suite}"
+            if suite not in cur or suite not in rec:
+                lines.append(f"{name}: only in the {'recorded' if suite in rec else 'local'} demos")
+                continue
+            a, b = cur[suite], rec[suite]
+            for field in ("settings", "episodes", "steps"):
+                if a.get(field) != b.get(field):
+                    lines.append(f"{name}: {field} {a.get(field)!r}, recorded {b.get(field)!r}")
+            shards = a["shards"] + b["shards"]
+            key = "sha256" if all("sha256" in x for x in shards) else "bytes"
+            differ = [
+                x["h5"]
+                for x, y in zip(a["shards"], b["shards"], strict=False)
+                if x["h5"] != y["h5"] or x.get(key) != y.get(key)
+            ]
+            if len(a["shards"]) != len(b["shards"]):
+                lines.append(f"{name}: {len(a['shards'])} shards, recorded {len(b['shards'])}")
+            if differ:
+                lines.append(f"{name}: {len(differ)} shards differ ({key}): {', '.join(differ)}")
+    return lines
 
 
 def iter_demos(suite_dir: str | Path):

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from progal.config import REPO_ROOT, git_commit, repo_relative
-from progal.training.data import file_digest
+from progal.utils.io import file_digest
 
 RESULTS = REPO_ROOT / "results" / "default"
 VALIDATION_ARRAYS = RESULTS / "sweep" / "validation_arrays.pt"

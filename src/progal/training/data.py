@@ -20,7 +20,7 @@ import torch
 from progal.config import ConfigError, Profile, repo_relative
 from progal.envs.episode import SUITE_NAMES
 from progal.models.configuration import VariantConfig
-from progal.utils.io import atomic_save
+from progal.utils.io import atomic_save, file_digest
 
 # 4: tokens with the sub-cell centre channels; 3: one cache per detector;
 # 2: chunks cut at sub-goal ends, positive_uv
@@ -50,17 +50,50 @@ def demo_count(profile: Profile) -> int:
     return sum(json.loads((d / "index.json").read_text())["episodes"] for d in demo_dirs(profile))
 
 
+def manifest_path(profile: Profile) -> Path:
+    """The committed record of the profile's demos (:data:`progal.envs.demos.MANIFEST_NAME`)."""
+    from progal.envs.demos import MANIFEST_NAME
+
+    return profile.results_dir / "data" / MANIFEST_NAME
+
+
+def demo_groups(profile: Profile) -> dict[str, list[Path]]:
+    """The profile's recorded demo folders by group: ``train`` (the training demos, all four
+    suites) and ``validation`` (the sweep's validation demos, the suites recorded so far)."""
+    root = profile.results_dir / "sweep" / "validation_demos"
+    validation = [root / s for s in SUITE_NAMES if (root / s / "index.json").exists()]
+    return {"train": demo_dirs(profile), **({"validation": validation} if validation else {})}
+
+
+def demos_match_manifest(profile: Profile, dirs: list[Path]) -> bool | None:
+    """Whether the training demos in ``dirs`` are the profile's recorded ones (None: none
+    recorded);
+    a warning on stderr when they are not, since results trained on them will not match the
+    committed ones."""
+    import sys
+
+    from progal.envs.demos import demo_manifest, manifest_differences
+    from progal.utils.io import read_json
+
+    path = manifest_path(profile)
+    if not path.exists():
+        return None
+    differences = manifest_differences(
+        demo_manifest({"train": dirs}), {"train": read_json(path)["train"]}
+    )
+    if differences:
+        print(
+            f"[progal] warning: these demos are not the ones {repo_relative(path)} records "
+            f"({len(differences)} differences; `progal data-check --profile {profile.name}` "
+            "lists them): what trains on them will not match the committed results",
+            file=sys.stderr,
+        )
+    return not differences
+
+
 def backbone_path(profile: Profile) -> Path:
     """Where the workflow's ``pretrain_backbone`` rule writes the profile's backbone."""
     return profile.results_dir / "checkpoints" / "backbone" / "backbone.pt"
-
-
-def file_digest(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _key(dirs: list[Path], chunk: int, detector: str, backbone: Path | None) -> str:
@@ -101,6 +134,7 @@ def training_arrays(
             print(f"[progal] {path} was built from other demos: rebuilding it")
         except Exception as err:  # a cut-off file from an interrupted run: rebuild it
             print(f"[progal] rebuilding unreadable cache {path} ({type(err).__name__})")
+    canonical = demos_match_manifest(profile, dirs)
     if progress:
         print(f"[progal] building training arrays from {len(dirs)} suites (GSM on every frame)")
     arrays = build_training_arrays(
@@ -111,6 +145,7 @@ def training_arrays(
             "demos": [repo_relative(d) for d in dirs],
             "chunk": chunk,
             "key": key,
+            "recorded_demos": canonical,
             "detector": detector,
             "backbone": None
             if backbone is None
