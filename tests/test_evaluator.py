@@ -30,6 +30,75 @@ def test_cells_spread_suites_pair_scenes_and_filter() -> None:
     assert len(plan_cells("nominal", [0], 1, VALIDATION_SEED_BASE, levels=[5])) == 1
 
 
+def test_a_filtered_plan_holds_the_full_plans_cells() -> None:
+    """--only and the profile's levels pick cells out of the full plan; they never move an
+    episode to another suite (rows of a filtered run and of a full one may share a file)."""
+    full = set(plan_cells("perturbations", [0, 1], 2, VALIDATION_SEED_BASE))
+    for kw in ({"only": "light"}, {"only": "sensor/gaussian"}, {"levels": [5]}):
+        part = plan_cells("perturbations", [0, 1], 2, VALIDATION_SEED_BASE, **kw)
+        assert part and set(part) <= full
+
+
+def _fake_task(history: dict):
+    """A run_task whose episode outcome depends on what its env ran before (as ManiSkill's
+    does): success iff the episode is the first of its env."""
+    from types import SimpleNamespace
+
+    def run(args):
+        _, cells, *_ = args
+        out = []
+        for n, c in enumerate(cells):
+            history.setdefault(c.key, []).append(n)
+            r = SimpleNamespace(
+                success=n == 0,
+                outcome="success" if n == 0 else "timeout",
+                steps=n,
+                frames=n,
+                clarified=False,
+                first_entropy=None,
+                instruction="i",
+                instruction_type="simple",
+                wall_s=0.0,
+                extra={},
+            )
+            out.append((c, r, False))
+        return out
+
+    return run
+
+
+def test_a_resumed_or_extended_run_writes_the_rows_of_an_unbroken_one(
+    tmp_path, monkeypatch, capsys
+) -> None:
+    from progal.evaluation import evaluator
+    from progal.evaluation.evaluator import AgentSpec, run_cells
+
+    history: dict = {}
+    monkeypatch.setattr(evaluator, "run_task", _fake_task(history))
+    spec, ident = AgentSpec("fake"), {"policy": "fake", "checkpoint_sha256": "a"}
+    cells = plan_cells("nominal", [0], 8, VALIDATION_SEED_BASE)  # two episodes per suite
+    run_cells(spec, cells, tmp_path / "whole", ident, progress=False)
+    whole = (tmp_path / "whole" / "seed0.jsonl").read_bytes()
+    # a run cut after one episode of every task, then resumed
+    first = [c for c in cells if c.episode < 4]
+    run_cells(spec, first, tmp_path / "cut", ident, progress=False)
+    run_cells(spec, cells, tmp_path / "cut", ident, progress=False)
+    assert (tmp_path / "cut" / "seed0.jsonl").read_bytes() == whole
+    # each resumed task reran its recorded episode first, and kept its recorded row
+    assert history[cells[0].key] == [0, 0, 0] and "differ" not in capsys.readouterr().err
+    # a row that its rerun contradicts (a run that was not deterministic) is kept and
+    # reported: extending the plan by a 9th episode reruns its task (episodes 0, 4 and 8)
+    path = tmp_path / "cut" / "seed0.jsonl"
+    rows = [json.loads(line) for line in path.read_text().splitlines()]
+    assert rows[4]["episode"] == 4 and rows[4]["suite"] == rows[0]["suite"]
+    rows[4]["success"] = not rows[4]["success"]
+    path.write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+    more = plan_cells("nominal", [0], 9, VALIDATION_SEED_BASE)
+    run_cells(spec, more, tmp_path / "cut", ident, progress=False)
+    assert json.loads(path.read_text().splitlines()[4]) == rows[4]
+    assert "1 recorded rows differ from their rerun" in capsys.readouterr().err
+
+
 def test_profile_levels_are_validated() -> None:
     from progal.config import EvalConfig
 

@@ -167,11 +167,12 @@ def eval_cmd(args: argparse.Namespace) -> int:
 
 
 def _variant_spec(profile, variant: str, seed: int, recalibrated: bool, checkpoint=None):
-    from progal.evaluation.evaluator import AgentSpec, config_hash, file_sha256
+    from progal.evaluation.evaluator import AgentSpec, config_hash
     from progal.models.checkpoint import load_checkpoint
     from progal.models.configuration import trained_as
     from progal.training.data import backbone_path
     from progal.training.runs import run_dir
+    from progal.utils.io import file_digest
 
     ckpt = checkpoint or run_dir(profile, trained_as(variant), seed) / "policy.pt"
     _, meta = load_checkpoint(ckpt)  # a clear error when missing or corrupt
@@ -183,7 +184,7 @@ def _variant_spec(profile, variant: str, seed: int, recalibrated: bool, checkpoi
     )
     identity = {
         "policy": variant,
-        "checkpoint_sha256": file_sha256(ckpt),
+        "checkpoint_sha256": file_digest(ckpt),
         "config_hash": config_hash(meta.get("config", {})),
     }
     return spec, identity

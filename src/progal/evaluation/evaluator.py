@@ -4,7 +4,9 @@ Cells (:class:`Cell`) are planned per benchmark from the profile's sizes, run in
 processes (one env per (suite, perturbation) task, one agent per worker), and written as one
 tidy row per episode to ``<out>/<policy>/seed<k>.jsonl``:
 
-- **resume**: a rerun reads the rows already there and runs only the missing cells; a row is
+- **resume**: a rerun reads the rows already there and reruns only the tasks with a missing
+  cell, each whole (an episode depends on what its env ran before), appending only what is
+  missing, so a resumed or extended run writes the rows an unbroken one would; a row is
   appended with one ``write`` of a whole line and flushed, and a torn last line (a killed
   run) is cut off before anything is appended, so a file never half-holds a row and never
   holds a cell twice;
@@ -14,9 +16,14 @@ tidy row per episode to ``<out>/<policy>/seed<k>.jsonl``:
   seed and config give the same bytes whatever the worker count; wall-clock timings go to a
   separate ``seed<k>.timing.jsonl``.
 
-Scene seeds come from the split's block (:mod:`progal.seeds`): the same scene is
-used for every perturbation of one episode index (a paired design: a level is compared with the
-nominal run of the same scenes), and the episodes of a cell are spread over the four suites.
+Scene seeds come from the split's block (:mod:`progal.seeds`): episode ``i`` of every
+perturbation has the same scene seed, and its suite rotates with ``i`` and the perturbation's
+place in the full list, so that few episodes per cell still reach every suite. The design is
+paired by seed, not by scene: one sub-dimension's levels fall on different suites (with 2
+episodes per cell, each (sub-dimension, level) holds two of the four suites), so a per-level
+comparison within one sub-dimension is confounded with the suite. Pooled over the 24
+sub-dimensions every level holds each suite equally often, which is what the per-level
+figures read.
 """
 
 from __future__ import annotations
@@ -76,6 +83,10 @@ def plan_cells(
     if episodes_per_cell < 1:
         raise ConfigError(f"episodes per cell = {episodes_per_cell}: give at least 1")
     names = [""] if benchmark == "nominal" else perturbation_names()
+    # a perturbation's place in the full list spreads its episodes over the suites, so a
+    # filtered plan (``only``, ``levels``) holds the full plan's cells, suites and scenes
+    # included, and rows of the two may share a file
+    place = {name: k for k, name in enumerate(names)}
     if levels is not None and benchmark != "nominal":
         keep = {int(lv) for lv in levels}
         names = [n for n in names if int(n.rsplit(":", 1)[1]) in keep]
@@ -87,19 +98,12 @@ def plan_cells(
             )
     cells = []
     for seed in seeds:
-        for k, name in enumerate(names):
+        for name in names:
             for i in range(episodes_per_cell):
-                suite = SUITE_NAMES[(i + k) % len(SUITE_NAMES)]
+                suite = SUITE_NAMES[(i + place[name]) % len(SUITE_NAMES)]
                 scene = split_base + 10_000 * int(seed) + i
                 cells.append(Cell(benchmark, int(seed), name, i, suite, scene))
     return sorted(cells)
-
-
-def file_sha256(path: Path) -> str:
-    """The sha256 of a file (the training data's digest function)."""
-    from progal.training.data import file_digest
-
-    return file_digest(Path(path))
 
 
 def config_hash(config: dict) -> str:
@@ -263,9 +267,15 @@ def run_cells(
 
     extra = extra or {}
     files = {s: RowFile(out / f"seed{s}.jsonl", identity) for s in sorted({c.seed for c in cells})}
-    todo = [c for c in cells if c.key not in files[c.seed].rows]
-    jobs = [(spec, group, resolution, final, max_steps) for group in tasks_of(todo)]
-    bar = tqdm(total=len(todo), desc=spec.name, disable=not progress, leave=False)
+    # a task with a missing cell reruns whole: its episodes share one env, and an episode's
+    # physics depends on what the env ran before (ManiSkill reuses the scene across resets),
+    # so a missing episode runs after its task's earlier ones, as in an unbroken run; rows
+    # already recorded are kept, and a rerun that disagrees with them is reported
+    pending = {(c.seed, *c.task) for c in cells if c.key not in files[c.seed].rows}
+    groups = [g for g in tasks_of(cells) if (g[0].seed, *g[0].task) in pending]
+    jobs = [(spec, group, resolution, final, max_steps) for group in groups]
+    bar = tqdm(total=sum(map(len, groups)), desc=spec.name, disable=not progress, leave=False)
+    disagree = []
     pool = None
     if workers > 1 and len(jobs) > 1:
         import multiprocessing as mp
@@ -276,7 +286,11 @@ def run_cells(
         for batch in results:
             for cell, result, privileged in batch:
                 row, timing = episode_row(cell, result, privileged)
-                files[cell.seed].append({**row, **extra}, timing)
+                recorded = files[cell.seed].rows.get(cell.key)
+                if recorded is None:
+                    files[cell.seed].append({**row, **extra}, timing)
+                elif any(recorded.get(k) != v for k, v in row.items()):
+                    disagree.append(cell.key)
                 bar.update(1)
         if pool is not None:
             pool.close()
@@ -287,6 +301,14 @@ def run_cells(
         bar.close()
     for f in files.values():
         f.canonical()
+    if disagree:
+        import sys
+
+        print(
+            f"[progal] warning: {len(disagree)} recorded rows differ from their rerun (the "
+            f"recorded ones are kept): {', '.join(disagree[:5])}",
+            file=sys.stderr,
+        )
     return files
 
 
