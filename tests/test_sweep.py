@@ -268,8 +268,9 @@ def test_training_summary_reads_train_records_and_sweep_time(tmp_path) -> None:
         for seed, secs in ((0, 10.0), (1, 12.4)):
             write_record(
                 run_dir(profile, "progal", seed) / "train.json",
-                {"samples": 900, "demos": 30, "steps": 50, "batch_size": 8, "train_seconds": secs},
-            )
+                {"samples": 900, "demos": 30, "steps": 50, "batch_size": 8, "train_seconds": secs,
+                 "data_key": "k1"},
+            )  # fmt: skip
         assert "train_seconds" not in read_json(run_dir(profile, "progal", 0) / "train.json")
         points = sweep.sweep_dir(profile, "base_oft")
         write_record(points / "lr0.001_w64_c8" / "train.json", {"train_seconds": 3.2})
@@ -282,10 +283,18 @@ def test_training_summary_reads_train_records_and_sweep_time(tmp_path) -> None:
             "frames": 900,
             "steps": 50,
             "batch": 8,
+            "data": "k1",
             "train s per seed": {0: 10, 1: 12},
             "sweep points": None,
             "sweep train s": None,
         }
+        # a seed trained on another demo build (or before train.json recorded it) shows
+        write_record(
+            run_dir(profile, "progal", 1) / "train.json",
+            {"samples": 900, "demos": 30, "steps": 50, "batch_size": 8, "train_seconds": 1.0},
+        )
+        mixed = {r["variant"]: r for r in training_summary(profile)}["progal"]["data"]
+        assert mixed == "k1, unrecorded (MIXED)"
         assert rows["entropy_only"]["seeds"] == "progal's network"
         assert rows["base_oft"]["seeds"] == []
         assert (rows["base_oft"]["sweep points"], rows["base_oft"]["sweep train s"]) == (2, 7)

@@ -271,7 +271,8 @@ def training_summary(profile) -> list[dict]:
     steps x batch, the training seconds of each seed (``train.json`` and its timing file), and
     for a swept baseline the sweep's points and their summed training seconds (each point's
     ``train.json``; None where one has no seconds). This is the fairness record:
-    every variant sees the same demos and the same step budget (a variant that
+    every variant sees the same demos (``data``: the demo build's key per seed) and the same
+    step budget (a variant that
     evaluates another's network, such as ``entropy_only``, says whose). Reads files only;
     ``demos`` falls back to the profile's demo index for checkpoints written before
     ``train.json`` recorded it."""
@@ -296,6 +297,13 @@ def training_summary(profile) -> list[dict]:
             fallback = demo_count(profile)
         row["demos"] = first.get("demos", fallback) if first else None
         row["frames"] = first["samples"] if first else None
+        # the demo build each seed trained on: its arrays' key (train.json records it from
+        # December 2026; older runs read "unrecorded"); seeds of one variant on different
+        # builds show every key, so a table never pools them unseen
+        keys = {r.get("data_key") or "unrecorded" for r in runs.values()}
+        row["data"] = ", ".join(sorted(keys)) if runs else None
+        if len(keys) > 1:
+            row["data"] += " (MIXED)"
         row["steps"] = first["steps"] if first else None
         row["batch"] = first["batch_size"] if first else None
         row["train s per seed"] = {

@@ -14,6 +14,7 @@ command line imports this module without them.
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -109,6 +110,7 @@ def train_variant(
         "resumed_from": result.resumed_from,
         "samples": n,
         "demos": int(torch.unique(arrays["episode"]).numel()),
+        "data_key": json.loads(arrays["source"])["key"],
         "lr": tcfg.lr,
         "batch_size": tcfg.batch_size,
         "final_losses": result.final_losses,
