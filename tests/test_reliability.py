@@ -299,12 +299,13 @@ def test_reproduce_refuses_what_it_does_not_take(args, needle: str) -> None:
 
 def test_a_table_refuses_rollouts_of_two_checkpoints_or_two_splits(tmp_path) -> None:
     """An interrupted rollout rerun after retraining leaves suites of two checkpoints in one
-    seed folder; pooling them would label a mix as one model. Two scene splits likewise."""
+    seed folder; pooling them would label a mix as one model. Two scene splits likewise, and
+    seeds trained on two demo builds."""
     from progal.config import ConfigError
     from progal.evaluation.nominal import pool_rollouts
     from progal.utils.io import atomic_write_json
 
-    def write(seed, suite, sha, split="validation"):
+    def write(seed, suite, sha, split="validation", key=None):
         atomic_write_json(
             tmp_path / f"seed{seed}" / f"{suite}.json",
             {
@@ -313,6 +314,7 @@ def test_a_table_refuses_rollouts_of_two_checkpoints_or_two_splits(tmp_path) -> 
                 "checkpoint": f"runs/seed{seed}/policy.pt",
                 "checkpoint_sha256": sha,
                 "split": split,
+                **({"data_key": key} if key else {}),
             },
         )
 
@@ -326,6 +328,14 @@ def test_a_table_refuses_rollouts_of_two_checkpoints_or_two_splits(tmp_path) -> 
     write(0, "goal", "a" * 64)
     write(1, "long", "b" * 64, split="evaluation")
     with pytest.raises(ConfigError, match="mixes scene splits"):
+        pool_rollouts(tmp_path, [0, 1])
+    for suite in ("spatial", "object", "goal", "long"):
+        write(0, suite, "a" * 64, key="k0")
+        write(1, suite, "b" * 64)  # written before rollouts recorded the key: not compared
+    assert pool_rollouts(tmp_path, [0, 1])["all"]["data_keys"] == ["k0"]
+    for suite in ("spatial", "object", "goal", "long"):
+        write(1, suite, "b" * 64, key="k1")
+    with pytest.raises(ConfigError, match=r"different demo builds \(data keys k0, k1\)"):
         pool_rollouts(tmp_path, [0, 1])
 
 

@@ -223,12 +223,14 @@ def test_nominal_table_pools_seeds_and_lists_missing_variants(tmp_path, capsys) 
         # four, 0.7; the bootstrap resamples seeds within suites, so it stays within
         # [0.6, 0.8] and straddles 0.7
         assert rows[0]["IQM"] == pytest.approx(0.7) and rows[0]["split"] == ["validation"]
+        assert rows[0]["data"] == "unrecorded"  # these suite files name no demo build
         ci = rows[0]["seeds 95%"]
         assert 0.6 <= ci["lo"] < 0.7 < ci["hi"] <= 0.8
         assert rows[1] == {
             "variant": "base_oft",
             "seeds": [],
             "split": None,
+            "data": None,
             "seeds 95%": None,
             "IQM": None,
             "spatial": None,

@@ -78,6 +78,7 @@ def rollout_suites(
                     "seed": seed,
                     "checkpoint": repo_relative(ckpt),
                     "checkpoint_sha256": meta.get("sha256"),
+                    "data_key": data_key(meta),
                     "split": split,
                     "successes": rate.successes,
                     "n": rate.n,
@@ -99,6 +100,20 @@ def rollout_suites(
     return rows
 
 
+def data_key(meta: dict) -> str | None:
+    """The key of the demo build a checkpoint trained on (its arrays' ``source``, saved as
+    ``data``); None for a checkpoint that did not record it."""
+    import json
+
+    data = meta.get("data")
+    if isinstance(data, str):
+        try:
+            data = json.loads(data)
+        except json.JSONDecodeError:
+            return None
+    return data.get("key") if isinstance(data, dict) else None
+
+
 def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
     """The pooled nominal success (``progal nominal``) of the rollout folder ``root``
     (``<variant>/``, one ``seed<S>/`` per seed of ``seeds``): per suite the successes, n, the
@@ -106,9 +121,11 @@ def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
     (:class:`~progal.utils.tables.Count`); ``all`` also lists the scene-seed splits the
     files name.
 
-    A table is built from one checkpoint per seed and one scene split: a seed whose suite
-    files name different checkpoints (an interrupted rollout rerun after retraining), or a
-    folder that mixes validation and evaluation scenes, is refused with the fix, never pooled.
+    A table is built from one checkpoint per seed, one scene split and one demo build: a seed
+    whose suite files name different checkpoints (an interrupted rollout rerun after
+    retraining), a folder that mixes validation and evaluation scenes, or one whose networks
+    trained on different demo builds (the suite files' ``data_key``), is refused with the fix,
+    never pooled.
     """
     from progal.envs.episode import SUITE_NAMES
     from progal.evaluation.metrics import wilson
@@ -141,6 +158,7 @@ def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
             "rate": wilson(*total),
             "seeds": sorted(seeds_seen),
             "splits": sorted(splits),
+            "data_keys": sorted({f["data_key"] for f in files.values() if f.get("data_key")}),
         }
     return out
 
@@ -165,6 +183,13 @@ def _refuse_mixed(root: Path, files: dict[tuple[str, int], dict]) -> None:
                 f"{root / f'seed{seed}'} mixes the rollouts of different "
                 f"checkpoints ({which}): {redo}"
             )
+    keys = {f["data_key"] for f in files.values() if f.get("data_key")}
+    if len(keys) > 1:  # (files written before rollouts recorded the key are not compared)
+        raise ConfigError(
+            f"{root} pools networks trained on different demo builds (data keys "
+            f"{', '.join(sorted(keys))}): retrain every seed on one build "
+            "(progal data-check) and roll them out again"
+        )
     splits = {f.get("split", "validation") for f in files.values()}
     if len(splits) > 1:
         raise ConfigError(f"{root} mixes scene splits {sorted(splits)}: a table reads one; {redo}")

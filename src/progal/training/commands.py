@@ -231,6 +231,10 @@ def nominal_cmd(args: argparse.Namespace) -> int:
             total = pooled.get("all", {})
             row = {"variant": variant, "seeds": total.get("seeds", [])}
             row["split"] = total.get("splits")
+            # the demo build its seeds trained on (rollouts record it from December 2026)
+            row["data"] = ", ".join(total.get("data_keys") or []) or (
+                "unrecorded" if total else None
+            )
             for suite in (*SUITE_NAMES, "all"):
                 cell = pooled.get(suite)
                 row[suite] = cell["rate"] if cell else None
