@@ -2,13 +2,15 @@
 networks of one variant trained on different demo builds (the same seeds, expert and code;
 other trajectories where the recording differed), read from ``progal rollout --out`` folders
 and compared: per network and per build, successes with Wilson 95% intervals; between two
-builds, the pooled difference with Newcombe's interval (statsmodels) and, per training seed,
+builds, the pooled difference with Newcombe's interval (statsmodels; it treats the two as
+independent samples, ignoring the pairing by scene, so it is conservative) and, per seed,
 the share of scenes whose outcome is the same under both builds (every network is rolled out
 on the same validation scenes, so outcomes pair by scene).
 
 Each ``--run BUILD:SEED=DIR`` names a build, a training seed and the folder of that network's
-``<suite>.json`` files. The network's data key (``data`` in its ``policy.pt``) is recorded
-beside it, so a reader sees which demos it trained on.
+``<suite>.json`` files; each ``--demos BUILD=ROOT`` a build's demo folder, and the shards two
+builds share byte for byte are recorded. The network's data key (``data`` in its
+``policy.pt``) is recorded beside it, so a reader sees which demos it trained on.
 
 Usage: python scripts/diagnostics/data_build.py OUT.json --run committed:0=DIR ...
 """
@@ -41,9 +43,18 @@ def _network(folder: Path) -> dict:
     if len(shas) != 1:
         raise SystemExit(f"{folder}: suite files of {len(shas)} different checkpoints")
     ckpt = Path(docs[0]["checkpoint"])
-    meta = torch.load(ckpt if ckpt.is_absolute() else REPO_ROOT / ckpt, weights_only=False)
+    ckpt = ckpt if ckpt.is_absolute() else REPO_ROOT / ckpt
+    # the data key: from the suite files (rollouts record it) or the network itself; a
+    # network not kept (a scratch run's) whose files predate the record leaves it None, and
+    # the rollouts' checkpoint sha256 still names the network
+    meta = torch.load(ckpt, weights_only=False) if ckpt.exists() else {}
     data = meta.get("data")
-    data = json.loads(data) if isinstance(data, str) else data
+    data = json.loads(data) if isinstance(data, str) else dict(data or {})
+    keys = {d["data_key"] for d in docs if d.get("data_key")}
+    if len(keys) > 1:
+        raise SystemExit(f"{folder}: suite files name {len(keys)} demo builds")
+    if keys:
+        data["key"] = keys.pop()
     outcomes = {(e["suite"], e["seed"]): bool(e["success"]) for d in docs for e in d["episodes"]}
     k, n = sum(outcomes.values()), len(outcomes)
     return {
@@ -61,11 +72,30 @@ def _network(folder: Path) -> dict:
     }
 
 
+def _shard_digests(root: Path) -> dict[str, dict[str, str]]:
+    """{suite: {shard .h5 name: sha256}} of a demo folder, hashed from the files (an index
+    written before shards carried a sha256 has none)."""
+    from progal.utils.io import file_digest
+
+    return {
+        d.name: {p.name: file_digest(p) for p in sorted(d.glob("shard_*.h5"))}
+        for d in sorted(root.iterdir())
+        if (d / "index.json").exists()
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("out")
     ap.add_argument("--run", action="append", required=True, help="BUILD:SEED=DIR")
     ap.add_argument("--variant", default="progal")
+    ap.add_argument(
+        "--demos",
+        action="append",
+        default=[],
+        help="BUILD=ROOT: a build's demo folder (one sub-folder per suite); the shards two "
+        "builds share are recorded",
+    )
     args = ap.parse_args()
 
     from statsmodels.stats.proportion import confint_proportions_2indep
@@ -99,8 +129,22 @@ def main() -> None:
         pairs.append({"builds": [a, b], "difference": B["rate"] - A["rate"],
                       "newcombe95": [float(lo), float(hi)],
                       "same_outcome_share_by_seed": same})  # fmt: skip
+    demos = {}
+    for spec in args.demos:
+        build, _, root = spec.partition("=")
+        demos[build] = _shard_digests(Path(root))
+    shared = []
+    for a, b in itertools.combinations(demos, 2):
+        same = {
+            suite: [h5 for h5, d in demos[a][suite].items() if demos[b].get(suite, {}).get(h5) == d]
+            for suite in sorted(demos[a])
+        }
+        total = sum(len(v) for v in demos[a].values())
+        shared.append({"builds": [a, b], "shards": total, "identical": same,
+                       "identical_count": sum(len(v) for v in same.values())})  # fmt: skip
     doc = {
         "variant": args.variant,
+        "demo_shards_shared": shared,
         "scenes": len(next(iter(scenes))),
         "networks": [
             {"build": b, "seed": s, **{k: v for k, v in net.items() if not k.startswith("_")}}
