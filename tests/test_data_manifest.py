@@ -118,3 +118,15 @@ def test_the_training_arrays_say_whether_they_read_the_recorded_demos(
     assert demos_match_manifest(profile, [d]) is recorded
     warned = "not the ones" in capsys.readouterr().err
     assert warned is not recorded
+
+
+def test_the_data_key_is_read_from_any_arrays_source() -> None:
+    """Arrays carry their source as JSON, checkpoints as that string or a dict; hand-made
+    arrays (tests, the sweep's validation arrays) may name no key, or not be JSON at all."""
+    from progal.training.data import data_key_of
+
+    assert data_key_of(json.dumps({"key": "abc", "chunk": 8})) == "abc"
+    assert data_key_of({"key": "abc"}) == "abc"
+    assert data_key_of(json.dumps({"demos": []})) is None
+    assert data_key_of(repr({"demos": ["x"], "seed_offset": 1})) is None
+    assert data_key_of(None) is None

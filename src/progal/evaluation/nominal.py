@@ -103,15 +103,9 @@ def rollout_suites(
 def data_key(meta: dict) -> str | None:
     """The key of the demo build a checkpoint trained on (its arrays' ``source``, saved as
     ``data``); None for a checkpoint that did not record it."""
-    import json
+    from progal.training.data import data_key_of
 
-    data = meta.get("data")
-    if isinstance(data, str):
-        try:
-            data = json.loads(data)
-        except json.JSONDecodeError:
-            return None
-    return data.get("key") if isinstance(data, dict) else None
+    return data_key_of(meta.get("data"))
 
 
 def pool_rollouts(root: Path, seeds) -> dict[str, dict]:

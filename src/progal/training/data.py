@@ -50,6 +50,17 @@ def demo_count(profile: Profile) -> int:
     return sum(json.loads((d / "index.json").read_text())["episodes"] for d in demo_dirs(profile))
 
 
+def data_key_of(source: Any) -> str | None:
+    """The demo build's key in an arrays ``source`` (a JSON string or a dict, as arrays and
+    checkpoints carry it); None when it names none (hand-made arrays, older records)."""
+    if isinstance(source, str):
+        try:
+            source = json.loads(source)
+        except json.JSONDecodeError:
+            return None
+    return source.get("key") if isinstance(source, dict) else None
+
+
 def manifest_path(profile: Profile) -> Path:
     """The committed record of the profile's demos (:data:`progal.envs.demos.MANIFEST_NAME`)."""
     from progal.envs.demos import MANIFEST_NAME

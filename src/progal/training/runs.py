@@ -14,7 +14,6 @@ command line imports this module without them.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -66,7 +65,12 @@ def train_variant(
     from progal.models.checkpoint import save_checkpoint
     from progal.models.configuration import detector_of, variant_config
     from progal.models.modeling import make_policy
-    from progal.training.data import episode_subset, policy_inputs, training_arrays
+    from progal.training.data import (
+        data_key_of,
+        episode_subset,
+        policy_inputs,
+        training_arrays,
+    )
     from progal.training.trainer import seed_everything, train
 
     cfg = variant_config(variant, **overrides)
@@ -110,7 +114,7 @@ def train_variant(
         "resumed_from": result.resumed_from,
         "samples": n,
         "demos": int(torch.unique(arrays["episode"]).numel()),
-        "data_key": json.loads(arrays["source"])["key"],
+        "data_key": data_key_of(arrays.get("source")),
         "lr": tcfg.lr,
         "batch_size": tcfg.batch_size,
         "final_losses": result.final_losses,
