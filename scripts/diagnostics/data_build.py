@@ -47,20 +47,21 @@ def _network(folder: Path) -> dict:
     # the data key: from the suite files (rollouts record it) or the network itself; a
     # network not kept (a scratch run's) whose files predate the record leaves it None, and
     # the rollouts' checkpoint sha256 still names the network
+    from progal.training.data import data_key_of
+
     meta = torch.load(ckpt, weights_only=False) if ckpt.exists() else {}
     data = meta.get("data")
     data = json.loads(data) if isinstance(data, str) else dict(data or {})
     keys = {d["data_key"] for d in docs if d.get("data_key")}
     if len(keys) > 1:
         raise SystemExit(f"{folder}: suite files name {len(keys)} demo builds")
-    if keys:
-        data["key"] = keys.pop()
+    key = keys.pop() if keys else data_key_of(data)
     outcomes = {(e["suite"], e["seed"]): bool(e["success"]) for d in docs for e in d["episodes"]}
     k, n = sum(outcomes.values()), len(outcomes)
     return {
         "checkpoint_sha256": shas.pop(),
-        "data_key": (data or {}).get("key"),
-        "recorded_demos": (data or {}).get("recorded_demos"),
+        "data_key": key,
+        "recorded_demos": data.get("recorded_demos"),
         "successes": k,
         "n": n,
         "rate": k / n,

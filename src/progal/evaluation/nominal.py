@@ -45,7 +45,7 @@ def rollout_suites(
     from progal.models.checkpoint import load_checkpoint
     from progal.models.configuration import trained_as
     from progal.seeds import split_base
-    from progal.training.data import backbone_path
+    from progal.training.data import backbone_path, data_key_of
 
     if episodes < 1:  # 0 episodes "succeed" at 0/0 with a NaN rate: refuse, write nothing
         raise ConfigError(f"episodes={episodes}: a rollout needs at least 1 episode per suite")
@@ -78,7 +78,7 @@ def rollout_suites(
                     "seed": seed,
                     "checkpoint": repo_relative(ckpt),
                     "checkpoint_sha256": meta.get("sha256"),
-                    "data_key": data_key(meta),
+                    "data_key": data_key_of(meta.get("data")),
                     "split": split,
                     "successes": rate.successes,
                     "n": rate.n,
@@ -98,14 +98,6 @@ def rollout_suites(
     pooled = {o: sum(r[o] for r in rows) for o in OUTCOMES}
     rows.append({"suite": "all", "success": mean, **pooled})
     return rows
-
-
-def data_key(meta: dict) -> str | None:
-    """The key of the demo build a checkpoint trained on (its arrays' ``source``, saved as
-    ``data``); None for a checkpoint that did not record it."""
-    from progal.training.data import data_key_of
-
-    return data_key_of(meta.get("data"))
 
 
 def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
