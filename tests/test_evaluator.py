@@ -27,7 +27,20 @@ def test_cells_spread_suites_pair_scenes_and_filter() -> None:
         plan_cells("nominal", [0], 0, VALIDATION_SEED_BASE)
     top = plan_cells("perturbations", [0], 1, VALIDATION_SEED_BASE, levels=[5])
     assert len(top) == 24 and all(c.perturbation.endswith(":5") for c in top)
-    assert len(plan_cells("nominal", [0], 1, VALIDATION_SEED_BASE, levels=[5])) == 1
+    assert len(plan_cells("nominal", [0], 1, VALIDATION_SEED_BASE, levels=[5])) == 4
+
+
+def test_the_nominal_plan_runs_every_suite_on_the_rollouts_scenes() -> None:
+    """``eval.episodes_per_cell`` nominal episodes in each suite, seed ``i`` of each suite being
+    ``progal rollout``'s episode ``i`` (:func:`progal.evaluation.rollout.evaluate`); 10 per
+    cell used to give 3/3/2/2 episodes over the suites."""
+    from collections import Counter
+
+    cells = plan_cells("nominal", [0, 2], 10, VALIDATION_SEED_BASE)
+    assert Counter(c.suite for c in cells) == {s: 20 for s in ("spatial", "object", "goal", "long")}
+    assert len({c.key for c in cells}) == len(cells) == 80
+    spatial = [c.scene_seed for c in cells if c.suite == "spatial" and c.seed == 2]
+    assert spatial == [VALIDATION_SEED_BASE + 20_000 + i for i in range(10)]
 
 
 def test_a_filtered_plan_holds_the_full_plans_cells() -> None:
@@ -76,24 +89,24 @@ def test_a_resumed_or_extended_run_writes_the_rows_of_an_unbroken_one(
     history: dict = {}
     monkeypatch.setattr(evaluator, "run_task", _fake_task(history))
     spec, ident = AgentSpec("fake"), {"policy": "fake", "checkpoint_sha256": "a"}
-    cells = plan_cells("nominal", [0], 8, VALIDATION_SEED_BASE)  # two episodes per suite
+    cells = plan_cells("nominal", [0], 2, VALIDATION_SEED_BASE)  # two episodes per suite
     run_cells(spec, cells, tmp_path / "whole", ident, progress=False)
     whole = (tmp_path / "whole" / "seed0.jsonl").read_bytes()
     # a run cut after one episode of every task, then resumed
-    first = [c for c in cells if c.episode < 4]
+    first = [c for c in cells if c.episode < 1]
     run_cells(spec, first, tmp_path / "cut", ident, progress=False)
     run_cells(spec, cells, tmp_path / "cut", ident, progress=False)
     assert (tmp_path / "cut" / "seed0.jsonl").read_bytes() == whole
     # each resumed task reran its recorded episode first, and kept its recorded row
     assert history[cells[0].key] == [0, 0, 0] and "differ" not in capsys.readouterr().err
     # a row that its rerun contradicts (a run that was not deterministic) is kept and
-    # reported: extending the plan by a 9th episode reruns its task (episodes 0, 4 and 8)
+    # reported: extending the plan by a 3rd episode a suite reruns every task (0, 1 and 2)
     path = tmp_path / "cut" / "seed0.jsonl"
     rows = [json.loads(line) for line in path.read_text().splitlines()]
-    assert rows[4]["episode"] == 4 and rows[4]["suite"] == rows[0]["suite"]
+    assert rows[4]["episode"] == 1 and rows[4]["suite"] == rows[0]["suite"]
     rows[4]["success"] = not rows[4]["success"]
     path.write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
-    more = plan_cells("nominal", [0], 9, VALIDATION_SEED_BASE)
+    more = plan_cells("nominal", [0], 3, VALIDATION_SEED_BASE)
     run_cells(spec, more, tmp_path / "cut", ident, progress=False)
     assert json.loads(path.read_text().splitlines()[4]) == rows[4]
     assert "1 recorded rows differ from their rerun" in capsys.readouterr().err
@@ -192,8 +205,10 @@ def test_the_expert_through_the_protocol(tmp_path: Path, capsys) -> None:
     assert main(args) == 0
     table = json.loads(capsys.readouterr().out)
     rows = [json.loads(line) for line in (tmp_path / "seed0.jsonl").read_text().splitlines()]
-    assert len(rows) == 1 and rows[0]["privileged"] and rows[0]["success"]
-    assert rows[0]["scene_seed"] == VALIDATION_SEED_BASE and table[0]["n"] == 1
+    # one episode in each suite, on the first validation scene
+    assert sorted(r["suite"] for r in rows) == ["goal", "long", "object", "spatial"]
+    assert all(r["privileged"] and r["success"] for r in rows)
+    assert {r["scene_seed"] for r in rows} == {VALIDATION_SEED_BASE} and table[0]["n"] == 4
     before = (tmp_path / "seed0.jsonl").read_bytes()
     assert main(args) == 0
     assert (tmp_path / "seed0.jsonl").read_bytes() == before

@@ -16,9 +16,13 @@ tidy row per episode to ``<out>/<policy>/seed<k>.jsonl``:
   seed and config give the same bytes whatever the worker count; wall-clock timings go to a
   separate ``seed<k>.timing.jsonl``.
 
-Scene seeds come from the split's block (:mod:`progal.seeds`): episode ``i`` of every
-perturbation has the same scene seed, and its suite rotates with ``i`` and the perturbation's
-place in the full list, so that few episodes per cell still reach every suite. The design is
+Scene seeds come from the split's block (:mod:`progal.seeds`). The nominal benchmark runs
+``episodes_per_cell`` episodes in every suite (the profile's ``eval.episodes_per_cell``, "per
+(variant, seed, suite)"), on the scenes and in the order of ``progal rollout``
+(:func:`progal.evaluation.rollout.evaluate`: seed ``i`` of each suite in one env), so each suite
+holds the same number. Episode ``i`` of every perturbation has the same scene seed, and its
+suite rotates with ``i`` and the perturbation's place in the full list, so that few episodes per
+cell still reach every suite. The design is
 paired by seed, not by scene: one sub-dimension's levels fall on different suites (with 2
 episodes per cell, each (sub-dimension, level) holds two of the four suites), so a per-level
 comparison within one sub-dimension is confounded with the suite. Pooled over the 24
@@ -56,7 +60,9 @@ class Cell:
 
     @property
     def key(self) -> str:
-        return f"{self.benchmark}|{self.seed}|{self.perturbation}|{self.episode}"
+        # a nominal episode index repeats in every suite; a perturbation's names one suite
+        where = f"|{self.suite}" if self.benchmark == "nominal" else ""
+        return f"{self.benchmark}|{self.seed}|{self.perturbation}|{self.episode}{where}"
 
     @property
     def task(self) -> tuple[str, str]:
@@ -100,8 +106,11 @@ def plan_cells(
     for seed in seeds:
         for name in names:
             for i in range(episodes_per_cell):
-                suite = SUITE_NAMES[(i + place[name]) % len(SUITE_NAMES)]
                 scene = split_base + 10_000 * int(seed) + i
+                if benchmark == "nominal":  # every suite, each its episodes_per_cell
+                    cells += [Cell(benchmark, int(seed), name, i, s, scene) for s in SUITE_NAMES]
+                    continue
+                suite = SUITE_NAMES[(i + place[name]) % len(SUITE_NAMES)]
                 cells.append(Cell(benchmark, int(seed), name, i, suite, scene))
     return sorted(cells)
 
@@ -158,7 +167,10 @@ class RowFile:
 
     def canonical(self) -> None:
         """Rewrite the file in cell order (same bytes for any worker count and interruption)."""
-        rows = sorted(self.rows.values(), key=lambda r: (r["perturbation"], r["episode"]))
+        rows = sorted(
+            self.rows.values(),
+            key=lambda r: (r["perturbation"], r["episode"], r.get("suite", "")),
+        )
         atomic_write_text(self.path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
 
 
