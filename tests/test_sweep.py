@@ -136,6 +136,41 @@ def test_the_selected_budget_and_overrides_reach_training(tmp_path) -> None:
         assert (vla["lr"], vla["steps"], vla["overrides"]) == (3e-4, 50, {"dim": 64, "chunk": 8})
         ablation = sweep.selected(p, "no_gac")
         assert (ablation["steps"], ablation["overrides"]) == (50, {})
+        assert sweep.selected(p, "base_oft") is None  # swept by nobody: the train section
+    finally:
+        import shutil
+
+        shutil.rmtree(p.results_dir, ignore_errors=True)
+
+
+def test_the_oracle_control_trains_with_base_ofts_selection(tmp_path) -> None:
+    """base_oft_oracle is not swept: it takes Base OFT's lr, steps and width (its point's
+    overrides), so it differs from the Base OFT it is compared with in oracle_maps only."""
+    from progal.models.configuration import tuned_as
+    from progal.utils.io import atomic_write_json
+
+    assert tuned_as("base_oft_oracle") == "base_oft" and tuned_as("no_gac") == "progal"
+    assert tuned_as("base_vla") == "base_vla"  # its own model: tuned only by its own sweep
+    data = {
+        "name": f"oracle-{tmp_path.name}",
+        "seeds": [0],
+        "cores": 1,
+        "device": "cpu",
+        "variants": ["base_oft", "base_oft_oracle", "base_vla"],
+        "train": {"steps": 100},
+        "sweep": {"variants": ["base_oft"]},
+    }
+    p = profile_from_dict(data)
+    try:
+        with pytest.raises(ConfigError, match="sweeps base_oft"):
+            sweep.selected(p, "base_oft_oracle")
+        atomic_write_json(
+            sweep.sweep_dir(p, "base_oft") / "best.json",
+            {"lr": 3e-4, "width": 128, "chunk": 8, "steps": 50},
+        )
+        oft, oracle = sweep.selected(p, "base_oft"), sweep.selected(p, "base_oft_oracle")
+        assert oracle == oft and oracle["overrides"] == {"dim": 128, "chunk": 8}
+        assert sweep.selected(p, "base_vla") is None
     finally:
         import shutil
 

@@ -58,15 +58,13 @@ def sweep_grid(variant):
 
 
 def selection(wc):
-    """The best.json a variant's training reads: its own sweep's, or for a variant of the
-    full model that is not swept, the full model's (progal.training.sweep.selected)."""
-    from progal.models.configuration import ProgalConfig
+    """The best.json a variant's training reads: its own sweep's, or, when it is not swept,
+    that of the variant it is tuned as (progal.models.configuration.tuned_as: the full model
+    for its ablations, Base OFT for its oracle control; progal.training.sweep.selected)."""
+    from progal.models.configuration import tuned_as
 
-    if wc.variant in SWEPT:
-        return [f"{RESULTS}/sweep/{wc.variant}/best.json"]
-    if "progal" in SWEPT and isinstance(variant_config(wc.variant), ProgalConfig):
-        return [f"{RESULTS}/sweep/progal/best.json"]
-    return []
+    source = wc.variant if wc.variant in SWEPT else tuned_as(wc.variant)
+    return [f"{RESULTS}/sweep/{source}/best.json"] if source in SWEPT else []
 
 
 rule sweep_point:

@@ -376,6 +376,21 @@ def trained_as(variant: str) -> str:
     return SHARED_NETWORK.get(variant, variant)
 
 
+#: Variants that are not tuned on their own and train with another variant's selected
+#: hyperparameters (:func:`progal.training.sweep.selected`): the image baselines' control
+#: differs from Base OFT in its input only (``oracle_maps``), so it takes Base OFT's learning
+#: rate, steps and width, and differs from it in exactly what its name says.
+TUNED_AS: dict[str, str] = {"base_oft_oracle": "base_oft"}
+
+
+def tuned_as(variant: str) -> str:
+    """The variant whose sweep selection ``variant`` trains with when it is not swept itself:
+    :data:`TUNED_AS`, else the full model for every variant of it, else itself."""
+    if variant in TUNED_AS:
+        return TUNED_AS[variant]
+    return "progal" if variant_config(variant).of_full_model else variant
+
+
 @dataclass(frozen=True)
 class VariantInfo:
     """What a variant changes against the full model, and the paper's row it stands for."""

@@ -21,7 +21,9 @@ reads records only; a point recorded before that is scored from its snapshots, a
 it ties at the highest success (the one place the loss decides), which a clone without the
 ``.pt`` files gets back with ``sweep-point --restore``. ``progal train`` then trains every seed
 of the variant with the selected lr, width and chunk for the selected number of steps; a
-variant of the full model that is not swept itself trains for the full model's selected budget.
+variant that is not swept itself trains with the selection of the variant it is tuned as
+(:func:`progal.models.configuration.tuned_as`): the full model's budget for its ablations, Base
+OFT's lr, steps and width for its oracle-perception control.
 
 Layout: ``results/<profile>/sweep/validation_demos/<suite>/`` the validation demos and
 ``results/<profile>/sweep/validation_arrays.pt`` their arrays;
@@ -111,18 +113,18 @@ def sweep_dir(profile: Profile, variant: str) -> Path:
 
 
 def selected(profile: Profile, variant: str) -> dict | None:
-    """What ``variant`` trains with: ``{"lr", "steps", "overrides"}`` from its own sweep, or
-    for a variant of the full model that is not swept, the full model's lr and steps; None
-    when nothing is swept for it (then the profile's ``train`` section applies). A clear error
-    when the sweep should have run and has not."""
-    from progal.models.configuration import variant_config
+    """What ``variant`` trains with: ``{"lr", "steps", "overrides"}`` from its own sweep, or,
+    when it is not swept, from the sweep of the variant it is tuned as
+    (:func:`progal.models.configuration.tuned_as`: the full model for its ablations, whose
+    point overrides are none; Base OFT for its oracle-perception control, whose width comes
+    with it); None when nothing is swept for it (then the profile's ``train`` section applies).
+    A clear error when the sweep should have run and has not."""
+    from progal.models.configuration import tuned_as
 
     swept = profile.sweep.variants
-    source = variant
-    if variant not in swept:
-        if not (variant_config(variant).of_full_model and "progal" in swept):
-            return None
-        source = "progal"
+    source = variant if variant in swept else tuned_as(variant)
+    if source not in swept:
+        return None
     path = sweep_dir(profile, source) / "best.json"
     if not path.exists():
         raise ConfigError(
@@ -131,15 +133,10 @@ def selected(profile: Profile, variant: str) -> dict | None:
             f"or 'progal sweep-select --variant {source} --profile {profile.name}')"
         )
     best = read_json(path)
-    over = (
-        point_overrides(variant, int(best["width"]), int(best["chunk"]))
-        if source == variant
-        else {}
-    )
     return {
         "lr": float(best["lr"]),
         "steps": int(best["steps"]),
-        "overrides": over,
+        "overrides": point_overrides(variant, int(best["width"]), int(best["chunk"])),
         "from": repo_relative(path),
     }
 
