@@ -423,7 +423,8 @@ def test_baselines_drop_only_padding_keys(name: str) -> None:
 def test_predict_chunk_is_what_each_policy_class_decodes_and_acts_on(name: str) -> None:
     """``Policy.predict_chunk`` replaced a per-class branch in the stages above models/: it
     returns exactly what that branch computed (pi_fast's chunk, Base OFT's regressed chunk,
-    Base VLA's greedy bins as a one-step chunk), and ``select_action`` acts on the same chunk."""
+    Base VLA's greedy bins as a chunk of its ``chunk`` steps), and ``select_action`` acts on the
+    same chunk."""
     from progal.models.baselines import from_bins
 
     policy = _make(name).eval()
@@ -434,7 +435,7 @@ def test_predict_chunk_is_what_each_policy_class_decodes_and_acts_on(name: str) 
         if isinstance(cfg, ProgalConfig):
             expected = policy.model(batch)[0]
         elif cfg.policy == "base_vla":
-            expected = from_bins(policy.logits(batch).argmax(-1))[:, None]
+            expected = from_bins(policy.logits(batch).argmax(-1))
         else:
             expected = policy.predict(batch)
     assert torch.equal(chunk, expected) and chunk.shape[0] == 3 and chunk.shape[-1] == 7
@@ -468,3 +469,36 @@ def test_prepare_sets_the_table_and_fits_statistics_only_when_asked(name: str) -
         reference.model.set_input_stats(arrays["instruction_emb"])
     stats = {k: v for k, v in reference.state_dict().items() if "mean" in k or "std" in k}
     assert stats and all(torch.equal(policy.state_dict()[k], v) for k, v in stats.items())
+
+
+def test_base_vla_predicts_and_trains_on_its_chunk() -> None:
+    """Base VLA's ``chunk`` (a sweep axis) is the number of actions it predicts, trains on and
+    returns to execute; its ambiguity score reads the first action's tokens only. Chunk 1
+    (OpenVLA's own, the registered value) is the network it always was: 7 queries."""
+    import dataclasses
+
+    from progal.models.baselines import BaseVLA
+
+    one = variant_config("base_vla")
+    eight = dataclasses.replace(one, chunk=8)
+    torch.manual_seed(0)
+    p1 = BaseVLA(one)
+    torch.manual_seed(0)
+    p8 = BaseVLA(eight)
+    assert p1.backbone.queries.shape[1] == 7 and p8.backbone.queries.shape[1] == 56
+    for p in (p1, p8):
+        p.set_instructions(["pick up the red mug", "put the block on the blue plate"])
+    batch = _batch(eight)  # eight actions a row
+    with torch.no_grad():
+        assert p8.predict_chunk(batch).shape == (3, 8, 7)
+        assert p1.predict_chunk(batch).shape == (3, 1, 7)
+        later = {**batch, "actions": batch["actions"].clone()}
+        later["actions"][:, 5] = -later["actions"][:, 5]  # a later step of the chunk
+        assert p8(later)[0] != p8(batch)[0] and p1(later)[0] == p1(batch)[0]
+        obs = {k: v[0] for k, v in batch.items() if k != "actions"}
+        out = p8.select_action(obs)
+        assert out["action_chunk"].shape == (8, 7)
+        first = p8.logits({k: v[:1] for k, v in batch.items()})[0, 0].log_softmax(-1)
+        entropy = -(first.exp() * first).sum(-1).mean()
+        assert torch.allclose(out["entropy"], entropy)
+        assert torch.allclose(p8.ambiguity_score(batch)[:1], entropy[None])

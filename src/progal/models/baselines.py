@@ -7,9 +7,12 @@ network with no grounding step:
   is a 256-way classification over uniform bins on [-1, 1] (the ``pd_ee_delta_pose`` range),
   trained with cross-entropy. Departure: the 7 action tokens are predicted in parallel from
   7 learned queries instead of autoregressively by a language model, and bins are uniform
-  on the controller's range instead of OpenVLA's 1st-99th percentile bins.
-  Its ambiguity score is the entropy of its action-token distribution; its entity-retrieval
-  score is the attention mass its instruction tokens put on each entity's patches.
+  on the controller's range instead of OpenVLA's 1st-99th percentile bins. ``chunk`` (1,
+  OpenVLA's own, is the registered value; the sweep also tries 8) is how many future actions
+  it predicts at once, 7 tokens each from ``7 * chunk`` queries, executed as a chunk.
+  Its ambiguity score is the entropy of its action-token distribution (the first action's
+  7 tokens, the action about to be executed, whatever the chunk); its entity-retrieval score
+  is the attention mass its instruction tokens put on each entity's patches.
 - :class:`BaseOFT` takes OFT's changes (Kim et al. 2025): a continuous head that regresses a
   chunk of ``chunk`` future actions in parallel with an L1 loss, FiLM language conditioning
   of the visual features, and proprio input.
@@ -22,7 +25,7 @@ Batches (the same keys for every image policy): ``tokens`` (B, 64, token_dim), t
 pretrained backbone's patch tokens of the frame (``encoder="backbone"``, every registered
 baseline; ``rgb`` (B, H, W, 3) uint8 with the from-scratch ``encoder="scratch"``), ``proprio``
 (B, P) float, ``instr_id`` (B,) long into the table given to :meth:`set_instructions`,
-``actions`` (B, K, 7) float (K >= 1; the Base VLA trains on the first step only), and for
+``actions`` (B, K, 7) float (K >= ``chunk``; each policy trains on its first ``chunk``), and for
 ``oracle_maps=True`` (``base_oft_oracle``) ``oracle_maps`` (B, 64, 7): the oracle detector's
 pooled class masks and depth, appended to each token.
 
@@ -190,41 +193,45 @@ class _Monolithic(Policy):
 
 
 class BaseVLA(_Monolithic):
-    """OpenVLA stand-in: 7 action dimensions x 256 bins, cross-entropy."""
+    """OpenVLA stand-in: 7 action dimensions x 256 bins, cross-entropy, for each of the
+    ``chunk`` actions it predicts at once (1: OpenVLA's one step per call)."""
 
     def __init__(self, cfg: MonolithicConfig) -> None:
         super().__init__()
         self.config = self.cfg = cfg
-        self.backbone = _Backbone(cfg, ACTION_DIM, film=False)
+        self.backbone = _Backbone(cfg, ACTION_DIM * cfg.chunk, film=False)
         self.head = nn.Linear(cfg.dim, N_BINS)
 
     def logits(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """(B, chunk, 7, 256): one bin distribution per action dimension and chunk step."""
         out, _, _ = self.backbone(batch)
-        return self.head(out)  # (B, 7, 256)
+        return self.head(out).unflatten(1, (self.cfg.chunk, ACTION_DIM))
 
     def predict_chunk(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        """The greedy action tokens of each row, decoded: a (B, 1, 7) chunk."""
-        return from_bins(self.logits(batch).argmax(-1))[:, None]
+        """The greedy action tokens of each row, decoded: a (B, chunk, 7) chunk."""
+        return from_bins(self.logits(batch).argmax(-1))
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
         logits = self.logits(batch)
-        target = to_bins(batch["actions"][:, 0])
+        target = to_bins(batch["actions"][:, : self.cfg.chunk])
         loss = F.cross_entropy(logits.reshape(-1, N_BINS), target.reshape(-1))
         return loss, {"action_ce": loss.detach()}
 
     @torch.no_grad()
     def select_action(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """One observation (no batch axis) -> greedy action tokens as a (1, 7) chunk, and the
-        action-token entropy (its ambiguity score). One step per call, as OpenVLA."""
+        """One observation (no batch axis) -> greedy action tokens as a (chunk, 7) chunk, and
+        the first action's token entropy (its ambiguity score, :meth:`ambiguity_score`)."""
         logits = self.logits({k: v.unsqueeze(0) for k, v in obs.items()})[0]
-        logp = logits.log_softmax(-1)
+        logp = logits[0].log_softmax(-1)
         entropy = -(logp.exp() * logp).sum(-1).mean()
-        return {"action_chunk": from_bins(logits.argmax(-1))[None], "entropy": entropy}
+        return {"action_chunk": from_bins(logits.argmax(-1)), "entropy": entropy}
 
     @torch.no_grad()
     def ambiguity_score(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Mean entropy (nats) of the 7 action-token distributions: the paper's baseline score."""
-        logp = self.logits(batch).log_softmax(-1)
+        """Mean entropy (nats) of the first action's 7 token distributions: the paper's
+        baseline score (the action about to be executed, so the score means the same for
+        any chunk)."""
+        logp = self.logits(batch)[:, 0].log_softmax(-1)
         return -(logp.exp() * logp).sum(-1).mean(-1)
 
     @torch.no_grad()

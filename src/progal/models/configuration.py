@@ -209,8 +209,9 @@ class MonolithicConfig:
     """Sizes of a monolithic image policy: the Base VLA and Base OFT baselines.
 
     One network reads patch tokens, instruction tokens and proprio (no grounding step);
-    ``policy`` picks the head: ``base_vla`` (7 x 256 bins, cross-entropy, one step) or
-    ``base_oft`` (a continuous chunk of ``chunk`` actions, L1, FiLM). ``keypoints`` adds a
+    ``policy`` picks the head: ``base_vla`` (7 x 256 bins, cross-entropy, for each of ``chunk``
+    actions; 1, OpenVLA's one step, is its registered value) or ``base_oft`` (a continuous
+    chunk of ``chunk`` actions, L1, FiLM). ``keypoints`` adds a
     spatial-softmax keypoint token to the patch tokens of the from-scratch encoder
     (:class:`progal.models.vision.PatchEncoder`). ``encoder``: ``backbone`` (every registered
     baseline) reads the frozen tokens of the profile's pretrained backbone (``token_dim`` wide,
