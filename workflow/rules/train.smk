@@ -61,10 +61,10 @@ def selection(wc):
     """The best.json a variant's training reads: its own sweep's, or, when it is not swept,
     that of the variant it is tuned as (progal.models.configuration.tuned_as: the full model
     for its ablations, Base OFT for its oracle control; progal.training.sweep.selected)."""
-    from progal.models.configuration import tuned_as
+    from progal.training.sweep import selection_source
 
-    source = wc.variant if wc.variant in SWEPT else tuned_as(wc.variant)
-    return [f"{RESULTS}/sweep/{source}/best.json"] if source in SWEPT else []
+    source = selection_source(wc.variant, SWEPT)
+    return [] if source is None else [f"{RESULTS}/sweep/{source}/best.json"]
 
 
 rule sweep_point:

@@ -192,6 +192,13 @@ class _Monolithic(Policy):
             self.set_input_stats(arrays["q"])
 
 
+def first_action_entropy(logits: torch.Tensor) -> torch.Tensor:
+    """(B,): the mean entropy (nats) of the first action's 7 token distributions of Base VLA's
+    ``(B, chunk, 7, 256)`` logits (its ambiguity score)."""
+    logp = logits[:, 0].log_softmax(-1)
+    return -(logp.exp() * logp).sum(-1).mean(-1)
+
+
 class BaseVLA(_Monolithic):
     """OpenVLA stand-in: 7 action dimensions x 256 bins, cross-entropy, for each of the
     ``chunk`` actions it predicts at once (1: OpenVLA's one step per call)."""
@@ -221,18 +228,16 @@ class BaseVLA(_Monolithic):
     def select_action(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """One observation (no batch axis) -> greedy action tokens as a (chunk, 7) chunk, and
         the first action's token entropy (its ambiguity score, :meth:`ambiguity_score`)."""
-        logits = self.logits({k: v.unsqueeze(0) for k, v in obs.items()})[0]
-        logp = logits[0].log_softmax(-1)
-        entropy = -(logp.exp() * logp).sum(-1).mean()
-        return {"action_chunk": from_bins(logits.argmax(-1)), "entropy": entropy}
+        logits = self.logits({k: v.unsqueeze(0) for k, v in obs.items()})
+        entropy = first_action_entropy(logits)[0]
+        return {"action_chunk": from_bins(logits[0].argmax(-1)), "entropy": entropy}
 
     @torch.no_grad()
     def ambiguity_score(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """Mean entropy (nats) of the first action's 7 token distributions: the paper's
         baseline score (the action about to be executed, so the score means the same for
         any chunk)."""
-        logp = self.logits(batch)[:, 0].log_softmax(-1)
-        return -(logp.exp() * logp).sum(-1).mean(-1)
+        return first_action_entropy(self.logits(batch))
 
     @torch.no_grad()
     def entity_attention(self, batch: dict[str, torch.Tensor], masks: torch.Tensor) -> torch.Tensor:

@@ -112,6 +112,16 @@ def sweep_dir(profile: Profile, variant: str) -> Path:
     return profile.results_dir / "sweep" / variant
 
 
+def selection_source(variant: str, swept) -> str | None:
+    """The swept variant whose ``best.json`` ``variant`` trains with: itself when swept, else
+    the variant it is tuned as (:func:`progal.models.configuration.tuned_as`); None when that
+    is not swept either. :func:`selected` and the workflow's ``train_policy`` input read it."""
+    from progal.models.configuration import tuned_as
+
+    source = variant if variant in swept else tuned_as(variant)
+    return source if source in swept else None
+
+
 def selected(profile: Profile, variant: str) -> dict | None:
     """What ``variant`` trains with: ``{"lr", "steps", "overrides"}`` from its own sweep, or,
     when it is not swept, from the sweep of the variant it is tuned as
@@ -119,11 +129,8 @@ def selected(profile: Profile, variant: str) -> dict | None:
     point overrides are none; Base OFT for its oracle-perception control, whose width comes
     with it); None when nothing is swept for it (then the profile's ``train`` section applies).
     A clear error when the sweep should have run and has not."""
-    from progal.models.configuration import tuned_as
-
-    swept = profile.sweep.variants
-    source = variant if variant in swept else tuned_as(variant)
-    if source not in swept:
+    source = selection_source(variant, profile.sweep.variants)
+    if source is None:
         return None
     path = sweep_dir(profile, source) / "best.json"
     if not path.exists():
