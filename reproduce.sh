@@ -7,7 +7,8 @@
 #   ./reproduce.sh doctor              versions, render device, CPU threads, CUDA
 #   ./reproduce.sh table ID            regenerate one table   (./reproduce.sh targets lists them)
 #   ./reproduce.sh figure ID           regenerate one figure
-#   ./reproduce.sh paper               build the replication report (paper/) to PDF
+#   ./reproduce.sh paper               build the replication report (paper/main.tex) from the
+#                                      results, to PDF where pdflatex is installed
 #   ./reproduce.sh targets             list tables and figures, and which are built
 #   ./reproduce.sh unlock              clear the workflow lock a killed run left behind
 #   ./reproduce.sh --cluster slurm ... run the workflow through Snakemake's SLURM executor
@@ -48,7 +49,7 @@ while [ $# -gt 0 ]; do
     --cluster) [ $# -ge 2 ] || usage_error "--cluster needs a name (slurm)"; CLUSTER=$2; shift 2 ;;
     --cluster=*) CLUSTER=${1#*=}; shift ;;
     --update-committed) UPDATE_COMMITTED=1; shift ;;
-    -h|--help|help) sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help|help) sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     --) shift; POSITIONAL+=("$@"); break ;;
     run|test|doctor|table|figure|paper|targets|unlock)
       if [ -z "$VERB_GIVEN" ]; then
@@ -271,7 +272,10 @@ case "$VERB" in
     ;;
   paper)
     bootstrap
-    [ -f paper/main.tex ] || die "the replication report is not built yet (paper/main.tex does not exist); ./reproduce.sh targets lists what is"
-    snakemake_run build_paper
+    [ -f paper/main.tex ] || die "the replication report has no source (paper/main.tex does not exist)"
+    # the report reads the tables and figures already written (it reruns no stage: a missing
+    # one is an error naming the ./reproduce.sh table|figure ID that writes it)
+    say "building the replication report (paper/main.tex) from the '$PROFILE' profile's results: progal paper"
+    progal paper --profile "$PROFILE"
     ;;
 esac

@@ -39,6 +39,7 @@ COMMAND_MODULES = [
     "progal.evaluation.commands",
     "progal.evaluation.eval_commands",
     "progal.theory.commands",
+    "progal.reporting.paper",
 ]
 
 

@@ -78,3 +78,22 @@ for _target in REPORT_TARGETS:
 rule reports:
     input:
         [f"{RESULTS}/notebooks/{t.stem}.ipynb" for t in REPORT_TARGETS],
+
+
+# The replication report (paper/main.tex, progal.reporting.paper): every table and figure it
+# names, from the notebooks' files; compiled to PDF where pdflatex is installed.
+# `./reproduce.sh paper` runs it; it is not part of `all`, which needs no TeX.
+rule build_paper:
+    input:
+        rules.reports.input,
+        "paper/main.tex",
+        "paper/departures.md",
+        "paper/reproducibility.md",
+    output:
+        f"{RESULTS}/paper/build.json",
+    log:
+        f"{LOGS}/paper.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/paper.tsv"
+    shell:
+        "progal paper --profile {CONFIGFILE} > {log} 2>&1"
