@@ -94,6 +94,7 @@ def test_build_writes_every_table_and_note(results_copy):
     for name in ("run.tex", "budget.tex", "variants.tex", *(f"md/{n}.tex" for n in P.NOTES)):
         assert (out / name).stat().st_size > 0
     assert r"\newcommand{\ProgalMachine}" in (out / "run.tex").read_text()
+    assert "hours of wall time on 2 cores" in (out / "budget.tex").read_text()
     # the robustness table keeps the notebook's cells: its first row's variant is there
     assert "progal" in (out / "tables" / "robustness-robustness.tex").read_text()
     assert json.loads((out / "build.json").read_text())["profile"] == "default"

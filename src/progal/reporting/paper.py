@@ -382,7 +382,16 @@ def budget_tex(results_dir: Path) -> str:
         return r"\emph{No compute ledger: run} \texttt{progal budget} \emph{first.}" + "\n"
     names = ("rule", "jobs", "measured CPU h", "estimated CPU h", "unpriced jobs")
     header = [r"\textbf{" + h + "}" for h in names]
-    return "{\\scriptsize\n" + longtable(header, rows, width=0.8) + "}\n"
+    table = "{\\scriptsize\n" + longtable(header, rows, width=0.8) + "}\n"
+    record = json.loads((results_dir / "budget.json").read_text())
+    total = next((s for s in record["summary"] if s["rule"] == "[total]"), None)
+    if total is None or "wall_h_lower_bound" not in total:
+        return table
+    return table + (
+        f"The ledger's total, {total['cpu_h']:.1f} CPU hours, is at least "
+        f"{total['wall_h_lower_bound']:.1f} hours of wall time on {record['cores']} cores, "
+        "without the jobs no estimate prices.\n"
+    )
 
 
 def variants_tex() -> str:
