@@ -362,13 +362,14 @@ def budget_rows(results_dir: Path) -> list[list[str]]:
     return rows
 
 
-def run_tex(profile_name: str, results_dir: Path) -> str:
-    """``run.tex``: macros for the profile, the commit, the machine and the results folder."""
+def run_tex(profile_name: str, results_dir: Path, built_at: str) -> str:
+    """``run.tex``: macros for the profile, the commit (``built_at``), the machine and the
+    results folder."""
     found = machines(results_dir)
     machine = "; ".join(escape(m) for m in found) or "not recorded (no latency results)"
     lines = [
         r"\newcommand{\ProgalProfile}{" + escape(profile_name) + "}",
-        r"\newcommand{\ProgalCommit}{\texttt{" + escape(commit()) + "}}",
+        r"\newcommand{\ProgalCommit}{\texttt{" + escape(built_at) + "}}",
         r"\newcommand{\ProgalMachine}{" + machine + "}",
         r"\newcommand{\ProgalResults}{\texttt{" + escape(repo_relative(results_dir)) + "}}",
     ]
@@ -416,6 +417,7 @@ def build(profile, compile_pdf: bool = True) -> dict:
     """Write the report's generated sources for ``profile`` and, where TeX is installed and
     ``compile_pdf``, compile it; returns the build record (also ``paper/build.json``)."""
     results_dir = profile.results_dir
+    built_at = commit()  # before this build rewrites its own files
     if not MAIN_TEX.exists():
         raise ConfigError(f"{repo_relative(MAIN_TEX)} does not exist: the report has no source")
     found = includes(MAIN_TEX.read_text())
@@ -433,12 +435,12 @@ def build(profile, compile_pdf: bool = True) -> dict:
         atomic_write_text(
             out / "md" / f"{name}.tex", markdown_to_latex(note.read_text(), drop_title=True)
         )
-    atomic_write_text(out / "run.tex", run_tex(profile.name, results_dir))
+    atomic_write_text(out / "run.tex", run_tex(profile.name, results_dir, built_at))
     atomic_write_text(out / "budget.tex", budget_tex(results_dir))
     atomic_write_text(out / "variants.tex", variants_tex())
     record = {
         "profile": profile.name,
-        "commit": commit(),
+        "commit": built_at,
         "tables": [repo_relative(i.source(results_dir)) for i in found if i.kind == "table"],
         "figures": [repo_relative(i.source(results_dir)) for i in found if i.kind == "figure"],
         "pdf": None,
