@@ -107,6 +107,7 @@ def test_the_perturbation_notebooks_run_after_the_perturbation_evaluation(repo_r
         ("table_latency", ("eval_latency",)),
         ("table_retrieval", ("eval_retrieval", "eval_language_ignorance")),
         ("table_nominal", ("rollout_nominal",)),
+        ("figure_learning_curves", ("sweep_point", "sweep_select")),
     ],
 )
 @pytest.mark.slow  # a Snakemake dry run: 15-20 s

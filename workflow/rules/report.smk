@@ -31,6 +31,8 @@ _LI = expand(
 )
 _CONDITIONED = [v for v in ("cond_L", "cond_s", "cond_g") if v in VARIANTS]
 NOTEBOOK_INPUTS.update({
+    # every swept variant's selection, so that its sweep points (point.json) are all there
+    "learning-curves": expand(rules.sweep_select.output, variant=SWEPT),
     "nominal": expand(rules.rollout_nominal.output, variant=VARIANTS, seed=SEEDS),
     "cab": _CAB,
     "risk-coverage": _CAB,
