@@ -21,3 +21,5 @@ sweep: {variants: [progal, base_vla, base_oft], lr: [0.001], width: [32], chunk:
 # The theory checks at toy size (their verdicts mean nothing here; the code paths run).
 theory: {sample_sizes: [200], replicates: 3, infonce_trials: 500, bound_trials: 2, power_replicates: 10,
   lipschitz_scenes: 1, boot: 100}
+# The claims' intervals from fewer bootstrap replicates (the default's 2000 take about a minute).
+report: {boot: 100}

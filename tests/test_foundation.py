@@ -471,3 +471,19 @@ def test_readme_maps_every_built_target_to_its_notebook() -> None:
             )
             assert row is not None, f"README's table lacks target {target.id}"
             assert f"`{target.stem}.py`" in row, f"{target.id}: README names another notebook"
+
+
+def test_a_notebook_gets_the_profile_settings_its_parameters_cell_declares():
+    from progal.config import load_profile
+    from progal.workflow.commands import notebook_parameters
+    from progal.workflow.targets import TARGETS
+
+    smoke = load_profile("smoke")
+    claims = notebook_parameters(TARGETS["claims"], smoke)
+    assert claims == {
+        "results_dir": "results/smoke",
+        "out_dir": "results/smoke/claims",
+        "boot": smoke.report.boot,
+    }
+    assert "boot" not in notebook_parameters(TARGETS["robustness"], smoke)
+    assert load_profile("default").report.boot == 2000  # the committed claims' replicates

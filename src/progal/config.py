@@ -244,6 +244,24 @@ class TheoryConfig:
 
 
 @dataclass(frozen=True)
+class ReportConfig:
+    """What the notebooks compute from the results (:mod:`progal.reporting`), passed to each
+    notebook that declares the parameter (:func:`progal.workflow.commands.notebook_parameters`).
+
+    Args:
+        boot: bootstrap replicates of each claim's interval (the claims notebook,
+            :func:`progal.reporting.ours.ours_from_results`); seeded, so the same files give
+            the same intervals.
+    """
+
+    boot: int = 2000
+
+    def __post_init__(self) -> None:
+        if self.boot < 1:
+            raise ConfigError(f"report.boot={self.boot!r}: give 1 or more")
+
+
+@dataclass(frozen=True)
 class SweepConfig:
     """The recorded tuning of the trained variants on validation scenes: hyperparameters and
     the training budget (:mod:`progal.training.sweep`).
@@ -319,6 +337,7 @@ class Profile:
     sweep: SweepConfig = field(default_factory=SweepConfig)
     backbone: BackboneConfig = field(default_factory=BackboneConfig)
     theory: TheoryConfig = field(default_factory=TheoryConfig)
+    report: ReportConfig = field(default_factory=ReportConfig)
 
     def __post_init__(self) -> None:
         from progal.models.configuration import VARIANTS

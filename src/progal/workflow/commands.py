@@ -92,10 +92,7 @@ def run_notebook(target, profile):  # -> Path
 
     out = profile.results_dir / "notebooks" / f"{target.stem}.ipynb"
     out.parent.mkdir(parents=True, exist_ok=True)
-    params = {
-        "results_dir": repo_relative(profile.results_dir),
-        "out_dir": repo_relative(profile.results_dir / target.id),
-    }
+    params = notebook_parameters(target, profile)
     # matplotlib stamps a PDF with its creation time unless SOURCE_DATE_EPOCH says which:
     # the kernel inherits it, so a redrawn figure has the same bytes when its data does
     os.environ.setdefault("SOURCE_DATE_EPOCH", "0")
@@ -131,6 +128,30 @@ def run_notebook(target, profile):  # -> Path
         atomic_write_json(out.with_suffix(".timing.json"), timing)
         os.replace(partial, out)
     return out
+
+
+#: The profile's settings a notebook receives when its parameters cell declares them.
+PROFILE_PARAMETERS = {"boot": lambda profile: profile.report.boot}
+
+
+def notebook_parameters(target, profile) -> dict:
+    """What papermill passes to ``target``'s notebook: the profile's results directory, the
+    target's output directory, and each :data:`PROFILE_PARAMETERS` entry its parameters cell
+    declares (papermill's ``inspect_notebook``), so that a notebook never receives a
+    parameter it does not read."""
+    import jupytext
+    import papermill
+
+    from progal.config import repo_relative
+
+    params = {
+        "results_dir": repo_relative(profile.results_dir),
+        "out_dir": repo_relative(profile.results_dir / target.id),
+    }
+    source = jupytext.reads(target.source.read_text(), fmt="py:percent")
+    declared = papermill.inspect_notebook(source)
+    params.update({k: get(profile) for k, get in PROFILE_PARAMETERS.items() if k in declared})
+    return params
 
 
 #: The clock readings papermill and the kernel stamp on a notebook and on each cell.

@@ -228,6 +228,15 @@ properties:
       power_replicates: {type: integer, minimum: 1, default: 200}
       lipschitz_scenes: {type: integer, minimum: 1, default: 10}
       boot: {type: integer, minimum: 1, default: 2000}
+  report:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: >
+      What the notebooks compute from the results (progal.config.ReportConfig), passed to each
+      notebook that declares the parameter: the claims' bootstrap replicates.
+    properties:
+      boot: {type: integer, minimum: 1, default: 2000}
   sweep:
     type: object
     default: {}
