@@ -14,7 +14,8 @@ render: {resolution: 64}
 demos: {episodes_per_suite: 2, workers: 1}
 train: {steps: 4, batch_size: 16}
 eval: {episodes_per_cell: 1, perturbation_episodes: 1, breakdown_episodes: 1, retrieval_frames: 50, li_scenes: 1, li_instructions: 2,
-  perturbation_levels: [5], latency_episodes: 4, cab_instructions: 2, max_steps: 16}
+  perturbation_levels: [5], latency_episodes: 4, cab_instructions: 2, max_steps: 16,
+  workers: 1}
 backbone: {steps: 4, max_frames: 32, channels: [8, 8, 16]}
 sweep: {variants: [progal, base_vla, base_oft], lr: [0.001], width: [32], chunk: [1],
   curve: [2, 4], episodes_per_suite: 1}

@@ -111,6 +111,11 @@ class EvalConfig:
             4-step policies fail every episode, so each one ran to the limit, rendering
             each frame, and that was most of the profile's time; a capped episode is cut
             (truncated) like one that reaches the limit.
+        workers: worker processes of each perturbation evaluation (``progal eval
+            --workers``, the workflow rule's threads). An evaluation task is one env's
+            episodes of one suite and perturbation, so its rows do not depend on it; the
+            smoke profile's tiny evaluations run one each, two of them side by side, rather
+            than each paying for a second worker's start-up.
     """
 
     episodes_per_cell: int = 2
@@ -123,8 +128,11 @@ class EvalConfig:
     latency_episodes: int = 100
     cab_instructions: int = 0
     max_steps: int = 0
+    workers: int = 2
 
     def __post_init__(self) -> None:
+        if self.workers < 1:
+            raise ConfigError(f"eval.workers={self.workers}: give 1 or more")
         if self.max_steps < 0:
             raise ConfigError(
                 f"eval.max_steps={self.max_steps}: 0 (each suite's limit) or a positive cap"

@@ -20,7 +20,7 @@ rule eval_perturbations:
         f"{LOGS}/eval/perturbations_{{variant}}.log",
     benchmark:
         f"{RESULTS}/benchmarks/eval_perturbations_{{variant}}.tsv"
-    threads: 2
+    threads: config["eval"]["workers"]
     shell:
         "progal eval --benchmark perturbations --variant {wildcards.variant} --split evaluation "
         "--final --workers {threads} --profile {CONFIGFILE} --json > {output}.part 2> {log} "
@@ -38,7 +38,7 @@ rule eval_camera_recalibrated:
         f"{LOGS}/eval/perturbations_recalibrated_{{variant}}.log",
     benchmark:
         f"{RESULTS}/benchmarks/eval_camera_recalibrated_{{variant}}.tsv"
-    threads: 2
+    threads: config["eval"]["workers"]
     shell:
         "progal eval --benchmark perturbations --variant {wildcards.variant} --split evaluation "
         "--only camera --recalibrated --final --workers {threads} --profile {CONFIGFILE} --json "

@@ -208,6 +208,13 @@ properties:
         description: >
           A cap on every evaluation episode's env steps (0 = each suite's own limit, 400 for
           Long and 200 for the others; profiles that report numbers keep 0).
+      workers:
+        type: integer
+        minimum: 1
+        default: 2
+        description: >
+          Worker processes (and the workflow's threads) of each perturbation evaluation; the
+          rows do not depend on it.
   theory:
     type: object
     default: {}
