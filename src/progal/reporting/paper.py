@@ -176,6 +176,13 @@ def longtable(header: list[str], rows: list[list[str]], width: float = 0.98) -> 
     return "\n".join(lines) + "\n"
 
 
+def small_table(header: list[str], rows: list[list[str]], width: float = 0.98) -> str:
+    """:func:`longtable` in ``\\scriptsize`` with a bold header (``header`` already LaTeX):
+    the form of every table of the report."""
+    bold = [r"\textbf{" + h + "}" for h in header]
+    return "{\\scriptsize\n" + longtable(bold, rows, width) + "}\n"
+
+
 def markdown_to_latex(text: str, drop_title: bool = False) -> str:
     """LaTeX of a markdown note: its headings become ``\\subsection`` and below (the note is
     one section of the report), lists, block quotes, tables (as :func:`longtable`), inline
@@ -221,8 +228,7 @@ def markdown_to_latex(text: str, drop_title: bool = False) -> str:
         elif t == "tr_close" and table is not None:
             table.append(row)
         elif t == "table_close" and table is not None:
-            header = [r"\textbf{" + c + "}" for c in table[0]]
-            out.append("{\\scriptsize\n" + longtable(header, table[1:]) + "}\n")
+            out.append(small_table(table[0], table[1:]))
             table = None
     return "".join(out)
 
@@ -294,9 +300,8 @@ def table_tex(csv_path: Path) -> str:
             f"{repo_relative(csv_path)} is not a readable table ({err}): rebuild it with "
             f"./reproduce.sh table {csv_path.parent.name}"
         ) from None
-    header = [r"\textbf{" + escape(c) + "}" for c in frame.columns]
     rows = [[cell(v) for v in r] for r in frame.itertuples(index=False)]
-    return "{\\scriptsize\n" + longtable(header, rows) + "}\n"
+    return small_table([escape(c) for c in frame.columns], rows)
 
 
 def missing_sources(found: list[Include], results_dir: Path) -> list[str]:
@@ -334,20 +339,28 @@ def machines(results_dir: Path) -> list[str]:
     return sorted({m for m in frame.get("machine", []) if m})
 
 
-def budget_rows(results_dir: Path) -> list[list[str]]:
-    """The compute ledger per workflow rule (``progal budget``'s ``budget.json``): jobs, the
-    CPU seconds measured by the runs that made the results, those estimated for jobs whose
-    run was not timed, and the rules no estimate prices."""
+def read_budget(results_dir: Path) -> dict | None:
+    """``progal budget``'s ``budget.json`` (None when there is none); one clear error when it
+    is not a budget record."""
     path = results_dir / "budget.json"
     if not path.exists():
-        return []
+        return None
     try:
-        summary = json.loads(path.read_text())["summary"]
+        record = json.loads(path.read_text())
+        if not isinstance(record["summary"], list) or not isinstance(record["cores"], int):
+            raise TypeError("summary must be a list and cores an integer")
     except (json.JSONDecodeError, KeyError, TypeError) as err:
         raise ConfigError(
             f"{repo_relative(path)} is not a budget record ({err}): rebuild it with "
             "progal budget --profile PROFILE"
         ) from None
+    return record
+
+
+def budget_rows(summary: list[dict]) -> list[list[str]]:
+    """The compute ledger per workflow rule (the ``summary`` of ``budget.json``): jobs, the
+    CPU seconds measured by the runs that made the results, those estimated for jobs whose
+    run was not timed, and the rules no estimate prices."""
     rows = []
     for s in summary:
         rows.append(
@@ -377,14 +390,12 @@ def run_tex(profile_name: str, results_dir: Path, built_at: str) -> str:
 
 
 def budget_tex(results_dir: Path) -> str:
-    """``budget.tex``: the compute ledger (:func:`budget_rows`) as a table."""
-    rows = budget_rows(results_dir)
-    if not rows:
+    """``budget.tex``: the compute ledger (:func:`budget_rows`) as a table, and its total."""
+    record = read_budget(results_dir)
+    if record is None:
         return r"\emph{No compute ledger: run} \texttt{progal budget} \emph{first.}" + "\n"
-    names = ("rule", "jobs", "measured CPU h", "estimated CPU h", "unpriced jobs")
-    header = [r"\textbf{" + h + "}" for h in names]
-    table = "{\\scriptsize\n" + longtable(header, rows, width=0.8) + "}\n"
-    record = json.loads((results_dir / "budget.json").read_text())
+    names = ["rule", "jobs", "measured CPU h", "estimated CPU h", "unpriced jobs"]
+    table = small_table(names, budget_rows(record["summary"]), width=0.8)
     total = next((s for s in record["summary"] if s["rule"] == "[total]"), None)
     if total is None or "wall_h_lower_bound" not in total:
         return table
@@ -400,9 +411,8 @@ def variants_tex() -> str:
     from progal.models.commands import variant_rows
 
     rows = variant_rows()
-    header = [r"\textbf{" + escape(k) + "}" for k in rows[0]]
     body = [[escape(str(v)) for v in r.values()] for r in rows]
-    return "{\\scriptsize\n" + longtable(header, body) + "}\n"
+    return small_table([escape(k) for k in rows[0]], body)
 
 
 # ---------------------------------------------------------------------------------------------
