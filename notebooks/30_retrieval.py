@@ -98,12 +98,16 @@ with pd.option_context("display.max_columns", None, "display.width", 250):
 # the language-ignorance index per instruction type (Simple, Spatial, Relational) of every
 # variant the plan runs, and the paper's four rows ("reported"). It shows whether SACA's
 # query singles out the instructed entity among entities drawn from other scenes, and how
-# much the first action chunk depends on the instruction. It does not show retrieval for
-# variants without SACA over GSM entities (the image baselines, cond_L, cond_s: no entity
-# logits, so the paper's OpenVLA retrieval cells have no counterpart here), and our Lambda
-# classes an action by the direction of its first chunk (8 sectors), which can only
-# under-state how much the instruction changes it. The retrieval split (validation frames)
-# and the LI split (the evaluation block) differ, as labelled.
+# much the first action chunk depends on the instruction. Retrieval scores the candidates
+# by SACA's logits, and for Base VLA (the OpenVLA row), which has no SACA, by the attention
+# mass its instruction tokens put on each candidate's footprint (the projected box of the
+# GSM entity: a box, not the entity's mask); the candidates are the GSM entities of the
+# learned detector for every main row, so both scorers rank the same entities. The paper
+# does not say how its OpenVLA cells were scored. It does not show retrieval for Base OFT,
+# cond_L or cond_s (no entity scores), and our Lambda classes an action by the direction of
+# its first chunk (8 sectors), which can only under-state how much the instruction changes
+# it. The retrieval split (validation frames) and the LI split (the evaluation block)
+# differ, as labelled.
 
 # %% [markdown]
 # ## Retrieval, every file: in-scene hard negatives and other checkpoints
@@ -126,6 +130,8 @@ else:
             "variant",
             "checkpoint",
             "split",
+            "detector",
+            "scorer",
             "negatives",
             "n",
             "k",

@@ -78,7 +78,8 @@ rule eval_language_ignorance:
 rule eval_retrieval:
     input:
         f"{RESULTS}/checkpoints/{{variant}}/seed{config['seeds'][0]}/policy.pt",
-        rules.sweep_validation.output,
+        lambda wc: validation_arrays(wc.variant),
+        rules.sweep_validation.output,  # the demos' records (Base VLA's nominal camera)
     output:
         f"{RESULTS}/eval/retrieval/{{variant}}.json",
     log:

@@ -3,6 +3,7 @@
 # a verdict decided by a rule in code; the theory notebook draws them. `--report-only`: a
 # verdict that fails is a result (in the file, and in the notebook), not a failed job.
 THEORY_VARIANTS = [v for v in ("progal", "no_gac", "lang_to_fast") if v in config["variants"]]
+assert len({detector_of(variant_config(v)) for v in THEORY_VARIANTS}) <= 1, "one detector"
 THEORY = config["theory"]
 
 
@@ -39,7 +40,8 @@ rule theory_infonce:
 rule theory_trained:
     input:
         unpack(theory_checkpoints),
-        arrays=rules.sweep_validation.output,
+        # the validation frames perceived through the detector the compared variants use
+        arrays=lambda wc: validation_arrays(THEORY_VARIANTS[0]),
         backbone=rules.pretrain_backbone.output,
     output:
         f"{RESULTS}/theory/{{check}}.json",

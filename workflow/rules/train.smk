@@ -96,6 +96,32 @@ rule sweep_validation:
         "progal sweep-validation --profile {CONFIGFILE} > {log} 2>&1"
 
 
+rule validation_arrays_detector:
+    # the same validation demos, E_t perceived through another detector (entity retrieval
+    # reads the arrays of the detector a variant perceives through)
+    input:
+        rules.sweep_validation.output,
+    output:
+        f"{RESULTS}/sweep/validation_arrays_{{detector}}.pt",
+    wildcard_constraints:
+        detector="learned",
+    log:
+        f"{LOGS}/sweep/validation_{{detector}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/validation_arrays_{{detector}}.tsv"
+    shell:
+        "progal sweep-validation --profile {CONFIGFILE} --detector {wildcards.detector} "
+        "> {log} 2>&1"
+
+
+def validation_arrays(variant):
+    """The validation arrays whose E_t come from the detector ``variant`` perceives through."""
+    detector = detector_of(variant_config(variant))
+    if detector == "oracle":
+        return rules.sweep_validation.output[0]
+    return f"{RESULTS}/sweep/validation_arrays_{detector}.pt"
+
+
 rule sweep_select:
     input:
         rules.sweep_validation.output,

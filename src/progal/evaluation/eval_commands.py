@@ -383,20 +383,30 @@ def _configure_retrieval(p: argparse.ArgumentParser) -> None:
     profile=True,
 )
 def retrieval_cmd(args: argparse.Namespace) -> int:
-    from progal.evaluation.retrieval import retrieval_rows
+    """Recall@K on the validation frames whose E_t come from the detector the variant
+    perceives through (:func:`progal.models.configuration.detector_of`: the learned one for the
+    image baselines, whose candidates are then the full model's), scored by SACA's logits or,
+    for Base VLA, by its attention mass (:func:`progal.evaluation.retrieval.retrieval_rows`)."""
+    from progal.evaluation.retrieval import retrieval_rows, scorer_of
     from progal.models.checkpoint import load_checkpoint
-    from progal.training.sweep import load_validation_arrays
+    from progal.models.configuration import detector_of
+    from progal.training.sweep import load_validation_arrays, validation_camera
     from progal.utils.io import atomic_write_json
 
     profile = load_profile(args.profile)
     spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
     policy, _ = load_checkpoint(spec.checkpoint)
+    scorer = scorer_of(policy)  # a clear error before the arrays load
     frames = args.frames or profile.eval.retrieval_frames
-    rows = retrieval_rows(policy, load_validation_arrays(profile), frames)
+    detector = detector_of(policy.config)
+    camera = validation_camera(profile) if scorer == "attention mass" else None
+    arrays = load_validation_arrays(profile, detector)
+    rows = retrieval_rows(policy, arrays, frames, camera=camera)
     out = profile.results_dir / "eval" / "retrieval" / f"{args.variant}.json"
     if args.checkpoint:
         out = out.with_name(f"{args.variant}_{identity['checkpoint_sha256'][:12]}.json")
-    atomic_write_json(out, {**identity, "split": "validation", "rows": rows})
+    meta = {"split": "validation", "detector": detector, "scorer": scorer}
+    atomic_write_json(out, {**identity, **meta, "rows": rows})
     print_table(rows, as_json=args.json, title=f"retrieval, {args.variant}")
     return 0
 

@@ -19,6 +19,7 @@ evaluation             paper tables / figures                variants (when the 
 ``language_ignorance`` tab:core (LI), fig:success_LI         every policy whose Lambda the
                                                              paper discusses
 ``retrieval``          tab:core (R@k)                        the variants with SACA over entities
+                                                             and Base VLA (attention mass)
 ``latency``            tab:latency                           ProGAL and the image baselines
 =====================  ====================================  ===================================
 
@@ -55,7 +56,7 @@ EVALUATIONS: dict[str, tuple[str, ...]] = {
         "base_oft",
     ),
     "camera_recalibrated": ("progal", "progal_oracle"),
-    "retrieval": ("progal", "no_gac", "lang_to_fast", "no_slow"),
+    "retrieval": ("progal", "no_gac", "lang_to_fast", "no_slow", "base_vla"),
     "latency": ("progal", "base_vla", "base_oft"),
 }
 

@@ -37,36 +37,155 @@ def frame_logits(policy: Any, batch: dict[str, torch.Tensor]) -> tuple[torch.Ten
     return q, k, mask
 
 
-def retrieval_rows(
-    policy: Any, arrays: dict[str, torch.Tensor], frames: int = 1000, seed: int = 0
-) -> list[dict]:
-    """Recall@K per (negatives, N, K) over ``frames`` validation frames with a positive."""
-    from progal.evaluation.metrics import recall_at_k
-    from progal.training.data import policy_inputs
+def scorer_of(policy: Any) -> str:
+    """The policy's entity scorer (:meth:`progal.models.policy.Policy.entity_scorer`), or an
+    error for a policy with none (Base OFT, the ProGAL variants without SACA over entities)."""
+    scorer = policy.entity_scorer()
+    if scorer in ("SACA logits", "attention mass"):
+        return scorer
+    raise ConfigError(
+        f"{policy.config.name} has no SACA over GSM entities and no instruction-to-patch "
+        "attention: nothing scores entities for retrieval (progal variants lists the variants)"
+    )
 
-    data = policy_inputs(arrays, policy.config)
-    keep = torch.nonzero(data["positive"] >= 0).squeeze(-1)
+
+def query_frames(arrays: dict[str, Any], frames: int, rng: np.random.Generator) -> torch.Tensor:
+    """Indices into ``arrays`` of ``frames`` validation frames with an alignment pair, drawn once
+    with ``rng`` (sorted): the same frames for every scorer of the same arrays and seed."""
+    keep = torch.nonzero(arrays["positive"] >= 0).squeeze(-1)
     if len(keep) < 2:
         raise ConfigError("fewer than 2 frames with an alignment pair: nothing to retrieve")
-    rng = np.random.default_rng(seed)
     chosen = torch.from_numpy(np.sort(rng.choice(len(keep), min(frames, len(keep)), False)))
-    rows_idx = keep[chosen]
-    batch = {k: v[rows_idx] for k, v in data.items() if torch.is_tensor(v)}
+    return keep[chosen]
+
+
+def frame_inputs(policy: Any, arrays: dict[str, Any], rows: torch.Tensor) -> dict[str, Any]:
+    """The network inputs of ``rows`` of ``arrays`` (:func:`progal.training.data.policy_inputs`
+    on those rows only: a frame with a pair always has an entity, so none is dropped and the
+    batch stays aligned with ``rows``), plus their ``positive`` index."""
+    from progal.training.data import policy_inputs
+
+    picked = {k: v[rows] if torch.is_tensor(v) else v for k, v in arrays.items()}
+    data = policy_inputs(picked, policy.config)
+    batch = {k: v for k, v in data.items() if torch.is_tensor(v)}
+    return {**batch, "positive": picked["positive"]}
+
+
+def box_cover(feats: np.ndarray, calib: dict, width: int, height: int, grid: int) -> np.ndarray:
+    """(..., grid * grid): the share of each image patch (row-major, as
+    ``adaptive_avg_pool2d(masks, grid).flatten()``) that an entity's footprint covers.
+
+    The footprint is the image bounding box of the entity node's world-frame box (its GSM
+    centroid and extent, :data:`progal.perception.features.SLICES`) projected with the camera
+    ``calib`` (OpenCV ``intrinsic_cv``, world-to-camera ``extrinsic_cv``), clipped to the image;
+    an entity with a corner behind the camera covers nothing. A box, not the entity's mask:
+    the arrays keep E_t, not the frames' segmentation (departure, stated with the results)."""
+    from progal.perception.features import SLICES
+
+    feats = np.asarray(feats, np.float64)
+    k = np.asarray(calib["intrinsic_cv"], np.float64)
+    ext = np.asarray(calib["extrinsic_cv"], np.float64)[:3, :4]
+    centre, half = feats[..., SLICES["centroid"]], feats[..., SLICES["extent"]] / 2
+    signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, 8).T
+    corners = centre[..., None, :] + signs * half[..., None, :]  # (..., 8, 3)
+    cam = corners @ ext[:, :3].T + ext[:, 3]
+    z = cam[..., 2]
+    front = (z > 0).all(-1)
+    z = np.where(z > 0, z, 1.0)
+    u = (k[0, 0] * cam[..., 0] / z + k[0, 2]) / width
+    v = (k[1, 1] * cam[..., 1] / z + k[1, 2]) / height
+    edges = np.arange(grid + 1) / grid
+
+    def overlap(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:  # (..., grid) share per cell
+        lo, hi = np.clip(lo, 0, 1)[..., None], np.clip(hi, 0, 1)[..., None]
+        return np.clip(np.minimum(hi, edges[1:]) - np.maximum(lo, edges[:-1]), 0, None) * grid
+
+    cols, rows = overlap(u.min(-1), u.max(-1)), overlap(v.min(-1), v.max(-1))
+    cover = rows[..., :, None] * cols[..., None, :]  # (..., grid rows (v), grid cols (u))
+    return np.where(front[..., None], cover.reshape(*cover.shape[:-2], grid * grid), 0.0)
+
+
+def saca_scores(policy: Any, batch: dict[str, torch.Tensor]) -> tuple:
+    """SACA's logits q.K_i / sqrt(d) (paper eq. 5) as the three parts of :func:`_rows`: the true
+    candidate's score per query, the scores of query ``i`` against the true candidates of
+    frames ``js``, and the in-scene scores (B, N) with -inf on padding."""
     q, k, mask = frame_logits(policy, batch)
     d = q.shape[-1]
-    pos = batch["positive"]
-    ar = torch.arange(len(pos))
-    pos_key = k[ar, pos]  # (B, d)
-    episode = arrays["episode"][rows_idx].numpy()
+    pos_key = k[torch.arange(len(q)), batch["positive"]]  # (B, d)
+    own = np.array([float(q[i] @ pos_key[i]) / d**0.5 for i in range(len(q))])
+    scene = ((k @ q.unsqueeze(-1)).squeeze(-1) / d**0.5).masked_fill(~mask, float("-inf"))
+    return own, lambda i, js: ((pos_key[js] @ q[i]) / d**0.5).numpy(), scene
+
+
+@torch.no_grad()
+def attention_scores(
+    policy: Any, batch: dict[str, torch.Tensor], cover: torch.Tensor, chunk: int = 256
+) -> tuple:
+    """Base VLA's retrieval score, the parts of :func:`saca_scores`: the attention mass of its
+    instruction tokens on each candidate's patches (:meth:`BaseVLA.patch_attention`, weighted
+    by :func:`box_cover`). A candidate from another frame is its footprint there, laid on the
+    query frame's attention: where that scene's target was. ``cover`` (B, N, P) holds the
+    frames' own entities (zero on padding)."""
+    att = torch.cat(
+        [
+            policy.patch_attention({k: v[i : i + chunk] for k, v in batch.items()}).double()
+            for i in range(0, len(cover), chunk)
+        ]
+    )
+    pos_cover = cover[torch.arange(len(cover)), batch["positive"]]  # (B, P)
+    own = (pos_cover * att).sum(-1).numpy()
+    scene = (cover @ att.unsqueeze(-1)).squeeze(-1)
+    scene = scene.masked_fill(~batch["entity_mask"], float("-inf"))
+    return own, lambda i, js: (pos_cover[js] @ att[i]).numpy(), scene
+
+
+def retrieval_rows(
+    policy: Any,
+    arrays: dict[str, Any],
+    frames: int = 1000,
+    seed: int = 0,
+    camera: dict | None = None,
+) -> list[dict]:
+    """Recall@K per (negatives, N, K) over ``frames`` validation frames with a positive: from
+    SACA's logits for a policy with SACA over GSM entities, from the attention mass on each
+    entity's footprint for Base VLA (``camera``: the frames' nominal calibration). Both read
+    the same frames, candidates and marginal draws for the same arrays and seed."""
+    scorer = scorer_of(policy)
+    rng = np.random.default_rng(seed)
+    rows_idx = query_frames(arrays, frames, rng)
+    if scorer == "attention mass":
+        if camera is None:
+            raise ConfigError("attention-mass retrieval needs the frames' nominal camera")
+        policy.eval()
+        policy.prepare(arrays, fit_stats=False)  # the validation instruction table
+        height, width = arrays["rgb"].shape[1:3]
+        batch = frame_inputs(policy, arrays, rows_idx)
+        feats = arrays["entity_feats"][rows_idx].numpy()
+        grid = policy.backbone.patches.grid
+        cover = torch.from_numpy(box_cover(feats, camera, width, height, grid))
+        cover = cover * arrays["entity_mask"][rows_idx][..., None]
+        batch["entity_mask"] = arrays["entity_mask"][rows_idx]
+        parts = attention_scores(policy, batch, cover)
+        pos = batch["positive"]
+    else:
+        batch = frame_inputs(policy, arrays, rows_idx)
+        pos = batch["positive"]
+        parts = saca_scores(policy, batch)
+    return _rows(*parts, pos, arrays["episode"][rows_idx].numpy(), rng)
+
+
+def _rows(own, against, scene: torch.Tensor, pos: torch.Tensor, episode, rng) -> list[dict]:
+    """Recall@K rows from a scorer's parts (:func:`saca_scores`)."""
+    from progal.evaluation.metrics import recall_at_k
+
     out = []
-    # marginal pool: e+ keys of frames from other episodes, a fixed draw per query
+    # marginal pool: e+ of frames from other episodes, a fixed draw per query
     marginal = np.zeros((len(pos), POOL + 1))
     for i in range(len(pos)):
         others = np.flatnonzero(episode != episode[i])
         pool = rng.choice(others, min(POOL, len(others)), replace=False)
-        logits = (pos_key[pool] @ q[i]) / d**0.5
-        marginal[i, 0] = float(q[i] @ pos_key[i]) / d**0.5
-        marginal[i, 1 : len(pool) + 1] = logits.numpy()
+        marginal[i, 0] = own[i]
+        marginal[i, 1 : len(pool) + 1] = against(i, pool)
     for kk, n in CELLS:
         out.append(
             {
@@ -78,7 +197,7 @@ def retrieval_rows(
             }
         )
     # hard: the same frame's other entities
-    scene = ((k @ q.unsqueeze(-1)).squeeze(-1) / d**0.5).masked_fill(~mask, float("-inf"))
+    mask = torch.isfinite(scene)
     valid = mask.sum(-1).numpy()
     for n in sorted({int(v) for v in valid if v >= 2}):
         sel = np.flatnonzero(valid == n)

@@ -239,6 +239,21 @@ class BaseVLA(_Monolithic):
         any chunk)."""
         return first_action_entropy(self.logits(batch))
 
+    def entity_scorer(self) -> str:
+        """The attention mass on each entity's patches (:meth:`entity_attention`)."""
+        return "attention mass"
+
+    @torch.no_grad()
+    def patch_attention(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """(B, grid * grid): the last layer's head-averaged attention of the instruction tokens
+        on each image patch (row-major over the patch grid), averaged over the valid tokens.
+        Its sum over the patches is at most 1 (the rest goes to text, proprio and queries)."""
+        _, maps, p = self.backbone(batch, weights=True)
+        _, tmask = self.backbone.instruction(batch["instr_id"])
+        grid = self.backbone.patches.grid
+        att = maps[-1][:, p : p + tmask.shape[1], : grid * grid]  # text queries -> patch keys
+        return (att * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)
+
     @torch.no_grad()
     def entity_attention(self, batch: dict[str, torch.Tensor], masks: torch.Tensor) -> torch.Tensor:
         """Attention mass of the instruction tokens on each entity's patches, (B, n_entities).
@@ -246,12 +261,8 @@ class BaseVLA(_Monolithic):
         ``masks``: (B, n, H, W) boolean entity masks at image resolution; a patch belongs to an
         entity in proportion to the fraction of its pixels the mask covers.
         """
-        _, maps, p = self.backbone(batch, weights=True)
-        _, tmask = self.backbone.instruction(batch["instr_id"])
-        grid = self.backbone.patches.grid
-        att = maps[-1][:, p : p + tmask.shape[1], : grid * grid]  # text queries -> patch keys
-        att = (att * tmask[..., None]).sum(1) / tmask.sum(1, keepdim=True).clamp(min=1)
-        cover = F.adaptive_avg_pool2d(masks.float(), grid).flatten(2)  # (B, n, P)
+        att = self.patch_attention(batch)
+        cover = F.adaptive_avg_pool2d(masks.float(), self.backbone.patches.grid).flatten(2)
         return (cover * att[:, None]).sum(-1)
 
 

@@ -593,6 +593,11 @@ class ProgalPolicy(Policy):
     Without SACA (``cond_L``, ``cond_s``) L_GAC is 0 and there is no entropy.
     """
 
+    def entity_scorer(self) -> str | None:
+        """SACA's logits q.K_i / sqrt(d) (eq. 5) when SACA attends over GSM entities."""
+        cfg = self.model.cfg
+        return "SACA logits" if cfg.has_saca and cfg.key_source == "entities" else None
+
     def __init__(self, cfg: ProgalConfig) -> None:
         super().__init__()
         self.config = cfg

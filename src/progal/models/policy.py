@@ -59,3 +59,9 @@ class Policy(nn.Module, ABC):
         """The instruction table the batches' ``instr_id`` index (a rollout's: its episode's
         one instruction). A no-op by default: a policy that reads the sentence embedding L of
         each row (the ProGAL variants) keeps no table."""
+
+    def entity_scorer(self) -> str | None:
+        """How the policy scores GSM entities for entity retrieval (tab:core,
+        :mod:`progal.evaluation.retrieval`): ``"SACA logits"``, ``"attention mass"`` (the
+        instruction's attention on an entity's patches), or None when it has no entity score."""
+        return None

@@ -402,6 +402,10 @@ def retrieval_rows(
                         "checkpoint": checkpoint,
                         "status": EVALUATED,
                         "split": doc.get("split", "validation"),
+                        # a file written before both were recorded read the oracle's arrays
+                        # and SACA's logits (the only ones there were)
+                        "detector": doc.get("detector", "oracle"),
+                        "scorer": doc.get("scorer", "SACA logits"),
                         "negatives": r["negatives"],
                         "cell": _cell(r["n"], r["k"]),
                         "n": r["n"],

@@ -73,7 +73,8 @@ def _configure(p: argparse.ArgumentParser) -> None:
         "--arrays",
         type=Path,
         default=None,
-        help="bound/bottleneck: validation arrays (default: the sweep's)",
+        help="bound/bottleneck: validation arrays (default: the learned detector's, "
+        "progal sweep-validation --detector learned)",
     )
     p.add_argument(
         "--backbone",

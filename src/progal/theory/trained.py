@@ -2,7 +2,9 @@
 
 The checks (:mod:`progal.theory.bound`, :mod:`progal.theory.bottleneck`,
 :mod:`progal.theory.lipschitz`) read a checkpoint and the profile's validation arrays (frames
-of expert demos on validation scenes, ``progal sweep``'s ``validation_arrays.pt``) and write
+of expert demos on validation scenes, E_t perceived through the learned detector as the
+compared variants perceive: ``progal sweep-validation --detector learned``'s
+``validation_arrays_learned.pt``) and write
 one JSON per check with its provenance: the checkpoint's path and sha256, the arrays', the
 sample size, the seed and the commit the code ran at.
 """
@@ -20,7 +22,7 @@ from progal.config import REPO_ROOT, git_commit, repo_relative
 from progal.utils.io import file_digest
 
 RESULTS = REPO_ROOT / "results" / "default"
-VALIDATION_ARRAYS = RESULTS / "sweep" / "validation_arrays.pt"
+VALIDATION_ARRAYS = RESULTS / "sweep" / "validation_arrays_learned.pt"
 BACKBONE = RESULTS / "checkpoints" / "backbone" / "backbone.pt"
 # Where the workflow writes each variant's trained policy (the default sweep point).
 POINT = "lr0.001_w128_c8"

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import re
 from pathlib import Path
@@ -519,34 +520,87 @@ def snapshot_path(out: Path, steps: int, cap: int) -> Path:
     return out / ("policy.pt" if steps == cap else f"policy_s{steps}.pt")
 
 
-def validation_arrays_path(profile: Profile) -> Path:
-    return profile.results_dir / "sweep" / "validation_arrays.pt"
+#: The detector of the sweep's validation arrays: the baselines' validation loss reads only
+#: their backbone tokens, q_t and actions, so their E_t come from the oracle.
+SWEEP_DETECTOR = "oracle"
 
 
-def load_validation_arrays(profile: Profile) -> dict:
+def validation_arrays_path(profile: Profile, detector: str = SWEEP_DETECTOR) -> Path:
+    """The validation demos' arrays with E_t from ``detector``: ``validation_arrays.pt`` for
+    the sweep's own (the oracle's), ``validation_arrays_<detector>.pt`` otherwise (entity
+    retrieval reads those of the detector a variant perceives through)."""
+    name = "validation_arrays" + ("" if detector == SWEEP_DETECTOR else f"_{detector}")
+    return profile.results_dir / "sweep" / f"{name}.pt"
+
+
+def load_validation_arrays(profile: Profile, detector: str = SWEEP_DETECTOR) -> dict:
     """The cached arrays of the validation demos, or an error that names the command."""
     import torch
 
-    vpath = validation_arrays_path(profile)
+    vpath = validation_arrays_path(profile, detector)
     if not vpath.exists():
+        flag = "" if detector == SWEEP_DETECTOR else f" --detector {detector}"
         raise ConfigError(
             f"{vpath} does not exist: run 'progal sweep-validation --profile "
-            f"{profile.name}' (rule sweep_validation) first"
+            f"{profile.name}{flag}' (rule sweep_validation) first"
         )
     return torch.load(vpath, weights_only=False)
+
+
+def validation_demos_dir(profile: Profile) -> Path:
+    return profile.results_dir / "sweep" / "validation_demos"
+
+
+def validation_camera(profile: Profile) -> dict:
+    """The nominal camera calibration of the validation demos (``nominal_camera`` of every
+    episode's record; the camera is fixed, and an error says so when the records disagree)."""
+    import numpy as np
+
+    metas = [
+        index.parent / shard["json"]
+        for index in sorted(validation_demos_dir(profile).glob("*/index.json"))
+        for shard in read_json(index)["shards"]
+    ]
+    cams = {
+        json.dumps(ep["nominal_camera"], sort_keys=True)
+        for path in metas
+        for ep in read_json(path)["episodes"]
+    }
+    if len(cams) != 1:
+        raise ConfigError(
+            f"the validation demos in {validation_demos_dir(profile)} hold {len(cams)} nominal "
+            "cameras (one expected): run 'progal sweep-validation --profile "
+            f"{profile.name}' to record them"
+        )
+    return {k: np.asarray(v) for k, v in json.loads(cams.pop()).items()}
+
+
+def _configure_validation(p: argparse.ArgumentParser) -> None:
+    from progal.perception.features import DETECTOR_KINDS
+
+    p.add_argument(
+        "--detector",
+        choices=DETECTOR_KINDS,
+        default=SWEEP_DETECTOR,
+        help="what the arrays' GSM perceives through (oracle: the sweep's own arrays; "
+        "learned: those entity retrieval reads for the variants that perceive through it)",
+    )
 
 
 @command(
     "sweep-validation",
     "expert demos on the sweep's validation scenes, and their arrays",
+    _configure_validation,
     table=True,
     profile=True,
 )
 def sweep_validation_cmd(args: argparse.Namespace) -> int:
     """Record the scripted expert on exactly the validation scenes the sweep rolls out on
     (``episodes_per_suite`` seeds per suite from VALIDATION_SEED_BASE + 10,000 x sweep seed),
-    without executed-action noise, and cache their training arrays (images included): the
-    held-out set of :func:`validation_loss`. Resumes like ``progal demos``."""
+    without executed-action noise, and cache their training arrays (images included), their
+    E_t perceived through ``--detector``: the oracle's are the held-out set of
+    :func:`validation_loss`, the learned detector's those of entity retrieval. Resumes like
+    ``progal demos`` (a second detector reuses the recorded demos)."""
     import torch
 
     from progal.envs.demos import DemoSettings, collect_demos
@@ -561,7 +615,7 @@ def sweep_validation_cmd(args: argparse.Namespace) -> int:
     sw = profile.sweep
     if not sw.variants:
         raise ConfigError(f"profile {profile.name!r} has no sweep section")
-    root = profile.results_dir / "sweep" / "validation_demos"
+    root = validation_demos_dir(profile)
     settings = DemoSettings(resolution=profile.render.resolution, noise_fraction=0.0)
     offset = VALIDATION_SEED_BASE + 10_000 * sw.seed
     rows = []
@@ -577,13 +631,12 @@ def sweep_validation_cmd(args: argparse.Namespace) -> int:
             }
         )
     dirs = [root / s for s in SUITE_NAMES]
-    # the baselines' validation loss reads only the backbone tokens, q_t and actions of these
-    # arrays; their E_t (unused by the baselines) comes from the oracle
     arrays = build_training_arrays(
-        dirs, chunk=CHUNK, with_images=True, detector="oracle", backbone=backbone_path(profile)
+        dirs, chunk=CHUNK, with_images=True, detector=args.detector, backbone=backbone_path(profile)
     )
     arrays["source"] = repr({"demos": [repo_relative(d) for d in dirs], "seed_offset": offset})
-    atomic_save(validation_arrays_path(profile), lambda p: torch.save(arrays, p))
+    out = validation_arrays_path(profile, args.detector)
+    atomic_save(out, lambda p: torch.save(arrays, p))
     print_table(rows, as_json=args.json, title=f"validation demos in {repo_relative(root)}")
     return 0
 
