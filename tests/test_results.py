@@ -184,11 +184,12 @@ def test_retrieval_reads_own_and_other_checkpoints_with_wilson_over_queries(tmp_
     low, high = proportion_confint(25, 50, method="wilson")
     assert (first["low"], first["high"]) == pytest.approx((low, high))
     assert first["split"] == "validation" and first["cell"] == "N=8 R@1"
-    table = core_table(rows, [], ["progal", "base_vla", "no_gsm"])
+    table = core_table(rows, [], ["progal", "base_vla", "no_gsm", "base_oft"])
     assert table[0]["N=32 R@1"] == 0.5 and table[0]["paper_row"] == CORE_PAPER_ROWS["progal"]
-    assert table[1]["retrieval"] == "not applicable: no SACA over GSM entities"
+    assert table[1]["retrieval"] == "not in the retrieval plan (evaluation/plan.py)"
     assert table[1]["N=8 R@1"] is None and table[1]["paper_row"] == "OpenVLA"
     assert table[2]["retrieval"].startswith("not applicable")  # no_gsm: SACA over patches
+    assert table[3]["retrieval"].startswith("not applicable: no entity scores")
 
 
 def _li_file(root, variant: str, seed: int, classes: list[tuple[str, ...]]) -> dict:

@@ -580,8 +580,9 @@ def _no_retrieval(variant: str) -> str:
     from progal.models.configuration import variant_config
 
     cfg = variant_config(variant)
-    if not getattr(cfg, "has_saca", False) or getattr(cfg, "key_source", "") != "entities":
-        return "not applicable: no SACA over GSM entities"
+    saca = getattr(cfg, "has_saca", False) and getattr(cfg, "key_source", "") == "entities"
+    if not saca and cfg.policy != "base_vla":  # Base VLA scores by its attention mass
+        return "not applicable: no entity scores (no SACA over GSM entities, not Base VLA)"
     return "not in the retrieval plan (evaluation/plan.py)"
 
 
