@@ -593,15 +593,15 @@ class ProgalPolicy(Policy):
     Without SACA (``cond_L``, ``cond_s``) L_GAC is 0 and there is no entropy.
     """
 
-    def entity_scorer(self) -> str | None:
-        """SACA's logits q.K_i / sqrt(d) (eq. 5) when SACA attends over GSM entities."""
-        cfg = self.model.cfg
-        return "SACA logits" if cfg.has_saca and cfg.key_source == "entities" else None
-
     def __init__(self, cfg: ProgalConfig) -> None:
         super().__init__()
         self.config = cfg
         self.model = ProgalModel(cfg)
+
+    def entity_scorer(self) -> str | None:
+        """SACA's logits q.K_i / sqrt(d) (eq. 5) when SACA attends over GSM entities."""
+        cfg = self.model.cfg
+        return "SACA logits" if cfg.has_saca and cfg.key_source == "entities" else None
 
     def prepare(self, arrays: Mapping[str, Any], *, fit_stats: bool) -> None:
         """The statistics of L (``fit_stats``, :meth:`ProgalModel.set_input_stats`) from every
