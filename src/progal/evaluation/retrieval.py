@@ -158,18 +158,17 @@ def retrieval_rows(
             raise ConfigError("attention-mass retrieval needs the frames' nominal camera")
         policy.eval()
         policy.prepare(arrays, fit_stats=False)  # the validation instruction table
+    batch = frame_inputs(policy, arrays, rows_idx)
+    pos = batch["positive"]
+    if scorer == "attention mass":
         height, width = arrays["rgb"].shape[1:3]
-        batch = frame_inputs(policy, arrays, rows_idx)
         feats = arrays["entity_feats"][rows_idx].numpy()
         grid = policy.backbone.patches.grid
         cover = torch.from_numpy(box_cover(feats, camera, width, height, grid))
         cover = cover * arrays["entity_mask"][rows_idx][..., None]
         batch["entity_mask"] = arrays["entity_mask"][rows_idx]
         parts = attention_scores(policy, batch, cover)
-        pos = batch["positive"]
     else:
-        batch = frame_inputs(policy, arrays, rows_idx)
-        pos = batch["positive"]
         parts = saca_scores(policy, batch)
     return _rows(*parts, pos, arrays["episode"][rows_idx].numpy(), rng)
 
