@@ -37,7 +37,8 @@ from progal.reporting.claims import (
     load_ours,
     write_claims,
 )
-from progal.reporting.ours import ours_from_results
+from progal.reporting.ours import VARIANT_OF_ROW, ours_from_results
+from progal.reporting.results import nominal_success
 from progal.utils.io import atomic_write_json
 
 # %% tags=["parameters"]
@@ -88,3 +89,27 @@ with pd.option_context("display.max_rows", None, "display.max_colwidth", 70):
 # (7B OpenVLA and OpenVLA-OFT+ against small models trained here: see the README and
 # paper/baselines.md), nor any check of the paper against itself (that is the audit, 60_audit).
 # A verdict judges our effect against the paper's effect, not our levels against its levels.
+
+# %% [markdown]
+# ## Reading the language-ignorance rows beside success
+#
+# Lambda measures how much the instruction moves the first action, not whether the task gets
+# done: a policy that fails nearly every episode can still have a high or a low Lambda. The
+# "3x-4x" rows compare two policies' Lambda, so they are read beside the nominal success of
+# both (final rollouts on the evaluation scenes, every suite and seed pooled, Wilson 95%).
+
+# %%
+li_policies = {row: VARIANT_OF_ROW[row] for row in ("ProGAL-VLA", "OpenVLA")}
+beside = pd.DataFrame(nominal_success(results_dir, list(li_policies.values())))
+beside.insert(0, "row", list(li_policies))
+li_claims = table[table.claim.str.startswith("li-factor")]
+with pd.option_context("display.max_colwidth", 70):
+    display(li_claims[["claim", "paper", "ours", "ours_low", "ours_high", "verdict"]])
+    display(beside)
+
+# %% [markdown]
+# **Caption.** The "3x-4x" claims (ratio of Lambda, OpenVLA / ProGAL, per instruction type)
+# and the nominal success of the two policies behind each ratio. It shows whether the
+# reference policy's instruction insensitivity comes with competent behaviour or with a policy
+# that does not do the task; it does not change the verdicts, which follow the pre-stated
+# rule on Lambda alone.
