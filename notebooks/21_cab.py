@@ -100,7 +100,8 @@ with pd.option_context("display.max_columns", None, "display.width", 250):
 
 # %% [markdown]
 # **Caption.** Ambiguity detection (AUROC, AUPR, FPR@95), calibration (ECE, top-label, 15
-# bins, in percent; "-" where the gate's score is not a probability), selective prediction
+# bins, in percent; "-" where the gate's score is not a probability, such as Base VLA's raw
+# action-token entropy, and then Total is "-" too: it averages all seven), selective prediction
 # (Cov@95, AURC: acting on the least ambiguous instructions first) and the clarify decision
 # (Clar@Ambig, Unambig SR at the gate's threshold chosen on val) of every evaluated (variant,
 # gate), and the paper's four rows ("reported"). The split each row was scored on is in its
