@@ -69,6 +69,11 @@ for variant, part in rows.groupby("variant", sort=False):
             else s
         )
     )
+machines = sorted(set(done.machine))
+if len(machines) > 1:
+    print(f"NOT comparable across variants: timed on {len(machines)} machines {machines}")
+elif machines:
+    print(f"every variant timed on one machine: {machines[0]}")
 
 # %% [markdown]
 # ## The table
@@ -134,7 +139,7 @@ if len(ms):
             label="agent (whole call)",
         )
     ax.set_xlabel("ms per frame (mean)")
-    ax.set_title(f"latency, {ms.machine.iloc[0]}", fontsize=8)
+    ax.set_title(f"latency, {' / '.join(sorted(set(ms.machine)))}", fontsize=8)
     ax.legend(fontsize=7)
     write_figure(fig, out_dir, "latency")
     plt.show()
