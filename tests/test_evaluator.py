@@ -166,9 +166,24 @@ def test_load_policy_errors() -> None:
         ("nocolon", "package.module:Class"),
         ("no.such.module:X", "cannot import"),
         ("progal.evaluation.protocol:Nope", "has no Nope"),
+        ("progal.evaluation.protocol:load_policy", "has no class load_policy"),
+        ("progal.evaluation.protocol:AgentStep", "lacks reset, act"),
     ]:
         with pytest.raises(ConfigError, match=match):
             load_policy(spec)
+
+
+def test_a_bad_policy_is_refused_before_anything_is_written(tmp_path: Path, capsys) -> None:
+    """`progal eval --policy` checks the class before it plans a cell: one line, exit 2, and
+    no output folder (it used to open the progress bar and make the folder first)."""
+    from progal.cli import main
+
+    out = tmp_path / "rows"
+    args = ["eval", "--benchmark", "nominal", "--profile", "smoke", "--seeds", "0"]
+    assert main([*args, "--policy", "progal.evaluation.protocol:Nope", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "has no Nope" in err[0]
+    assert not out.exists()
 
 
 @pytest.mark.render

@@ -60,6 +60,9 @@ def _subject(args: argparse.Namespace, profile):
     if getattr(args, "variant", None):
         spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
         return spec, identity, args.variant
+    from progal.evaluation.protocol import policy_class
+
+    policy_class(args.policy)  # a bad --policy is refused before anything is planned
     name = args.policy.replace(":", ".")
     return AgentSpec(name, policy=args.policy), {"policy": name}, name
 
@@ -115,10 +118,13 @@ def eval_cmd(args: argparse.Namespace) -> int:
         run_cells,
         summarise,
     )
+    from progal.evaluation.protocol import policy_class
     from progal.seeds import split_base
 
     profile = load_profile(args.profile)
     _check_split(args)
+    if not args.variant:
+        policy_class(args.policy)  # a bad --policy is refused before anything is planned
     seeds = args.seeds if args.seeds is not None else list(profile.seeds)
     sizes = {
         "nominal": profile.eval.episodes_per_cell,

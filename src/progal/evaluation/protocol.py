@@ -68,8 +68,9 @@ class ProtocolAgent:
         return AgentStep(actions, entropy=score() if score is not None else None)
 
 
-def load_policy(spec: str) -> Any:
-    """``package.module:Class`` -> an instance, with one clear error for each way it fails."""
+def policy_class(spec: str) -> type:
+    """``package.module:Class`` -> the class, checked without building it: one clear error for
+    each way it fails, raised before a command plans a cell or makes its output folder."""
     module_name, sep, attr = spec.partition(":")
     if not sep or not module_name or not attr:
         raise ConfigError(f"--policy {spec!r}: write it as package.module:Class")
@@ -78,13 +79,18 @@ def load_policy(spec: str) -> Any:
     except ImportError as err:
         raise ConfigError(f"--policy {spec!r}: cannot import {module_name} ({err})") from None
     cls = getattr(module, attr, None)
-    if cls is None:
-        raise ConfigError(f"--policy {spec!r}: {module_name} has no {attr}")
-    policy = cls()
-    missing = [m for m in ("reset", "act") if not callable(getattr(policy, m, None))]
+    if not isinstance(cls, type):
+        what = "no" if cls is None else "no class"
+        raise ConfigError(f"--policy {spec!r}: {module_name} has {what} {attr}")
+    missing = [m for m in ("reset", "act") if not callable(getattr(cls, m, None))]
     if missing:
         raise ConfigError(f"--policy {spec!r}: {attr} lacks {', '.join(missing)} (see protocol)")
-    return policy
+    return cls
+
+
+def load_policy(spec: str) -> Any:
+    """``package.module:Class`` -> an instance (:func:`policy_class`, then ``Class()``)."""
+    return policy_class(spec)()
 
 
 class ExpertPolicy:
