@@ -140,6 +140,23 @@ def test_seed_bootstrap_resamples_seeds_and_needs_two(tmp_path) -> None:
     assert rb.seed_bootstrap(same, weighted=False) == pytest.approx((0.5, 0.5))  # per task
 
 
+def test_seed_bootstrap_is_the_same_whatever_numpys_global_state() -> None:
+    """rliable draws its resamples from NumPy's global generator, not from ``random_state``:
+    the interval must not depend on what ran before it (it did: two calls on the same counts
+    gave different intervals), and the caller's global state is left as it was."""
+    import numpy as np
+
+    counts = {s: {t: ((s * 7 + i * 3) % 9, 10) for i, t in enumerate("abcdefg")} for s in (0, 1, 2)}
+    first = rb.seed_bootstrap(counts, reps=200)
+    np.random.seed(12345)
+    before = np.random.get_state()[1].copy()
+    assert rb.seed_bootstrap(counts, reps=200) == first
+    assert (np.random.get_state()[1] == before).all()
+    np.random.rand(1000)
+    assert rb.seed_bootstrap(counts, reps=200) == first
+    assert rb.seed_bootstrap(counts, reps=200, seed=1) != first
+
+
 def test_cells_over_several_seeds_carry_the_seed_bootstrap(tmp_path) -> None:
     _rows(tmp_path, "progal", 0, [("camera/fov:5", "goal", 5, [S, S])])
     _rows(tmp_path, "progal", 1, [("camera/fov:5", "goal", 5, [F, F])])

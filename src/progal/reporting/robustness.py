@@ -257,11 +257,20 @@ def seed_bootstrap(
     def statistic(x: np.ndarray) -> np.ndarray:
         return np.array([x.mean(axis=0) @ weights])
 
-    with warnings.catch_warnings():  # arch's RandomState deprecation, not ours
-        warnings.simplefilter("ignore", FutureWarning)
-        _, interval = get_interval_estimates(
-            {"x": rates}, statistic, reps=reps, random_state=np.random.RandomState(seed)
-        )
+    # rliable 1.2's StratifiedBootstrap.update_indices draws its resamples from NumPy's global
+    # generator (np.random.choice) and ignores ``random_state``: without a seeded global state
+    # the interval changed from one call to the next (0.4847-0.5236, then 0.4861-0.5236, for
+    # the same rows). The global state is seeded for the call and put back afterwards.
+    saved = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():  # arch's RandomState deprecation, not ours
+            warnings.simplefilter("ignore", FutureWarning)
+            _, interval = get_interval_estimates(
+                {"x": rates}, statistic, reps=reps, random_state=np.random.RandomState(seed)
+            )
+    finally:
+        np.random.set_state(saved)
     low, high = interval["x"][:, 0]
     return float(low), float(high)
 
