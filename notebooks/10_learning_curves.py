@@ -38,9 +38,9 @@ from progal.reporting.curves import (
 
 # %% tags=["parameters"]
 # The profile's results directory (the points under sweep/ and ablations/, the loss logs).
-results_dir = "results/default"
+results_dir: str = "results/default"
 # Where the tables (CSV, LaTeX) and figures (PNG, PDF) are written.
-out_dir = "results/default/learning-curves"
+out_dir: str = "results/default/learning-curves"
 
 # %%
 out = Path(out_dir)

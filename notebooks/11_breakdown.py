@@ -33,9 +33,9 @@ from progal.reporting import robustness as rb
 
 # %% tags=["parameters"]
 # The profile's results directory (eval/perturbations/evaluation/).
-results_dir = "results/default"
+results_dir: str = "results/default"
 # Where the tables (CSV, LaTeX) and figures (PNG, PDF) are written.
-out_dir = "results/default/breakdown"
+out_dir: str = "results/default/breakdown"
 
 # %%
 out = rb.output_dir(out_dir)

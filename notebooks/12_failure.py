@@ -36,9 +36,9 @@ from progal.reporting import robustness as rb
 
 # %% tags=["parameters"]
 # The profile's results directory (eval/perturbations/evaluation/, rollouts/).
-results_dir = "results/default"
+results_dir: str = "results/default"
 # Where the tables (CSV, LaTeX) and figures (PNG, PDF) are written.
-out_dir = "results/default/failure"
+out_dir: str = "results/default/failure"
 
 # %%
 out = rb.output_dir(out_dir)

@@ -35,9 +35,9 @@ from progal.reporting import robustness as rb
 
 # %% tags=["parameters"]
 # The profile's results directory (eval/perturbations/evaluation/, rollouts/).
-results_dir = "results/default"
+results_dir: str = "results/default"
 # Where the tables (CSV, LaTeX) and figures (PNG, PDF) are written.
-out_dir = "results/default/suites"
+out_dir: str = "results/default/suites"
 
 # %%
 print("the paper's figure:", R.FIGURES_WITHOUT_NUMBERS["fig:libero_robustness"])

@@ -35,9 +35,9 @@ from progal.reporting.results import EVALUATED, ablation_table, fmt, write_figur
 
 # %% tags=["parameters"]
 # The profile's results directory (rollouts/).
-results_dir = "results/default"
+results_dir: str = "results/default"
 # Where the table (CSV, LaTeX) and the figure (PNG, PDF) are written.
-out_dir = "results/default/nominal"
+out_dir: str = "results/default/nominal"
 
 # %%
 rows = pd.DataFrame(ablation_table(results_dir))

@@ -28,9 +28,9 @@ from progal.envs.cab import CAB_PATH, load_cab, stats
 
 # %% tags=["parameters"]
 # The profile's results directory (unused: the benchmark file is shared by every profile).
-results_dir = "results/default"
+results_dir: str = "results/default"
 # Where the table (CSV, LaTeX) is written.
-out_dir = "results/default/cab-stats"
+out_dir: str = "results/default/cab-stats"
 
 # %%
 out = Path(out_dir)

@@ -40,9 +40,9 @@ from progal.reporting.results import (
 
 # %% tags=["parameters"]
 # The profile's results directory (the CAB files are under <results_dir>/eval/cab).
-results_dir = "results/default"
+results_dir: str = "results/default"
 # Where the tables (CSV, LaTeX) are written.
-out_dir = "results/default/cab"
+out_dir: str = "results/default/cab"
 
 # %%
 want = expected(results_dir)

@@ -37,9 +37,9 @@ from progal.reporting.results import cab_curves, expected, write_figure, write_t
 
 # %% tags=["parameters"]
 # The profile's results directory (the CAB rows are under <results_dir>/eval/cab).
-results_dir = "results/default"
+results_dir: str = "results/default"
 # Where the curves (CSV, LaTeX) and the figure (PNG, PDF) are written.
-out_dir = "results/default/risk-coverage"
+out_dir: str = "results/default/risk-coverage"
 
 # %%
 want = expected(results_dir)

@@ -47,9 +47,9 @@ from progal.reporting.results import (
 
 # %% tags=["parameters"]
 # The profile's results directory (the files are under <results_dir>/eval).
-results_dir = "results/default"
+results_dir: str = "results/default"
 # Where the tables (CSV, LaTeX) and the figure (PNG, PDF) are written.
-out_dir = "results/default/retrieval"
+out_dir: str = "results/default/retrieval"
 
 # %%
 want = expected(results_dir)

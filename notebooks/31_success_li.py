@@ -50,9 +50,9 @@ from progal.reporting.results import (
 
 # %% tags=["parameters"]
 # The profile's results directory (rollouts/, ablations/ and eval/language_ignorance/).
-results_dir = "results/default"
+results_dir: str = "results/default"
 # Where the table (CSV, LaTeX) and the figure (PNG, PDF) are written.
-out_dir = "results/default/success-li"
+out_dir: str = "results/default/success-li"
 
 # %%
 want = expected(results_dir)

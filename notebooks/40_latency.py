@@ -39,9 +39,9 @@ from progal.reporting.results import (
 
 # %% tags=["parameters"]
 # The profile's results directory (the latency files are under <results_dir>/eval/latency).
-results_dir = "results/default"
+results_dir: str = "results/default"
 # Where the table (CSV, LaTeX) and the figure (PNG, PDF) are written.
-out_dir = "results/default/latency"
+out_dir: str = "results/default/latency"
 
 # %%
 want = expected(results_dir)

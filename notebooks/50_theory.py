@@ -30,9 +30,9 @@ from IPython.display import display
 
 # %% tags=["parameters"]
 # The profile's results directory (the theory files are under <results_dir>/theory).
-results_dir = "results/default"
+results_dir: str = "results/default"
 # Where the tables (CSV, LaTeX) and figures (PNG, PDF) are written.
-out_dir = "results/default/theory"
+out_dir: str = "results/default/theory"
 
 # %%
 theory = Path(results_dir) / "theory"

@@ -33,12 +33,12 @@ from progal.reporting.audit import audit_table, write_audit
 # The profile's results directory. The audit reads no result of ours; the parameter is kept
 # so that every notebook is called the same way by the workflow.
 results_dir: str = "results/default"
-# Where audit.csv and audit.json are written; None: <results_dir>/audit.
-out_dir: str | None = None
+# Where audit.csv and audit.json are written.
+out_dir: str = "results/default/audit"
 
 # %%
 rows = audit_table()
-out = Path(out_dir) if out_dir else Path(results_dir) / "audit"
+out = Path(out_dir)
 csv_path, json_path = write_audit(out, rows)
 table = pd.DataFrame([asdict(r) for r in rows])
 print(f"{len(table)} checks, {int((~table.agrees).sum())} disagree; wrote {csv_path}, {json_path}")

@@ -44,11 +44,11 @@ from progal.utils.io import atomic_write_json
 # %% tags=["parameters"]
 # The profile's results directory.
 results_dir: str = "results/default"
-# Where claims.csv and claims.json are written; None: <results_dir>/claims.
-out_dir: str | None = None
-# Our numbers per claim id, read from this file; None: computed from results_dir's result
+# Where claims.csv and claims.json are written.
+out_dir: str = "results/default/claims"
+# Our numbers per claim id, read from this file; empty: computed from results_dir's result
 # files and written to <results_dir>/claims/ours.json.
-ours_path: str | None = None
+ours_path: str = ""
 # Bootstrap replicates of each interval (seeded).
 boot: int = 2000
 
@@ -60,7 +60,7 @@ else:
     atomic_write_json(source, ours_from_results(results_dir, boot=boot))
 ours = load_ours(source)
 rows = claims_table(ours)
-out = Path(out_dir) if out_dir else Path(results_dir) / "claims"
+out = Path(out_dir)
 csv_path, json_path = write_claims(out, rows)
 table = pd.DataFrame([asdict(r) for r in rows])
 print(f"{len(ours)} of {len(rows)} claims have a result of ours (from {source})")

@@ -77,7 +77,10 @@ def notebook(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_notebook(target, profile):  # -> Path
+def run_notebook(target, profile, overrides: dict | None = None):  # -> Path
+    """Execute ``target``'s notebook on ``profile``'s results (:func:`notebook_parameters`),
+    with ``overrides`` for parameters its cell declares (a test's, such as the claims
+    notebook's ``ours_path``): the executed copy, its timings beside it."""
     import json
     import os
     import tempfile
@@ -93,6 +96,11 @@ def run_notebook(target, profile):  # -> Path
     out = profile.results_dir / "notebooks" / f"{target.stem}.ipynb"
     out.parent.mkdir(parents=True, exist_ok=True)
     params = notebook_parameters(target, profile)
+    if overrides:
+        unknown = sorted(set(overrides) - set(declared_parameters(target)))
+        if unknown:
+            raise ConfigError(f"{target.source.name} declares no parameter {', '.join(unknown)}")
+        params.update(overrides)
     # matplotlib stamps a PDF with its creation time unless SOURCE_DATE_EPOCH says which:
     # the kernel inherits it, so a redrawn figure has the same bytes when its data does
     os.environ.setdefault("SOURCE_DATE_EPOCH", "0")
@@ -134,22 +142,27 @@ def run_notebook(target, profile):  # -> Path
 PROFILE_PARAMETERS = {"boot": lambda profile: profile.report.boot}
 
 
+def declared_parameters(target) -> dict:
+    """The parameters ``target``'s notebook declares, as papermill's ``inspect_notebook``
+    lists them (name -> inferred type, default, help)."""
+    import jupytext
+    import papermill
+
+    return papermill.inspect_notebook(jupytext.reads(target.source.read_text(), fmt="py:percent"))
+
+
 def notebook_parameters(target, profile) -> dict:
     """What papermill passes to ``target``'s notebook: the profile's results directory, the
     target's output directory, and each :data:`PROFILE_PARAMETERS` entry its parameters cell
     declares (papermill's ``inspect_notebook``), so that a notebook never receives a
     parameter it does not read."""
-    import jupytext
-    import papermill
-
     from progal.config import repo_relative
 
     params = {
         "results_dir": repo_relative(profile.results_dir),
         "out_dir": repo_relative(profile.results_dir / target.id),
     }
-    source = jupytext.reads(target.source.read_text(), fmt="py:percent")
-    declared = papermill.inspect_notebook(source)
+    declared = declared_parameters(target)
     params.update({k: get(profile) for k, get in PROFILE_PARAMETERS.items() if k in declared})
     return params
 
