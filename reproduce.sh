@@ -202,6 +202,8 @@ snakemake_run() {
     say "a stopped run left the workflow locked and nothing runs here now: unlocking it"
     snakemake --snakefile workflow/Snakefile --configfile "$cfg" --cores 1 "${wf[@]}" --unlock >/dev/null
   fi
+  # tests plan a verb's jobs without running them (tests/test_render_and_workflow.py)
+  [ -n "${PROGAL_REPRODUCE_DRY_RUN:-}" ] && set -- "$@" --dry-run
   say "snakemake on profile '$PROFILE' ($cfg), $cores cores: $*"
   # Snakemake leads its own process group (job control on for this one command), recorded in
   # .snakemake/progal-run.pgid so that the next run finds the jobs of a killed one; Ctrl-C and
@@ -268,7 +270,13 @@ case "$VERB" in
   table|figure)
     bootstrap
     progal targets --check "$VERB" "${ARGS[0]}" >/dev/null || exit 2
-    snakemake_run "${VERB}_${ARGS[0]//-/_}"
+    # exactly this one notebook, from the results already on disk (committed or cached): no
+    # upstream job runs, even where Snakemake finds one out of date (in a fresh clone every
+    # ignored cache is missing, and without --allowed-rules it planned 58 jobs, demos and
+    # trainings included, for one table); a result it needs that is missing is an error
+    rule="${VERB}_${ARGS[0]//-/_}"
+    snakemake_run "$rule" --allowed-rules "$rule" \
+      || die "$VERB ${ARGS[0]} was not rebuilt (Snakemake says why above; where it names missing input files, ./reproduce.sh --profile $PROFILE writes them first)"
     ;;
   paper)
     bootstrap

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -98,6 +99,29 @@ def test_the_perturbation_notebooks_run_after_the_perturbation_evaluation(repo_r
     )
     for rule in ("eval_perturbations", "rollout_nominal", "table_robustness"):
         assert rule in out.stdout, f"{rule} is not upstream of the robustness notebook"
+
+
+@pytest.mark.slow  # a Snakemake dry run through reproduce.sh: 20-30 s
+def test_reproduce_table_plans_that_one_notebook_and_nothing_upstream(repo_root) -> None:
+    """``./reproduce.sh table robustness`` on the default profile rebuilds the one notebook
+    from the results on disk: in a checkout without the ignored caches (demos, arrays, seed 1
+    and 2 weights) Snakemake otherwise planned 58 jobs, demos and trainings included."""
+    import os
+
+    env = {**os.environ, "PROGAL_REPRODUCE_DRY_RUN": "1"}
+    out = subprocess.run(
+        [str(repo_root / "reproduce.sh"), "table", "robustness", "--profile", "default"],
+        cwd=repo_root,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    text = out.stdout + out.stderr
+    assert out.returncode == 0, text
+    assert "--allowed-rules table_robustness --dry-run" in text
+    planned = re.findall(r"^rule (\w+):", text, flags=re.M)
+    assert planned == ["table_robustness"], planned
 
 
 @pytest.mark.parametrize(
