@@ -83,3 +83,58 @@ def test_a_limited_split_keeps_both_classes() -> None:
         assert {bool(i["ambiguous"]) for _, i in picked} == {False, True}
         assert [items.index(p) for p in picked] == sorted(items.index(p) for p in picked)
     assert len(limited(items, 10_000)) == len(items)
+
+
+class ScoredExpert:
+    """A reader's policy for CAB through the protocol: the scripted expert (privileged) with a
+    made-up ambiguity score, the number of scene objects of the intended object's category."""
+
+    privileged = True
+
+    def reset(self, instruction: str, camera: dict, env=None) -> None:
+        from progal.evaluation.protocol import ExpertPolicy
+
+        self.expert = ExpertPolicy()
+        self.expert.reset(instruction, camera, env=env)
+        spec = env.unwrapped.episode
+        intended = spec.objects[spec.targets[0]].spec.category
+        self.count = sum(o.spec.category == intended for o in spec.objects)
+
+    def act(self, obs: dict):
+        return self.expert.act(obs)
+
+    def ambiguity(self) -> float:
+        return float(self.count)
+
+
+@pytest.mark.render
+@pytest.mark.slow  # four CAB scenes, two expert picks: about a minute
+def test_a_readers_policy_through_progal_eval_benchmark_cab(tmp_path, capsys) -> None:
+    """``progal eval --benchmark cab --policy``: the rows of CAB's val split through the
+    protocol, the unambiguous ones picked by the expert, and the ``policy_score`` gate row;
+    a policy without ``ambiguity()`` is refused with one line."""
+    import json
+
+    import yaml
+
+    from progal.cli import main
+    from progal.config import REPO_ROOT
+
+    profile = yaml.safe_load((REPO_ROOT / "configs" / "smoke.yaml").read_text())
+    profile["eval"]["max_steps"] = 0  # the expert needs the suite's own episode limit
+    profile["name"] = "smoke-uncapped"
+    (tmp_path / "smoke.yaml").write_text(yaml.safe_dump(profile))
+    base = ["eval", "--benchmark", "cab", "--profile", str(tmp_path / "smoke.yaml")]
+    out = tmp_path / "cab"
+    args = [*base, "--instructions", "4", "--out", str(out), "--json"]
+    assert main([*args, "--policy", "test_cab_eval:ScoredExpert"]) == 0
+    table = json.loads(capsys.readouterr().out)
+    assert [t["gate"] for t in table] == ["policy_score"] and table[0]["n"] == 4
+    doc = json.loads((out / "seed0_val.json").read_text())
+    assert doc["privileged"] is True and len(doc["rows"]) == 4
+    unambiguous = [r for r in doc["rows"] if not r["ambiguous"]]
+    assert len(unambiguous) == 2 and all(r["pick"] == "correct" for r in unambiguous)
+    assert not (out / "seed0_test.json").exists()  # the test split needs --split evaluation
+    expert = "progal.evaluation.protocol:ExpertPolicy"
+    assert main([*base, "--policy", expert, "--out", str(tmp_path / "x")]) == 2
+    assert "ambiguity()" in capsys.readouterr().err and not (tmp_path / "x").exists()

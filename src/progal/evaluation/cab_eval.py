@@ -14,7 +14,10 @@ Gates (:mod:`progal.evaluation.clarify`), each fitted on the ``val`` split and a
 - ``entropy`` (the entropy_only row): a threshold on H_t alone, no calibration of probability;
 - ``calibrated_gamma`` (labelled, never ProGAL's): also reads |Gamma(s_t)|, which is CAB's own
   ambiguity rule applied to the GSM;
-- Base VLA: a threshold on its action-token entropy.
+- Base VLA: a threshold on its action-token entropy;
+- ``policy_score``: a reader's policy through the protocol (:mod:`progal.evaluation.protocol`,
+  ``progal cab-eval --policy`` or ``progal eval --benchmark cab --policy``): a threshold on its
+  own ``ambiguity()`` on the first frame, fitted on val as Base VLA's is.
 
 pi_slow refusals (a template it cannot form, e.g. "the red one and ..." names no category)
 clarify whatever the gate says; they count as clarifications, score 1 (most ambiguous), and
@@ -30,13 +33,17 @@ import numpy as np
 from progal.config import ConfigError
 
 CAB_SPLITS = ("val", "test")
-GATE_ROWS = ("calibrated", "entropy", "calibrated_gamma", "token_entropy")
+GATE_ROWS = ("calibrated", "entropy", "calibrated_gamma", "token_entropy", "policy_score")
 
 
-def gates_for(variant: str) -> list[str]:
+def gates_for(variant: str, policy: bool = False) -> list[str]:
     """The gate rows ``cab-eval`` scores for ``variant``: the token-entropy threshold for the
-    image baselines (no SACA signals), the SACA gates for every other variant."""
-    return [g for g in GATE_ROWS if (g == "token_entropy") == variant.startswith("base_")]
+    image baselines (no SACA signals), the SACA gates for every other variant; for a reader's
+    ``policy`` (``variant`` is then its name), the threshold on its own score."""
+    if policy:
+        return ["policy_score"]
+    saca = [g for g in GATE_ROWS if g != "policy_score"]
+    return [g for g in saca if (g == "token_entropy") == variant.startswith("base_")]
 
 
 def cab_items(split: str, path: Any = None) -> list[tuple[dict, dict]]:
@@ -167,7 +174,7 @@ def gated_scores(gate: str, val: list[dict], test: list[dict]) -> tuple[np.ndarr
     if calibrated:
         model = make_gate(gate).fit(gate_scores(fit_rows), y)
         raw, threshold = model.probability(gate_scores(test)), 0.5
-    elif gate in ("entropy", "token_entropy"):
+    elif gate in ("entropy", "token_entropy", "policy_score"):
         model = EntropyGate().fit(gate_scores(fit_rows), y)
         raw, threshold = gate_scores(test).entropy, float(model.threshold)
     else:

@@ -62,9 +62,15 @@ def _subject(args: argparse.Namespace, profile):
         return spec, identity, args.variant
     from progal.evaluation.protocol import policy_class
 
-    policy_class(args.policy)  # a bad --policy is refused before anything is planned
+    cls = policy_class(args.policy)  # a bad --policy is refused before anything is planned
     name = args.policy.replace(":", ".")
-    return AgentSpec(name, policy=args.policy), {"policy": name}, name
+    return AgentSpec(name, policy=args.policy), _policy_identity(name, cls), name
+
+
+def _policy_identity(name: str, cls: type) -> dict:
+    """A reader's policy in its result files: its name, and whether it reads the simulator's
+    state (its rows are then labelled ``privileged``)."""
+    return {"policy": name, "privileged": bool(getattr(cls, "privileged", False))}
 
 
 def _save_result(
@@ -85,13 +91,23 @@ def _save_result(
 def _configure(p: argparse.ArgumentParser) -> None:
     from progal.evaluation.evaluator import BENCHMARKS
 
-    p.add_argument("--benchmark", choices=BENCHMARKS, default="perturbations", help="what to run")
+    p.add_argument(
+        "--benchmark",
+        choices=(*BENCHMARKS, "cab"),
+        default="perturbations",
+        help="what to run (cab: as progal cab-eval; --split evaluation --final reads CAB's test)",
+    )
     who = p.add_mutually_exclusive_group(required=True)
     who.add_argument("--variant", help="a trained variant of the profile (its checkpoints)")
     who.add_argument("--policy", help="any policy class, package.module:Class (the protocol)")
     p.add_argument("--seeds", type=int, nargs="+", help="training seeds (default: the profile's)")
     p.add_argument("--episodes-per-cell", type=_positive, help="default: the profile's eval size")
     p.add_argument("--only", help="perturbations whose name starts with this (e.g. camera)")
+    p.add_argument(
+        "--instructions",
+        type=_positive,
+        help="cab: only N instructions per split, evenly spaced (default: eval.cab_instructions)",
+    )
     _split_args(p)
     p.add_argument(
         "--recalibrated",
@@ -125,7 +141,11 @@ def eval_cmd(args: argparse.Namespace) -> int:
     _check_split(args)
     if not args.variant:
         policy_class(args.policy)  # a bad --policy is refused before anything is planned
+    if args.instructions and args.benchmark != "cab":
+        raise ConfigError("--instructions counts CAB instructions: give it with --benchmark cab")
     seeds = args.seeds if args.seeds is not None else list(profile.seeds)
+    if args.benchmark == "cab":
+        return _eval_cab(profile, args, seeds if args.variant else [0])
     sizes = {
         "nominal": profile.eval.episodes_per_cell,
         "perturbations": profile.eval.perturbation_episodes,
@@ -172,6 +192,38 @@ def eval_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def _eval_cab(profile, args: argparse.Namespace, seeds: list[int]) -> int:
+    """``progal eval --benchmark cab``: :func:`run_cab` per seed (a policy has one), CAB's val
+    split, and its test split with ``--split evaluation --final``."""
+    from progal.evaluation.evaluator import AgentSpec
+
+    name = args.variant or args.policy.replace(":", ".")
+    tables = []
+    for seed in seeds:
+        if args.variant:
+            spec, identity = _variant_spec(profile, args.variant, seed, False)
+        else:
+            from progal.evaluation.protocol import policy_class
+
+            cls = policy_class(args.policy)
+            spec, identity = AgentSpec(name, policy=args.policy), _policy_identity(name, cls)
+        out = args.out or profile.results_dir / "eval" / "cab" / name
+        final = args.split == "evaluation"
+        table = run_cab(
+            profile,
+            spec,
+            identity,
+            out,
+            seed=seed,
+            final=final,
+            limit=args.instructions,
+            rollout=True,
+        )
+        tables += [{"seed": seed, **t} for t in table]
+    print_table(tables, as_json=args.json, title=f"CAB, {name}")
+    return 0
+
+
 def _variant_spec(profile, variant: str, seed: int, recalibrated: bool, checkpoint=None):
     from progal.evaluation.evaluator import AgentSpec, config_hash
     from progal.models.checkpoint import load_checkpoint
@@ -197,7 +249,7 @@ def _variant_spec(profile, variant: str, seed: int, recalibrated: bool, checkpoi
 
 
 def _configure_cab(p: argparse.ArgumentParser) -> None:
-    _subject_args(p, policies=False)
+    _subject_args(p, policies=True)
     p.add_argument(
         "--limit",
         type=_positive,
@@ -210,43 +262,72 @@ def _configure_cab(p: argparse.ArgumentParser) -> None:
 
 @command(
     "cab-eval",
-    "the Custom Ambiguity Benchmark for a variant: rows per instruction, "
+    "the Custom Ambiguity Benchmark for a variant or any policy: rows per instruction, "
     "gates fitted on val, metrics on test (--final) or on val",
     _configure_cab,
     table=True,
     profile=True,
 )
 def cab_eval_cmd(args: argparse.Namespace) -> int:
+    profile = load_profile(args.profile)
+    spec, identity, name = _subject(args, profile)
+    out = profile.results_dir / "eval" / "cab" / name
+    if args.checkpoint and args.variant:
+        out = out / "other" / identity["checkpoint_sha256"][:12]
+    table = run_cab(
+        profile,
+        spec,
+        identity,
+        out,
+        seed=args.seed,
+        final=args.final,
+        limit=args.limit,
+        rollout=not args.no_rollout,
+    )
+    print_table(table, as_json=args.json, title=f"CAB, {name} seed {args.seed}")
+    return 0
+
+
+def run_cab(profile, spec, identity: dict, out: Path, *, seed: int, final: bool, limit, rollout):
+    """One subject's CAB evaluation (:func:`progal.evaluation.cab_eval.evaluate_cab`): the
+    rows of val (and of test when ``final``) and the metrics of its gate rows, written to
+    ``out/seed<k>_<split>.json`` and ``out/seed<k>_metrics.json``; returns the metrics rows.
+    A reader's policy is scored by its ``ambiguity()`` (the ``policy_score`` gate), so one
+    without it is refused before any scene is built."""
     from progal.evaluation.cab_eval import cab_table, evaluate_cab, gates_for
     from progal.evaluation.evaluator import build_agent
     from progal.utils.io import atomic_write_json
 
-    profile = load_profile(args.profile)
-    spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
+    if spec.policy:
+        from progal.evaluation.protocol import policy_class
+
+        if not callable(getattr(policy_class(spec.policy), "ambiguity", None)):
+            raise ConfigError(
+                f"--policy {spec.policy!r}: CAB scores a policy by its ambiguity() (larger = "
+                f"more ambiguous, read after each act); the class has none (see "
+                f"progal.evaluation.protocol)"
+            )
     agent = build_agent(spec)
-    out = profile.results_dir / "eval" / "cab" / args.variant
-    if args.checkpoint:
-        out = out / "other" / identity["checkpoint_sha256"][:12]
-    splits = ("val", "test") if args.final else ("val",)
+    splits = ("val", "test") if final else ("val",)
     rows = {}
     for split in splits:
         rows[split] = evaluate_cab(
             agent,
             split,
-            rollout=not args.no_rollout,
-            final=args.final,
+            rollout=rollout,
+            final=final,
             resolution=profile.render.resolution,
-            limit=args.limit or profile.eval.cab_instructions or None,
+            limit=limit or profile.eval.cab_instructions or None,
             max_steps=profile.eval.max_steps,
         )
-        atomic_write_json(out / f"seed{args.seed}_{split}.json", {**identity, "rows": rows[split]})
+        atomic_write_json(out / f"seed{seed}_{split}.json", {**identity, "rows": rows[split]})
     target = rows.get("test", rows["val"])
-    table = [cab_table(g, rows["val"], target) for g in gates_for(spec.name)]
+    gates = gates_for(spec.name, policy=bool(spec.policy))
+    table = [cab_table(g, rows["val"], target) for g in gates]
     for t in table:
-        t["scored_on"] = "test" if args.final else "val (the gates' own fitting split)"
-    atomic_write_json(out / f"seed{args.seed}_metrics.json", {**identity, "table": table})
-    print_table(table, as_json=args.json, title=f"CAB, {args.variant} seed {args.seed}")
-    return 0
+        t["scored_on"] = "test" if final else "val (the gates' own fitting split)"
+    atomic_write_json(out / f"seed{seed}_metrics.json", {**identity, "table": table})
+    return table
 
 
 def _configure_li(p: argparse.ArgumentParser) -> None:

@@ -15,7 +15,8 @@ runs in (:func:`progal.evaluation.rollout.run_episode`). A class needs two metho
   ambiguity score.
 
 Optional: ``ambiguity() -> float | None``, read after each ``act`` (larger = more ambiguous; the
-CAB metrics threshold it); ``observe_step(obs)`` after every control step (cheap state
+CAB metrics threshold it, fitted on CAB's val split: ``progal eval --benchmark cab --policy``
+needs it); ``observe_step(obs)`` after every control step (cheap state
 observation, e.g. for gripper events); a class attribute ``privileged = True`` for policies that
 read the simulator's state (``reset`` then also gets ``env=``; their rows are labelled
 privileged), such as :class:`ExpertPolicy`.
