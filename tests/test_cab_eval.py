@@ -138,3 +138,36 @@ def test_a_readers_policy_through_progal_eval_benchmark_cab(tmp_path, capsys) ->
     expert = "progal.evaluation.protocol:ExpertPolicy"
     assert main([*base, "--policy", expert, "--out", str(tmp_path / "x")]) == 2
     assert "ambiguity()" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+def test_gate_scores_keep_twelve_significant_digits_so_ties_do_not_hang_on_the_machine() -> None:
+    """Probabilities one ulp apart near 1 (what BLAS kernels of two machines give for the same
+    rows) are one tie group; small entropies an order of magnitude apart stay ordered."""
+    from progal.evaluation.cab_eval import significant
+
+    near_one = np.array([1 - 2**-52, 1 - 2**-53, 1.0])
+    assert len(set(significant(near_one))) == 1
+    assert list(significant([1e-14, 1e-13, 0.0])) == [1e-14, 1e-13, 0.0]
+    val = _rows([0.1, 0.2, 0.9, 1.0], [False, False, True, True])
+    test = _rows([0.3, 0.3 + 1e-16, 0.3 - 1e-16], [False, True, True])
+    score, _ = gated_scores("entropy", val, test)
+    assert score[0] == score[1] == score[2]
+
+
+def test_rescore_recomputes_the_metrics_file_from_the_rows(tmp_path) -> None:
+    import json
+
+    from progal.evaluation.cab_eval import rescore
+
+    val = _rows([0.1, 0.2, 0.9, 1.0], [False, False, True, True])
+    test = _rows([0.15, 0.95, 0.0], [False, True, True], refused=[False, False, True])
+    ident = {"policy": "progal", "checkpoint_sha256": "ab", "config_hash": "cd"}
+    (tmp_path / "seed0_val.json").write_text(json.dumps({**ident, "rows": val}))
+    (tmp_path / "seed0_test.json").write_text(json.dumps({**ident, "rows": test}))
+    doc = rescore(tmp_path, 0, "progal")
+    assert {k: v for k, v in doc.items() if k != "table"} == ident
+    assert [t["gate"] for t in doc["table"]] == ["calibrated", "entropy", "calibrated_gamma"]
+    want = cab_table("entropy", val, test)
+    assert doc["table"][1] == {**want, "scored_on": "test"}
+    with pytest.raises(ConfigError, match="run progal cab-eval"):
+        rescore(tmp_path, 1, "progal")

@@ -33,6 +33,18 @@ import numpy as np
 from progal.config import ConfigError
 
 CAB_SPLITS = ("val", "test")
+#: Significant digits a gate's score (and its threshold) keeps: scores that differ only in
+#: their last bits (calibrated probabilities within 1e-16 of 1, as many ambiguous instructions
+#: get) are one tie group on every machine. Unrounded, their order was the BLAS kernel's: the
+#: same rows gave AURC 0.30171 on one machine and 0.30199 on another. Significant digits, not
+#: decimals: an entropy of 1e-14 against 1e-13 is an order, not noise.
+SCORE_DIGITS = 12
+
+
+def significant(x: Any, digits: int = SCORE_DIGITS) -> np.ndarray:
+    """``x`` rounded to ``digits`` significant digits (decimal rounding, the same on every
+    machine for the same value)."""
+    return np.array([float(f"{v:.{digits}g}") for v in np.asarray(x, float).ravel()])
 GATE_ROWS = ("calibrated", "entropy", "calibrated_gamma", "token_entropy", "policy_score")
 
 
@@ -163,7 +175,8 @@ def refused(rows: list[dict]) -> np.ndarray:
 
 def gated_scores(gate: str, val: list[dict], test: list[dict]) -> tuple[np.ndarray, float]:
     """Per test row: the gate's ambiguity score (a probability where the gate calibrates) and
-    the threshold it clarifies at, both chosen on ``val``; pi_slow refusals score 1."""
+    the threshold it clarifies at, both chosen on ``val``; pi_slow refusals score 1. Both
+    keep :data:`SCORE_DIGITS` significant digits, so that ties do not depend on the machine."""
     from progal.evaluation.clarify import EntropyGate, make_gate
 
     fit_rows = [r for r, out in zip(val, refused(val), strict=True) if not out]
@@ -180,7 +193,8 @@ def gated_scores(gate: str, val: list[dict], test: list[dict]) -> tuple[np.ndarr
     else:
         raise ConfigError(f"unknown CAB gate {gate!r}: choose one of {GATE_ROWS}")
     top = 1.0 if calibrated else max(float(np.max(raw)), threshold) + 1.0
-    return np.where(refused(test), top, raw), threshold
+    score = significant(np.where(refused(test), top, raw))
+    return score, float(significant([threshold])[0])
 
 
 def cab_table(gate: str, val: list[dict], test: list[dict]) -> dict[str, Any]:
@@ -197,3 +211,27 @@ def cab_table(gate: str, val: list[dict], test: list[dict]) -> dict[str, Any]:
         sum(r["planner_refused"] and r["ambiguous"] for r in test)
     )
     return out
+
+
+def rescore(folder: Any, seed: int, variant: str, policy: bool = False) -> dict[str, Any]:
+    """The metrics file of one CAB evaluation recomputed from its rows on disk
+    (``seed<k>_val.json`` and, when it was read, ``seed<k>_test.json``): every gate row of
+    :func:`cab_table`, with the rows' identity. No scene is built and no policy runs, so a
+    change in how the rows are scored (such as :data:`SCORE_DIGITS`) reaches the committed
+    files without another evaluation."""
+    from pathlib import Path
+
+    from progal.utils.io import read_json
+
+    folder = Path(folder)
+    val_path, test_path = folder / f"seed{seed}_val.json", folder / f"seed{seed}_test.json"
+    if not val_path.exists():
+        raise ConfigError(f"{val_path} does not exist: run progal cab-eval for this seed first")
+    val_doc = read_json(val_path)
+    final = test_path.exists()
+    target = read_json(test_path)["rows"] if final else val_doc["rows"]
+    table = [cab_table(g, val_doc["rows"], target) for g in gates_for(variant, policy)]
+    for t in table:
+        t["scored_on"] = "test" if final else "val (the gates' own fitting split)"
+    identity = {k: v for k, v in val_doc.items() if k != "rows"}
+    return {**identity, "table": table}

@@ -288,6 +288,33 @@ def cab_eval_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def _configure_rescore(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--variant", required=True, help="a variant with CAB rows on disk")
+    p.add_argument("--seeds", type=int, nargs="+", help="training seeds (default: the profile's)")
+
+
+@command(
+    "cab-rescore",
+    "recompute a variant's CAB metrics files from the rows on disk (no scene, no policy)",
+    _configure_rescore,
+    table=True,
+    profile=True,
+)
+def cab_rescore_cmd(args: argparse.Namespace) -> int:
+    from progal.evaluation.cab_eval import rescore
+    from progal.utils.io import atomic_write_json
+
+    profile = load_profile(args.profile)
+    folder = profile.results_dir / "eval" / "cab" / args.variant
+    rows = []
+    for seed in args.seeds if args.seeds is not None else list(profile.seeds):
+        doc = rescore(folder, seed, args.variant)
+        atomic_write_json(folder / f"seed{seed}_metrics.json", doc)
+        rows += [{"seed": seed, **t} for t in doc["table"]]
+    print_table(rows, as_json=args.json, title=f"CAB rescored, {args.variant}")
+    return 0
+
+
 def run_cab(profile, spec, identity: dict, out: Path, *, seed: int, final: bool, limit, rollout):
     """One subject's CAB evaluation (:func:`progal.evaluation.cab_eval.evaluate_cab`): the
     rows of val (and of test when ``final``) and the metrics of its gate rows, written to
