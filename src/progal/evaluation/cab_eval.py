@@ -45,6 +45,8 @@ def significant(x: Any, digits: int = SCORE_DIGITS) -> np.ndarray:
     """``x`` rounded to ``digits`` significant digits (decimal rounding, the same on every
     machine for the same value)."""
     return np.array([float(f"{v:.{digits}g}") for v in np.asarray(x, float).ravel()])
+
+
 GATE_ROWS = ("calibrated", "entropy", "calibrated_gamma", "token_entropy", "policy_score")
 
 
