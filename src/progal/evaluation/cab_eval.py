@@ -230,10 +230,14 @@ def rescore(folder: Any, seed: int, variant: str, policy: bool = False) -> dict[
     if not val_path.exists():
         raise ConfigError(f"{val_path} does not exist: run progal cab-eval for this seed first")
     val_doc = read_json(val_path)
-    final = test_path.exists()
-    target = read_json(test_path)["rows"] if final else val_doc["rows"]
-    table = [cab_table(g, val_doc["rows"], target) for g in gates_for(variant, policy)]
-    for t in table:
-        t["scored_on"] = "test" if final else "val (the gates' own fitting split)"
+    test = read_json(test_path)["rows"] if test_path.exists() else None
     identity = {k: v for k, v in val_doc.items() if k != "rows"}
-    return {**identity, "table": table}
+    return {**identity, "table": metrics_table(gates_for(variant, policy), val_doc["rows"], test)}
+
+
+def metrics_table(gates: list[str], val: list[dict], test: list[dict] | None) -> list[dict]:
+    """One :func:`cab_table` row per gate, fitted on ``val`` and scored on ``test`` (on
+    ``val`` itself when the test split was not read), each saying which split it scored."""
+    scored_on = "test" if test is not None else "val (the gates' own fitting split)"
+    target = test if test is not None else val
+    return [{**cab_table(g, val, target), "scored_on": scored_on} for g in gates]

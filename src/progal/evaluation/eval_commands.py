@@ -55,22 +55,23 @@ def _check_split(args: argparse.Namespace) -> None:
 
 def _subject(args: argparse.Namespace, profile):
     """(agent spec, identity, name) of --variant (its checkpoint) or --policy."""
-    from progal.evaluation.evaluator import AgentSpec
-
     if getattr(args, "variant", None):
         spec, identity = _variant_spec(profile, args.variant, args.seed, False, args.checkpoint)
         return spec, identity, args.variant
+    return _policy_subject(args.policy)
+
+
+def _policy_subject(policy: str):
+    """(agent spec, identity, name) of a reader's ``--policy``: checked before anything is
+    planned; its result files name it and say whether it reads the simulator's state (its
+    rows are then labelled ``privileged``)."""
+    from progal.evaluation.evaluator import AgentSpec
     from progal.evaluation.protocol import policy_class
 
-    cls = policy_class(args.policy)  # a bad --policy is refused before anything is planned
-    name = args.policy.replace(":", ".")
-    return AgentSpec(name, policy=args.policy), _policy_identity(name, cls), name
-
-
-def _policy_identity(name: str, cls: type) -> dict:
-    """A reader's policy in its result files: its name, and whether it reads the simulator's
-    state (its rows are then labelled ``privileged``)."""
-    return {"policy": name, "privileged": bool(getattr(cls, "privileged", False))}
+    cls = policy_class(policy)
+    name = policy.replace(":", ".")
+    identity = {"policy": name, "privileged": bool(getattr(cls, "privileged", False))}
+    return AgentSpec(name, policy=policy), identity, name
 
 
 def _save_result(
@@ -195,20 +196,16 @@ def eval_cmd(args: argparse.Namespace) -> int:
 def _eval_cab(profile, args: argparse.Namespace, seeds: list[int]) -> int:
     """``progal eval --benchmark cab``: :func:`run_cab` per seed (a policy has one), CAB's val
     split, and its test split with ``--split evaluation --final``."""
-    from progal.evaluation.evaluator import AgentSpec
-
-    name = args.variant or args.policy.replace(":", ".")
+    if args.policy:
+        spec, identity, name = _policy_subject(args.policy)
+    else:
+        name = args.variant
+    out = args.out or profile.results_dir / "eval" / "cab" / name
+    final = args.split == "evaluation"
     tables = []
     for seed in seeds:
         if args.variant:
             spec, identity = _variant_spec(profile, args.variant, seed, False)
-        else:
-            from progal.evaluation.protocol import policy_class
-
-            cls = policy_class(args.policy)
-            spec, identity = AgentSpec(name, policy=args.policy), _policy_identity(name, cls)
-        out = args.out or profile.results_dir / "eval" / "cab" / name
-        final = args.split == "evaluation"
         table = run_cab(
             profile,
             spec,
@@ -321,7 +318,7 @@ def run_cab(profile, spec, identity: dict, out: Path, *, seed: int, final: bool,
     ``out/seed<k>_<split>.json`` and ``out/seed<k>_metrics.json``; returns the metrics rows.
     A reader's policy is scored by its ``ambiguity()`` (the ``policy_score`` gate), so one
     without it is refused before any scene is built."""
-    from progal.evaluation.cab_eval import cab_table, evaluate_cab, gates_for
+    from progal.evaluation.cab_eval import evaluate_cab, gates_for, metrics_table
     from progal.evaluation.evaluator import build_agent
     from progal.utils.io import atomic_write_json
 
@@ -348,11 +345,7 @@ def run_cab(profile, spec, identity: dict, out: Path, *, seed: int, final: bool,
             max_steps=profile.eval.max_steps,
         )
         atomic_write_json(out / f"seed{seed}_{split}.json", {**identity, "rows": rows[split]})
-    target = rows.get("test", rows["val"])
-    gates = gates_for(spec.name, policy=bool(spec.policy))
-    table = [cab_table(g, rows["val"], target) for g in gates]
-    for t in table:
-        t["scored_on"] = "test" if final else "val (the gates' own fitting split)"
+    table = metrics_table(gates_for(spec.name, bool(spec.policy)), rows["val"], rows.get("test"))
     atomic_write_json(out / f"seed{seed}_metrics.json", {**identity, "table": table})
     return table
 
