@@ -107,24 +107,31 @@ class ScoredExpert:
         return float(self.count)
 
 
+@pytest.fixture
+def uncapped_smoke(tmp_path):
+    """The smoke profile without its episode cap (the expert needs the suite's own limit)."""
+    import yaml
+
+    from progal.config import REPO_ROOT
+
+    profile = yaml.safe_load((REPO_ROOT / "configs" / "smoke.yaml").read_text())
+    profile["eval"]["max_steps"] = 0
+    profile["name"] = "smoke-uncapped"
+    (tmp_path / "smoke.yaml").write_text(yaml.safe_dump(profile))
+    return tmp_path / "smoke.yaml"
+
+
 @pytest.mark.render
-@pytest.mark.slow  # four CAB scenes, two expert picks: about a minute
-def test_a_readers_policy_through_progal_eval_benchmark_cab(tmp_path, capsys) -> None:
+@pytest.mark.slow  # four CAB scenes, two expert picks (2 s here)
+def test_a_readers_policy_through_progal_eval_benchmark_cab(tmp_path, capsys, uncapped_smoke):
     """``progal eval --benchmark cab --policy``: the rows of CAB's val split through the
     protocol, the unambiguous ones picked by the expert, and the ``policy_score`` gate row;
     a policy without ``ambiguity()`` is refused with one line."""
     import json
 
-    import yaml
-
     from progal.cli import main
-    from progal.config import REPO_ROOT
 
-    profile = yaml.safe_load((REPO_ROOT / "configs" / "smoke.yaml").read_text())
-    profile["eval"]["max_steps"] = 0  # the expert needs the suite's own episode limit
-    profile["name"] = "smoke-uncapped"
-    (tmp_path / "smoke.yaml").write_text(yaml.safe_dump(profile))
-    base = ["eval", "--benchmark", "cab", "--profile", str(tmp_path / "smoke.yaml")]
+    base = ["eval", "--benchmark", "cab", "--profile", str(uncapped_smoke)]
     out = tmp_path / "cab"
     args = [*base, "--instructions", "4", "--out", str(out), "--json"]
     assert main([*args, "--policy", "test_cab_eval:ScoredExpert"]) == 0
@@ -135,9 +142,78 @@ def test_a_readers_policy_through_progal_eval_benchmark_cab(tmp_path, capsys) ->
     unambiguous = [r for r in doc["rows"] if not r["ambiguous"]]
     assert len(unambiguous) == 2 and all(r["pick"] == "correct" for r in unambiguous)
     assert not (out / "seed0_test.json").exists()  # the test split needs --split evaluation
+    assert sorted(p.name for p in out.iterdir()) == ["seed0_metrics.json", "seed0_val.json"]
     expert = "progal.evaluation.protocol:ExpertPolicy"
     assert main([*base, "--policy", expert, "--out", str(tmp_path / "x")]) == 2
     assert "ambiguity()" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+@pytest.mark.render
+@pytest.mark.slow  # eight CAB instructions, four expert picks (7 s here)
+def test_an_interrupted_cab_run_resumes_and_says_where(
+    tmp_path, monkeypatch, capsys, uncapped_smoke
+) -> None:
+    """A run killed after two of four instructions keeps their rows in its log; the rerun runs
+    only the other two, in a fresh env, names the first of them in ``resumed_at`` (a fresh env
+    is not the history of an unbroken run) and removes the log once the run is whole."""
+    import json
+
+    from progal.cli import main
+    from progal.evaluation import cab_eval
+
+    def run(out):
+        args = ["eval", "--benchmark", "cab", "--profile", str(uncapped_smoke)]
+        policy = ["--policy", "test_cab_eval:ScoredExpert", "--instructions", "4"]
+        return main([*args, *policy, "--out", str(out)])
+
+    assert run(tmp_path / "whole") == 0
+    whole = json.loads((tmp_path / "whole" / "seed0_val.json").read_text())
+    assert "resumed_at" not in whole
+    real, calls = cab_eval.cab_row, []
+
+    def killed_after_two(*args, **kwargs):
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        calls.append(args[3]["id"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cab_eval, "cab_row", killed_after_two)
+    out = tmp_path / "resumed"
+    with pytest.raises(KeyboardInterrupt):
+        run(out)
+    log = out / "seed0_val.rows.jsonl"
+    logged = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [r["id"] for r in logged] == calls and not (out / "seed0_val.json").exists()
+    assert logged[0]["policy"] == "test_cab_eval.ScoredExpert" and logged[0]["rollout"] is True
+
+    rerun = []
+
+    def counted(*args, **kwargs):
+        rerun.append(args[3]["id"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cab_eval, "cab_row", counted)
+    capsys.readouterr()
+    assert run(out) == 0
+    ids = [r["id"] for r in whole["rows"]]
+    assert calls + rerun == ids
+    doc = json.loads((out / "seed0_val.json").read_text())
+    assert doc["resumed_at"] == rerun[:1] and f"fresh env at {rerun[0]}" in capsys.readouterr().err
+    assert [r["id"] for r in doc["rows"]] == ids and doc["rows"][:2] == whole["rows"][:2]
+    assert (out / "seed0_metrics.json").exists()
+    assert not log.exists() and not log.with_suffix(".timing.jsonl").exists()
+
+    other = tmp_path / "other"  # a log of other settings is refused, never pooled
+    other.mkdir()
+    (other / "seed0_val.rows.jsonl").write_text(log_line(logged[0], rollout=False))
+    capsys.readouterr()
+    assert run(other) == 2 and "rollout=False, not True" in capsys.readouterr().err
+
+
+def log_line(row: dict, **changed) -> str:
+    import json
+
+    return json.dumps({**row, **changed}) + "\n"
 
 
 def test_gate_scores_keep_twelve_significant_digits_so_ties_do_not_hang_on_the_machine() -> None:

@@ -26,6 +26,8 @@ their number is reported beside the metrics so that the share owed to the parser
 
 from __future__ import annotations
 
+import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -124,11 +126,26 @@ def evaluate_cab(
     resolution: int = 128,
     limit: int | None = None,
     max_steps: int = 0,
-) -> list[dict]:
-    """Every instruction of ``split`` (``test`` only with ``final=True``); ``limit``: N of
-    them, evenly spaced within each class (unambiguous, ambiguous), half from each, so that a
-    gate fitted on them sees both classes (tests, quick looks, the smoke profile);
-    ``max_steps``: the profile's episode cap (:func:`progal.evaluation.rollout.make_eval_env`)."""
+    log: Any = None,
+    identity: dict | None = None,
+) -> tuple[list[dict], list[str]]:
+    """The rows of every instruction of ``split`` (``test`` only with ``final=True``), and the
+    ids of those that ran in a fresh env after rows recorded by an interrupted run (below;
+    empty for an unbroken run). ``limit``: N instructions, evenly spaced within each class
+    (unambiguous, ambiguous), half from each, so that a gate fitted on them sees both classes
+    (tests, quick looks, the smoke profile); ``max_steps``: the profile's episode cap
+    (:func:`progal.evaluation.rollout.make_eval_env`).
+
+    ``log``: a row log (a path) that makes the split resumable: each instruction's row is
+    appended to it as it finishes, with ``identity`` (checkpoint, config and run settings), by
+    :class:`progal.evaluation.evaluator.RowFile` (whole lines, a torn last line cut off, rows of
+    other settings refused), and a rerun runs only the instructions it lacks, in a fresh env.
+    One env serves the whole split, and its history moves what it renders: run from the middle
+    of a val split in a fresh env, 1 of 20 instructions had its first-frame H_t differ (0.00821
+    against 0.00806; every pick the same). Replaying the recorded instructions to rebuild that
+    history would cost what the interruption saved, so a resumed split is not byte for byte an
+    unbroken one; it says so: the returned ids, which the caller writes beside the rows."""
+    from progal.evaluation.evaluator import RowFile
     from progal.evaluation.rollout import make_eval_env
 
     if split == "test" and not final:
@@ -136,14 +153,29 @@ def evaluate_cab(
             "the CAB test split is read once, by the final evaluation: "
             "fit and develop on val, or pass final=True"
         )
-    env = make_eval_env("object", resolution, max_steps=max_steps)
+    identity = identity or {}
+    items = cab_items(split)
+    if limit is not None:
+        items = limited(items, limit)
+    done = RowFile(Path(log), identity, key="id") if log is not None else None
+    env, rows, resumed = None, [], []
     try:
-        items = cab_items(split)
-        if limit is not None:
-            items = limited(items, limit)
-        return [cab_row(env, agent, s, i, rollout, seed=int(s["index"])) for s, i in items]
+        for s, i in items:
+            if done is not None and i["id"] in done.rows:
+                rows.append({k: v for k, v in done.rows[i["id"]].items() if k not in identity})
+                continue
+            if env is None:
+                env = make_eval_env("object", resolution, max_steps=max_steps)
+                if rows:
+                    resumed.append(i["id"])
+            start = time.perf_counter()
+            rows.append(cab_row(env, agent, s, i, rollout, seed=int(s["index"])))
+            if done is not None:
+                done.append(rows[-1], {"wall_s": time.perf_counter() - start})
     finally:
-        env.close()
+        if env is not None:
+            env.close()
+    return rows, resumed
 
 
 def limited(items: list, limit: int) -> list:

@@ -9,6 +9,7 @@ mean of the dimensions.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from progal.command_registry import command
@@ -317,7 +318,11 @@ def run_cab(profile, spec, identity: dict, out: Path, *, seed: int, final: bool,
     rows of val (and of test when ``final``) and the metrics of its gate rows, written to
     ``out/seed<k>_<split>.json`` and ``out/seed<k>_metrics.json``; returns the metrics rows.
     A reader's policy is scored by its ``ambiguity()`` (the ``policy_score`` gate), so one
-    without it is refused before any scene is built."""
+    without it is refused before any scene is built. An interrupted run resumes: each split's
+    rows are logged to ``out/seed<k>_<split>.rows.jsonl`` as they finish and a rerun runs only
+    the instructions missing there, in a fresh env, and names where it resumed in the split's
+    file (``resumed_at``; :func:`~progal.evaluation.cab_eval.evaluate_cab` says why); the logs
+    go once the metrics file is written, so a rerun of a whole run runs afresh."""
     from progal.evaluation.cab_eval import evaluate_cab, gates_for, metrics_table
     from progal.evaluation.evaluator import build_agent
     from progal.utils.io import atomic_write_json
@@ -334,8 +339,15 @@ def run_cab(profile, spec, identity: dict, out: Path, *, seed: int, final: bool,
     agent = build_agent(spec)
     splits = ("val", "test") if final else ("val",)
     rows = {}
+    # what else a logged row hangs on: a log of another run's settings is refused, not pooled
+    run = {
+        "rollout": rollout,
+        "resolution": profile.render.resolution,
+        "max_steps": profile.eval.max_steps,
+    }
     for split in splits:
-        rows[split] = evaluate_cab(
+        log = out / f"seed{seed}_{split}.rows.jsonl"
+        rows[split], resumed = evaluate_cab(
             agent,
             split,
             rollout=rollout,
@@ -343,10 +355,24 @@ def run_cab(profile, spec, identity: dict, out: Path, *, seed: int, final: bool,
             resolution=profile.render.resolution,
             limit=limit or profile.eval.cab_instructions or None,
             max_steps=profile.eval.max_steps,
+            log=log,
+            identity={**identity, **run},
         )
-        atomic_write_json(out / f"seed{seed}_{split}.json", {**identity, "rows": rows[split]})
+        doc = {**identity, "rows": rows[split]}
+        if resumed:  # an interrupted run's rows, then these in a fresh env (evaluate_cab)
+            doc["resumed_at"] = resumed
+            print(
+                f"[progal] CAB {split}: resumed from {log.name} in a fresh env at "
+                f"{', '.join(resumed)} (a resumed split is not byte for byte an unbroken one)",
+                file=sys.stderr,
+            )
+        atomic_write_json(out / f"seed{seed}_{split}.json", doc)
     table = metrics_table(gates_for(spec.name, bool(spec.policy)), rows["val"], rows.get("test"))
     atomic_write_json(out / f"seed{seed}_metrics.json", {**identity, "table": table})
+    for split in splits:  # the run is whole: its files hold every row (a rerun runs afresh)
+        log = out / f"seed{seed}_{split}.rows.jsonl"
+        log.unlink(missing_ok=True)
+        log.with_suffix(".timing.jsonl").unlink(missing_ok=True)
     return table
 
 

@@ -121,10 +121,12 @@ def config_hash(config: dict) -> str:
 
 
 class RowFile:
-    """The append-only, resumable row file of one (policy, seed) (module docstring)."""
+    """The append-only, resumable row file of one (policy, seed) (module docstring); ``key``:
+    the field naming a row (a cell's key here, an instruction's id in CAB's row log)."""
 
-    def __init__(self, path: Path, identity: dict[str, str]) -> None:
+    def __init__(self, path: Path, identity: dict[str, str], key: str = "key") -> None:
         self.path = path
+        self.key = key
         self.timing = path.with_suffix(".timing.jsonl")
         self.identity = identity
         self.rows: dict[str, dict] = {}
@@ -153,7 +155,7 @@ class RowFile:
                         "another checkpoint or config are never pooled; move the file away "
                         "or pass another --out"
                     )
-            self.rows.setdefault(row["key"], row)
+            self.rows.setdefault(row[self.key], row)
 
     def append(self, row: dict, timing: dict) -> None:
         line = json.dumps({**row, **self.identity}, sort_keys=True) + "\n"
@@ -162,8 +164,8 @@ class RowFile:
             f.flush()
             os.fsync(f.fileno())
         with open(self.timing, "a") as f:
-            f.write(json.dumps({"key": row["key"], **timing}, sort_keys=True) + "\n")
-        self.rows[row["key"]] = {**row, **self.identity}
+            f.write(json.dumps({self.key: row[self.key], **timing}, sort_keys=True) + "\n")
+        self.rows[row[self.key]] = {**row, **self.identity}
 
     def canonical(self) -> None:
         """Rewrite the file in cell order (same bytes for any worker count and interruption)."""
