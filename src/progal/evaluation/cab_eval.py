@@ -142,9 +142,10 @@ def evaluate_cab(
     other settings refused), and a rerun runs only the instructions it lacks, in a fresh env.
     One env serves the whole split, and its history moves what it renders: run from the middle
     of a val split in a fresh env, 1 of 20 instructions had its first-frame H_t differ (0.00821
-    against 0.00806; every pick the same). Replaying the recorded instructions to rebuild that
-    history would cost what the interruption saved, so a resumed split is not byte for byte an
-    unbroken one; it says so: the returned ids, which the caller writes beside the rows."""
+    against 0.00806; every pick the same; ``scripts/diagnostics/cab_env_history.py``).
+    Replaying the recorded instructions to rebuild that history would cost what the
+    interruption saved, so a resumed split is not byte for byte an unbroken one; it says so:
+    the returned ids, which the caller writes beside the rows."""
     from progal.evaluation.evaluator import RowFile
     from progal.evaluation.rollout import make_eval_env
 
