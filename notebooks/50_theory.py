@@ -45,8 +45,11 @@ def load(name: str) -> dict | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
-def show(name: str, frame: pd.DataFrame) -> None:
-    """Display a table and write it as CSV and LaTeX (nested values as text)."""
+def show(name: str, frame: pd.DataFrame, first: tuple[str, ...] = ()) -> None:
+    """Display a table and write it as CSV and LaTeX (nested values as text); the columns in
+    ``first`` (what names a row, then the numbers and the verdict) lead, the rest follow."""
+    lead = [c for c in first if c in frame.columns]
+    frame = frame[lead + [c for c in frame.columns if c not in lead]]
     flat = frame.map(lambda v: json.dumps(v) if isinstance(v, (list, dict)) else v)
     flat.to_csv(out / f"{name}.csv", index=False)
     flat.round(4).to_latex(out / f"{name}.tex", index=False)
@@ -64,7 +67,11 @@ print({n: ("present" if f else "missing: run progal theory " + n) for n, f in fi
 
 # %%
 if files["validate"]:
-    show("validate", pd.DataFrame(files["validate"]["rows"]))
+    show(
+        "validate",
+        pd.DataFrame(files["validate"]["rows"]),
+        ("dataset", "estimator", "quantity", "n", "truth", "estimate", "lo", "hi", "passes"),
+    )
 
 # %% [markdown]
 # ## Thm. 1, the InfoNCE bound: synthetic (known I(S; E)) and on the trained model
@@ -73,10 +80,18 @@ if files["validate"]:
 
 # %%
 if files["infonce"]:
-    show("infonce", pd.DataFrame(files["infonce"]["rows"]))
+    show(
+        "infonce",
+        pd.DataFrame(files["infonce"]["rows"]),
+        ("dataset", "critic", "sampler", "marginal_negatives", "N", "truth", "bound", "verdict"),
+    )
 if files["bound"]:
     bound = pd.DataFrame(files["bound"]["rows"])
-    show("bound", bound)
+    show(
+        "bound",
+        bound,
+        ("variant", "sampler", "marginal_negatives", "N", "bound", "lo", "hi", "mi", "verdict"),
+    )
     per_n = bound[pd.to_numeric(bound["N"], errors="coerce").notna()].astype({"N": int})
     fig, ax = plt.subplots(figsize=(5, 3.5))
     for kind, rows in per_n.groupby("marginal_negatives"):
@@ -113,7 +128,7 @@ if files["bound"]:
 
 # %%
 if files["bottleneck"]:
-    show("bottleneck", pd.DataFrame(files["bottleneck"]["rows"]))
+    show("bottleneck", pd.DataFrame(files["bottleneck"]["rows"]), ("variant", "row", "verdict"))
     print("missing:", files["bottleneck"].get("missing_checkpoints"))
 
 # %% [markdown]
@@ -122,7 +137,7 @@ if files["bottleneck"]:
 # %%
 if files["lipschitz"]:
     lip = files["lipschitz"]
-    show("lipschitz", pd.DataFrame(lip["rows"]))
+    show("lipschitz", pd.DataFrame(lip["rows"]), ("level", "d", "verdict"))
     scenes = pd.DataFrame(lip["scenes"])
     fig, ax = plt.subplots(figsize=(5, 3.5))
     ax.scatter(scenes["d"], scenes["dg"], s=12, label="scenes")
