@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import shutil
 import uuid
 from pathlib import Path
@@ -56,13 +57,46 @@ def _csv_rows(path: Path) -> list[list[str]]:
         return list(csv.reader(f))
 
 
+def _cells_differ(got: list[list[str]], want: list[list[str]]) -> list[tuple]:
+    """(row, column, got, want) of each cell that differs: text exactly, numbers to 1e-9
+    relative. Another CPU sums in another order and moves a float's last bit (a bootstrap
+    mean of 0.4847222222222222 on one AMD EPYC, 0.48472222222222217 on another); a table
+    that changed in any digit a reader sees still fails."""
+    if len(got) != len(want) or any(len(a) != len(b) for a, b in zip(got, want, strict=True)):
+        return [("shape", None, [len(r) for r in got], [len(r) for r in want])]
+    out = []
+    for i, (a_row, b_row) in enumerate(zip(got, want, strict=True)):
+        for j, (a, b) in enumerate(zip(a_row, b_row, strict=True)):
+            if a == b:
+                continue
+            try:
+                close = math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
+            except ValueError:
+                close = False
+            if not close:
+                out.append((i, j, a, b))
+    return out
+
+
+def test_cells_differ_by_a_digit_not_by_a_last_bit() -> None:
+    rows = [["n", "rate"], ["720", "0.4847222222222222"]]
+    assert _cells_differ([["n", "rate"], ["720", "0.48472222222222217"]], rows) == []
+    assert _cells_differ([["n", "rate"], ["720", "0.4847"]], rows) == [
+        (1, 1, "0.4847", "0.4847222222222222")
+    ]
+    assert _cells_differ([["n", "rate"], ["721", "0.4847222222222222"]], rows)[0][:2] == (1, 0)
+    assert _cells_differ([["n", "rate"], ["nan", "x"]], [["n", "rate"], ["nan", "y"]])
+    assert _cells_differ([["n"]], rows)[0][0] == "shape"
+
+
 @pytest.mark.slow
 def test_every_notebook_runs_on_the_committed_results(monkeypatch) -> None:
     """Each notebook executed by papermill as ``./reproduce.sh table ID`` runs it, on a copy of
     ``results/default`` under ``runs/`` (the results root a reproduction writes to, so nothing
     committed is touched): no error output in any cell, and every CSV table it writes equals
-    the committed one cell for cell (the notebooks only read and draw: the same results give
-    the same tables, in another process). The claims notebook reads the committed
+    the committed one cell for cell, numbers to 1e-9 relative (:func:`_cells_differ`;
+    the notebooks only read and draw: the same results give the same tables, in another
+    process). The claims notebook reads the committed
     ``claims/ours.json`` (its ``ours_path``) instead of redrawing 2000 bootstrap replicates per
     claim; ``tests/test_claims_ours.py`` covers that computation."""
     from progal.workflow.commands import declared_parameters, run_notebook
@@ -89,6 +123,7 @@ def test_every_notebook_runs_on_the_committed_results(monkeypatch) -> None:
             assert tables, f"{target.stem} wrote no table under {target.id}/"
             for table in tables:
                 want = committed / target.id / table.name
-                assert _csv_rows(table) == _csv_rows(want), f"{target.id}/{table.name} differs"
+                differ = _cells_differ(_csv_rows(table), _csv_rows(want))
+                assert not differ, f"{target.id}/{table.name} differs: {differ[:3]}"
     finally:
         shutil.rmtree(REPO_ROOT / root, ignore_errors=True)
