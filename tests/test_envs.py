@@ -385,6 +385,34 @@ def test_panda_lite_draws_collision_meshes() -> None:
         env.close()
 
 
+_THREE_ENVS = """
+import gc
+from progal.evaluation.rollout import make_eval_env
+frozen = []
+for k in range(3):
+    env = make_eval_env("spatial", resolution=32)
+    frozen.append(gc.get_freeze_count())
+    env.close()
+print(*frozen)
+"""
+
+
+@pytest.mark.render
+@pytest.mark.slow
+def test_a_process_freezes_its_heap_once_as_it_makes_its_second_env() -> None:
+    """``freeze_heap`` (ManiSkill's ``gc.collect`` on every reconfigure and close then skips
+    the long-lived objects): nothing frozen with the first env, the heap frozen as the second
+    is made, and nothing more with the third (freezing at every env kept each closed env)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-c", _THREE_ENVS], capture_output=True, text=True, check=True
+    ).stdout
+    first, second, third = map(int, out.strip().splitlines()[-1].split())
+    assert first == 0 and second > 100_000 and third == second
+
+
 _TWO_ENVS = """
 import sys, time
 import numpy as np

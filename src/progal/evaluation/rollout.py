@@ -98,10 +98,11 @@ def make_eval_env(
 
     import progal.envs.tasks  # noqa: F401  (registers the suites)
     from progal.envs.tasks import env_id
-    from progal.utils.render import keep_render_context, setup_render_env
+    from progal.utils.render import freeze_heap, keep_render_context, setup_render_env
 
     setup_render_env()
     keep_render_context(render)  # the next task's env reuses the compiled shaders
+    freeze_heap()  # ManiSkill's gc.collect on each reconfigure and close skips what is loaded
     cap = {"max_episode_steps": min(max_steps, episode_limit(suite))} if max_steps else {}
     return gym.make(
         env_id(suite),

@@ -65,6 +65,32 @@ def keep_render_context(backend: str) -> None:
     _KEPT[backend] = sapien.render.RenderSystem(device)
 
 
+_ENVS_MADE = [0]
+
+
+def freeze_heap() -> None:
+    """Spare ManiSkill's garbage collections the process's long-lived objects (``gc.freeze``).
+
+    ManiSkill runs a full ``gc.collect()`` whenever an env reconfigures or closes
+    (``BaseEnv._clear``). With torch, the planner's sentence encoder and a policy loaded, each
+    took 0.56 s on the 2-core CPU: 27 of the 98 s of the smoke profile's ProGAL perturbation
+    job went there (48 calls, one env per task; cProfile). Frozen objects are never scanned.
+
+    Called as each env is made, this freezes once: as the process makes its second env. By then
+    its first task has loaded what loads lazily (the sentence encoder, the detector), and one
+    collection has freed the garbage. What else it freezes is the first env, which an agent
+    holds until its next reset, so that env is never freed: one env, once. Freezing at every
+    env instead froze each previous env in turn, and the smoke job's peak memory grew by
+    130 MB over 24 tasks. Nothing computed depends on it: rows and pictures are the same
+    bytes."""
+    import gc
+
+    _ENVS_MADE[0] += 1
+    if _ENVS_MADE[0] == 2:
+        gc.collect()
+        gc.freeze()
+
+
 def check_render_device(prefer: str = "auto") -> RenderDevice:
     """Return the device SAPIEN renders with, or raise :class:`NoRenderDeviceError`.
 
