@@ -244,8 +244,14 @@ case "$VERB" in
     progal manifest --profile "$PROFILE" --write >/dev/null   # stage times, from the benchmarks
     say "profile '$PROFILE' done in $((SECONDS - t0)) s; results in $out/ (stage times: manifest.json)"
     if [ "$out" != "results/$name" ] && [ -d "results/$name" ]; then
-      progal agreement --profile "$PROFILE" --run "$out" --committed "results/$name"
-      say "the agreement, table by table: $out/agreement.json"
+      # the verdict is the exit status: a run whose tables do not match is not a success
+      if progal agreement --profile "$PROFILE" --run "$out" --committed "results/$name"; then
+        say "the agreement, table by table: $out/agreement.json"
+      else
+        rc=$?
+        say "error: the run does not agree with results/$name/ (exit $rc): table by table in $out/agreement.json"
+        exit "$rc"
+      fi
     fi
     ;;
   unlock)

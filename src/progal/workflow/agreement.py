@@ -12,6 +12,11 @@ be equal. Columns of time (seconds, milliseconds, latency, steps per second) dep
 machine and its load and are not compared (:func:`is_timing`); they are listed. A run on
 another device (a GPU's kernels round differently) can differ in trained numbers, and then
 says so cell by cell rather than passing.
+
+The command's exit status is the verdict: 0 only when every committed table is in the run and
+agrees, :data:`DISAGREES` otherwise (a table that differs, has another shape or is missing, or
+no committed table to compare), so that ``./reproduce.sh`` never reports a reproduction that
+does not match as a success.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from __future__ import annotations
 import argparse
 import math
 import re
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +41,9 @@ TIMING = re.compile(
 )
 #: Folders of the results tree that hold no table of the report.
 SKIPPED_DIRS = ("history", "notebooks", "benchmarks", "cache", "checkpoints", "demos", "logs")
+#: The exit status of ``progal agreement`` when the run does not agree (as ``progal
+#: data-check`` exits when the demos differ; 2 stays a user error).
+DISAGREES = 1
 
 
 def is_timing(column: str) -> bool:
@@ -182,4 +191,12 @@ def agreement_cmd(args: argparse.Namespace) -> int:
             f"timing columns left out)"
         ),
     )
+    if tables == 0 or ok < tables:
+        print(
+            f"progal agreement: {tables - ok} of {tables} tables do not agree with "
+            f"{repo_relative(committed)} ({agree}/{cells} cells): see "
+            f"{repo_relative(run / 'agreement.json')}",
+            file=sys.stderr,
+        )
+        return DISAGREES
     return 0
