@@ -18,6 +18,7 @@ VARIANTS` when it is constructed, and that registry imports nothing that imports
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import platform
 import re
@@ -474,10 +475,68 @@ def schema_disagreements(schema: dict[str, Any] | None = None) -> list[str]:
     return problems
 
 
+def read_profile_yaml(path: Path) -> Any:
+    """The YAML document of a profile file, read strictly: a folder, a file that is not UTF-8
+    text, invalid YAML or a key given twice in one mapping (YAML keeps the last copy silently)
+    is a :class:`ConfigError` naming the file."""
+    import yaml
+
+    class StrictLoader(yaml.SafeLoader):
+        def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+            seen: set[Any] = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=deep)
+                if key in seen:
+                    raise ConfigError(
+                        f"{path}: key {key!r} is given twice (line {key_node.start_mark.line + 1}"
+                        f"): YAML would keep the last one silently; keep one"
+                    )
+                seen.add(key)
+            return super().construct_mapping(node, deep=deep)
+
+    if not path.is_file():
+        raise ConfigError(f"{path} is not a file: give the path of a profile's YAML file")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(
+            f"{path} is not UTF-8 text ({err.reason} at byte {err.start}): save it as UTF-8"
+        ) from err
+    except OSError as err:
+        raise ConfigError(f"{path} cannot be read ({err.strerror}): give a readable file") from err
+    try:
+        return yaml.load(text, Loader=StrictLoader)  # a SafeLoader
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {' '.join(str(err).split())}") from err
+
+
+def _non_finite(data: Any, where: str = "") -> str | None:
+    """The dotted key of the first infinite or NaN number in ``data``, or None. JSON Schema's
+    bounds let ``.inf`` through (it exceeds any exclusive minimum) and YAML's ``.nan``
+    compares false, so a learning rate of ``.inf`` trained a network of NaNs and exited 0."""
+    if isinstance(data, float) and not math.isfinite(data):
+        return where or "(top level)"
+    items = (
+        data.items()
+        if isinstance(data, dict)
+        else enumerate(data)
+        if isinstance(data, list)
+        else ()
+    )
+    for key, value in items:
+        found = _non_finite(value, f"{where}.{key}" if where else str(key))
+        if found:
+            return found
+    return None
+
+
 def validate_profile_dict(data: Any, source: str = "<profile>") -> None:
     """Raise :class:`ConfigError` naming the first bad key, with the valid ones."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: a profile is a mapping of keys, got {type(data).__name__}")
+    bad = _non_finite(data)
+    if bad is not None:
+        raise ConfigError(f"{source}: {bad}: not a finite number: give a finite value")
     validator = _jsonschema().Draft202012Validator(profile_schema())
     errors = sorted(validator.iter_errors(data), key=lambda e: list(e.absolute_path))
     if not errors:
@@ -509,8 +568,6 @@ def available_profiles() -> list[str]:
 
 def load_profile(name_or_path: str | Path) -> Profile:
     """Load ``configs/<name>.yaml`` or a YAML file path; raise a clear error when it is wrong."""
-    import yaml
-
     path = Path(name_or_path)
     if path.suffix not in (".yaml", ".yml"):
         path = CONFIG_DIR / f"{name_or_path}.yaml"
@@ -519,10 +576,7 @@ def load_profile(name_or_path: str | Path) -> Profile:
             f"unknown profile {str(name_or_path)!r}: choose one of "
             f"{', '.join(available_profiles())} or give the path of a YAML file"
         )
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML: {err}") from err
+    data = read_profile_yaml(path)
     profile = profile_from_dict(data, source=str(path))
     committed = CONFIG_DIR / f"{profile.name}.yaml"
     if committed.exists() and path.resolve() != committed.resolve():
