@@ -311,6 +311,7 @@ def test_a_table_refuses_rollouts_of_two_checkpoints_or_two_splits(tmp_path) -> 
             {
                 "successes": 1,
                 "n": 2,
+                "episodes": [{"success": True}, {"success": False}],
                 "checkpoint": f"runs/seed{seed}/policy.pt",
                 "checkpoint_sha256": sha,
                 "split": split,
@@ -407,8 +408,13 @@ def test_agreement_compares_every_committed_table_cell_by_cell(tmp_path, capsys)
     assert rows["latency/l.csv"]["timing_columns"] == ["ms per step", "wall_s"]
     assert rows["cab/gone.csv"]["status"] == "missing in the run"
     assert is_timing("train_seconds") and not is_timing("successes") and not is_timing("steps")
-    assert main(["agreement", "--run", str(run), "--committed", str(ref), "--json"]) == 0
+    # the exit status is the verdict: a table that differs (or is missing) is not a success
+    assert main(["agreement", "--run", str(run), "--committed", str(ref), "--json"]) == 1
+    assert "2 of 3 tables do not agree" in capsys.readouterr().err
     assert json.loads((run / "agreement.json").read_text())["tables_agreeing"] == 1
+    (ref / "cab" / "gone.csv").unlink()
+    (run / "cab" / "t.csv").write_bytes((ref / "cab" / "t.csv").read_bytes())
+    assert main(["agreement", "--run", str(run), "--committed", str(ref)]) == 0
 
 
 def test_a_run_directory_stays_inside_the_repository(monkeypatch, tmp_path) -> None:

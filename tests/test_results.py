@@ -235,7 +235,7 @@ def test_nominal_success_pools_suites_and_seeds_and_names_the_split(tmp_path) ->
                 "successes": k,
                 "n": n,
                 "rate": k / n,
-                "episodes": [],
+                "episodes": [{"success": i < k} for i in range(n)],
             },
         )
     (row,) = nominal_success(tmp_path, ["cond_L"], Expected(None, None, (0, 1)))
@@ -251,7 +251,13 @@ def test_ablation_table_orders_variants_says_what_each_changes_and_pools_seeds(t
         for suite in ("spatial", "object", "goal", "long"):
             _write(
                 tmp_path / f"rollouts/no_gac/seed{seed}/{suite}.json",
-                {"seed": seed, "split": "evaluation", "successes": k, "n": 4, "episodes": []},
+                {
+                    "seed": seed,
+                    "split": "evaluation",
+                    "successes": k,
+                    "n": 4,
+                    "episodes": [{"success": i < k} for i in range(4)],
+                },
             )
     want = Expected(None, ("no_gac", "base_oft", "progal"), (0, 1))
     rows = ablation_table(tmp_path, want)

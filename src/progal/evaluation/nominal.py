@@ -100,6 +100,52 @@ def rollout_suites(
     return rows
 
 
+def _is_count(x: object) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and x >= 0
+
+
+def read_suite_file(path: Path, needs: tuple[str, ...] = ("successes", "n", "episodes")) -> dict:
+    """A nominal rollout's ``<suite>.json``, its counts checked against each other and its
+    episodes: every table that reads one (``progal nominal``, the ablation table, the
+    robustness tables' nominal rows, the selective-prediction records) reads it through here,
+    so that a file whose ``successes``, ``n``, ``rate`` and episodes disagree (an edit, a merge
+    of two runs) is refused, naming the file, rather than pooled as written (``15/10``, a rate
+    of 150%). ``needs``: the keys the reader uses (a file that lacks one is refused); every key
+    present is checked against the others."""
+    from progal.utils.io import CorruptResultError, read_json
+
+    doc = read_json(path, dict)
+    redo = "delete it and rerun the rollout that writes it ('progal rollout ... --out')"
+    missing = [k for k in needs if k not in doc]
+    if missing:
+        raise CorruptResultError(f"{path} has no {', '.join(missing)}: {redo}")
+    s, n = doc.get("successes"), doc.get("n")
+    if ("successes" in doc or "n" in doc) and not (
+        _is_count(s) and _is_count(n) and n >= 1 and s <= n
+    ):
+        raise CorruptResultError(
+            f"{path}: successes={s!r} of n={n!r} are not counts with 0 <= successes <= n, "
+            f"n >= 1: {redo}"
+        )
+    if "episodes" in doc:
+        episodes = doc["episodes"]
+        if not isinstance(episodes, list) or not all(
+            isinstance(e, dict) and isinstance(e.get("success"), bool) for e in episodes
+        ):
+            raise CorruptResultError(
+                f"{path}: episodes is not a list of episodes with success: {redo}"
+            )
+        won = sum(e["success"] for e in episodes)
+        if n is not None and (won, len(episodes)) != (s, n):
+            raise CorruptResultError(
+                f"{path} says {s}/{n} but its episodes are {won}/{len(episodes)}: {redo}"
+            )
+    rate = doc.get("rate")
+    if rate is not None and n and (not isinstance(rate, int | float) or abs(rate - s / n) > 1e-9):
+        raise CorruptResultError(f"{path}: rate {rate!r} is not successes/n = {s}/{n}: {redo}")
+    return doc
+
+
 def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
     """The pooled nominal success (``progal nominal``) of the rollout folder ``root``
     (``<variant>/``, one ``seed<S>/`` per seed of ``seeds``): per suite the successes, n, the
@@ -115,11 +161,10 @@ def pool_rollouts(root: Path, seeds) -> dict[str, dict]:
     """
     from progal.envs.episode import SUITE_NAMES
     from progal.evaluation.metrics import wilson
-    from progal.utils.io import read_json
     from progal.utils.tables import Count
 
     files = {
-        (suite, seed): read_json(f)
+        (suite, seed): read_suite_file(f, needs=("successes", "n"))
         for suite in SUITE_NAMES
         for seed in seeds
         if (f := root / f"seed{seed}" / f"{suite}.json").exists()

@@ -177,7 +177,7 @@ def nominal_rows(results_dir: str | Path, variant: str, split: str = SPLIT) -> l
     seed, suite, success, outcome, ``dimension = "nominal"`` (rollout files of another split
     are left out)."""
     from progal.envs.episode import SUITE_NAMES
-    from progal.utils.io import read_json
+    from progal.evaluation.nominal import read_suite_file
 
     rows = []
     for folder in sorted((Path(results_dir) / "rollouts" / variant).glob("seed*")):
@@ -185,7 +185,7 @@ def nominal_rows(results_dir: str | Path, variant: str, split: str = SPLIT) -> l
             path = folder / f"{suite}.json"
             if not path.exists():
                 continue
-            doc = read_json(path)
+            doc = read_suite_file(path, needs=("episodes",))
             if doc.get("split") != split:
                 continue
             rows += [

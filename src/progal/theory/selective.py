@@ -229,8 +229,10 @@ def episode_records(paths: list[Path], source: str, score: str = "entropy") -> l
         return []
     name, sign = EPISODE_SCORES[score]
     groups: dict[tuple, Records] = {}
+    from progal.evaluation.nominal import read_suite_file
+
     for path in paths:
-        doc = read_json(path)
+        doc = read_suite_file(path, needs=("episodes",))
         key = (doc["variant"], doc["checkpoint"], int(doc["seed"]), doc["split"])
         rec = groups.setdefault(key, Records(source, *key, score=f"{score} ({name})"))
         rec.files.append(Path(path))

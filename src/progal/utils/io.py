@@ -94,18 +94,57 @@ def atomic_save(path: str | os.PathLike[str], save: Callable[[Path], None]) -> P
     return Path(path)
 
 
-def read_json(path: str | os.PathLike[str]) -> Any:
-    """Read a JSON results file, with an error that says what to do when it is corrupt."""
+#: What every refusal of a damaged results file tells its reader to do.
+REDO = "delete it and rerun the stage that writes it"
+
+
+class MissingKeyError(CorruptResultError, KeyError):
+    """A results file lacks a key its reader needs (an edit, or another version's file)."""
+
+    def __str__(self) -> str:  # KeyError's str() is the repr of its argument: keep one line
+        return str(self.args[0])
+
+
+class Record(dict):  # type: ignore[type-arg]
+    """A JSON object read from a results file: a missing key is a :class:`MissingKeyError`
+    naming the file and the key (a bare ``KeyError`` printed ``error: 'successes'``, with
+    neither the file nor the fix). Otherwise a plain ``dict``."""
+
+    source: str = "a results file"
+
+    def __missing__(self, key: object) -> Any:
+        raise MissingKeyError(
+            f"{self.source} has no {key!r} (it was edited, or written by another version of "
+            f"progal): {REDO}"
+        )
+
+
+def read_json(path: str | os.PathLike[str], kind: type | None = None) -> Any:
+    """Read a JSON results file, with an error that says what to do when it is corrupt: not
+    UTF-8, not JSON, or (``kind``) not the JSON type its reader needs. Its objects are
+    :class:`Record` s, which name the file when a key is missing."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path} does not exist: run the stage that writes it first.")
+    if path.is_dir():
+        raise CorruptResultError(f"{path} is a folder where a JSON file belongs: {REDO}")
+
+    def record(pairs: list[tuple[str, Any]]) -> Record:
+        obj = Record(pairs)
+        obj.source = str(path)
+        return obj
+
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as err:
+        doc = json.loads(path.read_bytes().decode("utf-8"), object_pairs_hook=record)
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise CorruptResultError(
             f"{path} is not valid JSON ({err}). It was written by an interrupted or edited run: "
-            f"delete it and rerun the stage that writes it."
+            f"{REDO}."
         ) from err
+    if kind is not None and not isinstance(doc, kind):
+        want = {dict: "an object", list: "a list"}.get(kind, kind.__name__)
+        raise CorruptResultError(f"{path} holds a JSON {type(doc).__name__}, not {want}: {REDO}")
+    return doc
 
 
 def read_jsonl(path: str | os.PathLike[str]) -> list[Any]:
@@ -118,10 +157,10 @@ def read_jsonl(path: str | os.PathLike[str]) -> list[Any]:
         return []
     data = path.read_bytes()
     rows = []
-    for n, line in enumerate(data[: data.rfind(b"\n") + 1].decode().splitlines(), 1):
+    for n, line in enumerate(data[: data.rfind(b"\n") + 1].splitlines(), 1):
         try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError as err:
+            rows.append(json.loads(line.decode("utf-8")))
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
             raise CorruptResultError(
                 f"{path}:{n} is not a JSON row ({err}): the file was edited or damaged; "
                 f"delete it and rerun the stage that writes it"
@@ -153,9 +192,9 @@ def write_record(path: str | os.PathLike[str], record: Mapping[str, Any]) -> Pat
 def read_record(path: str | os.PathLike[str]) -> dict[str, Any]:
     """A record written by :func:`write_record`, its timings merged back in (a record written
     before timings moved out carries them itself; it reads the same)."""
-    record = dict(read_json(path))
+    record = read_json(path, dict)
     if (timing := timing_path(path)).exists():
-        record.update(read_json(timing))
+        record.update(read_json(timing, dict))
     return record
 
 
