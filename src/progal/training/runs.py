@@ -18,7 +18,8 @@ import time
 from pathlib import Path
 
 from progal.config import write_run_record
-from progal.utils.io import write_record
+from progal.utils.io import read_record, write_record
+from progal.utils.lock import folder_lock
 
 CHUNK = 8  # action-chunk length stored in the arrays (>= every variant's chunk)
 
@@ -82,54 +83,63 @@ def train_variant(
         overrides = {**overrides, "token_dim": int(arrays["tokens"].shape[-1])}
         cfg = variant_config(variant, **overrides)
     data = policy_inputs(arrays, cfg)
-    seed_everything(seed)
-    policy = make_policy(cfg)
-    policy.prepare(arrays, fit_stats=True)  # statistics saved with the weights: rollouts reuse them
-    meta = {
-        "config": cfg.to_dict(),
-        "name": f"{variant}/seed{seed}",
-        "train": dataclasses.asdict(tcfg),
-        "data": arrays["source"],
-    }
-    t0 = time.perf_counter()
-    provenance = {
-        "seed": seed,
-        "profile": profile.name,
-        "train": dataclasses.asdict(tcfg),
-        "data": arrays["source"],
-    }
-    for n in sorted(x for x in snapshots if x < tcfg.steps):
-        snap = out / f"policy_s{n}.pt"
-        if snap.exists():
-            continue
-        train(policy, data, tcfg, seed, out / "train_state.pt", meta, stop_at=n)
-        save_checkpoint(snap, policy, variant=variant, **provenance, steps=n)
-    result = train(policy, data, tcfg, seed, out / "train_state.pt", meta)
-    save_checkpoint(out / "policy.pt", policy, variant=variant, **provenance)
-    n = len(data["actions"])
-    summary = {
-        "variant": variant,
-        "seed": seed,
-        "steps": result.steps,
-        "resumed_from": result.resumed_from,
-        "samples": n,
-        "demos": int(torch.unique(arrays["episode"]).numel()),
-        "data_key": data_key_of(arrays.get("source")),
-        "lr": tcfg.lr,
-        "batch_size": tcfg.batch_size,
-        "final_losses": result.final_losses,
-        "overrides": overrides,
-        "train_seconds": round(result.seconds, 1),
-        "wall_seconds": round(time.perf_counter() - t0, 1),
-    }
-    if origin is not None:
-        from progal.config import repo_relative
+    # one writer per run folder: two trainings into it would both resume from one state and
+    # append every loss row twice (progal.utils.lock)
+    with folder_lock(out, "training run"):
+        seed_everything(seed)
+        policy = make_policy(cfg)
+        policy.prepare(arrays, fit_stats=True)  # statistics saved with the weights (rollouts)
+        meta = {
+            "config": cfg.to_dict(),
+            "name": f"{variant}/seed{seed}",
+            "train": dataclasses.asdict(tcfg),
+            "data": arrays["source"],
+        }
+        t0 = time.perf_counter()
+        provenance = {
+            "seed": seed,
+            "profile": profile.name,
+            "train": dataclasses.asdict(tcfg),
+            "data": arrays["source"],
+        }
+        for n in sorted(x for x in snapshots if x < tcfg.steps):
+            snap = out / f"policy_s{n}.pt"
+            if snap.exists():
+                continue
+            train(policy, data, tcfg, seed, out / "train_state.pt", meta, stop_at=n)
+            save_checkpoint(snap, policy, variant=variant, **provenance, steps=n)
+        result = train(policy, data, tcfg, seed, out / "train_state.pt", meta)
+        done = [out / "policy.pt", out / "train.json"]
+        if result.resumed_from == result.steps and origin is None and all(map(Path.exists, done)):
+            # a finished run, rerun: nothing trained, so its record is kept as it is (it used
+            # to be rewritten with resumed_from = the last step)
+            print(f"[progal] {variant} seed {seed}: already trained to {result.steps} steps")
+            return read_record(out / "train.json")
+        save_checkpoint(out / "policy.pt", policy, variant=variant, **provenance)
+        n = len(data["actions"])
+        summary = {
+            "variant": variant,
+            "seed": seed,
+            "steps": result.steps,
+            "resumed_from": result.resumed_from,
+            "samples": n,
+            "demos": int(torch.unique(arrays["episode"]).numel()),
+            "data_key": data_key_of(arrays.get("source")),
+            "lr": tcfg.lr,
+            "batch_size": tcfg.batch_size,
+            "final_losses": result.final_losses,
+            "overrides": overrides,
+            "train_seconds": round(result.seconds, 1),
+            "wall_seconds": round(time.perf_counter() - t0, 1),
+        }
+        if origin is not None:
+            from progal.config import repo_relative
 
-        summary["started_from"] = repo_relative(origin)
-    write_record(out / "train.json", summary)  # the seconds to train.timing.json
-    write_run_record(out, cfg, profile=profile.to_dict(), seed=seed)
-    print(
-        f"[progal] {variant} seed {seed}: {result.steps} steps on {n} samples in "
-        f"{result.seconds:.0f} s; losses {result.final_losses}"
-    )
-    return summary
+            summary["started_from"] = repo_relative(origin)
+        write_record(out / "train.json", summary)  # the seconds to train.timing.json
+        write_run_record(out, cfg, profile=profile.to_dict(), seed=seed)
+        print(
+            f"[progal] {variant} seed {seed}: {result.steps} steps on {n} samples in "
+            f"{result.seconds:.0f} s; losses {result.final_losses}"
+        )
+        return summary
