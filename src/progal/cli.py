@@ -91,7 +91,8 @@ def _silence_stdout() -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run one command and return its exit status: 0 done, 2 a user error (one line on
     stderr), 141 (128 + SIGPIPE, as a shell reports it) when the reader of stdout closed it,
-    143 (128 + SIGTERM) when a command that saves its work on SIGTERM was terminated."""
+    143 (128 + SIGTERM) when a command that saves its work on SIGTERM was terminated, 130
+    (128 + SIGINT) on Ctrl-C, with one line and no traceback."""
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as done:  # --help (0) or a bad argument (2, its one line printed)
@@ -105,6 +106,13 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated:  # SIGTERM where the command saved its work first (training)
         print(f"progal {args.command}: terminated (SIGTERM); work so far saved", file=sys.stderr)
         return 143
+    except KeyboardInterrupt:  # Ctrl-C: what was finished is on disk (atomic writes), no trace
+        print(
+            f"progal {args.command}: interrupted (Ctrl-C); finished files are kept: rerun the "
+            "same command to go on",
+            file=sys.stderr,
+        )
+        return 130
     except _user_errors() as err:
         print(f"progal {args.command}: error: {err}", file=sys.stderr)
         return 2
