@@ -240,6 +240,8 @@ case "$VERB" in
       say "results/$name/ holds the committed results: this run writes to runs/$name/ and ends by comparing its tables with them (--update-committed writes over them instead)"
     fi
     out="${PROGAL_RESULTS_ROOT:-results}/$name"
+    # progal refuses to write into a folder of committed results unless told to (--out)
+    [ -z "$UPDATE_COMMITTED" ] || export PROGAL_UPDATE_COMMITTED=1
     snakemake_run || lock_hint
     progal manifest --profile "$PROFILE" --write >/dev/null   # stage times, from the benchmarks
     say "profile '$PROFILE' done in $((SECONDS - t0)) s; results in $out/ (stage times: manifest.json)"

@@ -69,6 +69,24 @@ def non_negative_int(text: str) -> int:
     return value
 
 
+def variant_name(text: str) -> str:
+    """``argparse`` type of ``--variant``: a registered variant
+    (:data:`progal.models.configuration.VARIANTS`, a light module). An unknown name used to be
+    answered as a missing checkpoint (``results/.../progl/seed0/policy.pt does not exist``)."""
+    from progal.models.configuration import VARIANTS
+
+    if text not in VARIANTS:
+        raise argparse.ArgumentTypeError(
+            f"unknown variant {text!r}: give one of {', '.join(VARIANTS)} (progal variants)"
+        )
+    return text
+
+
+def variant_or_all(text: str) -> str:
+    """``argparse`` type of a ``--variant`` that also takes ``all`` (the profile's)."""
+    return text if text == "all" else variant_name(text)
+
+
 def command(
     name: str,
     help: str,

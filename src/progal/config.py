@@ -590,6 +590,67 @@ def load_profile(name_or_path: str | Path) -> Profile:
     return profile
 
 
+#: Set (``./reproduce.sh --update-committed`` does) to let a run write over committed results.
+UPDATE_COMMITTED_ENV = "PROGAL_UPDATE_COMMITTED"
+
+
+def committed_files(path: str | Path) -> list[str]:
+    """The files git tracks at or under ``path`` (none outside this checkout, or without git)."""
+    try:
+        done = subprocess.run(
+            ["git", "ls-files", "--", str(Path(path).resolve())],
+            cwd=REPO_ROOT,
+            capture_output=True,
+            text=True,
+            timeout=60,
+            check=False,
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return []
+    return done.stdout.split() if done.returncode == 0 else []
+
+
+def _refuse_committed(path: Path, flag: str) -> None:
+    if os.environ.get(UPDATE_COMMITTED_ENV):
+        return
+    tracked = committed_files(path)
+    if tracked:
+        more = f" and {len(tracked) - 1} more" if len(tracked) > 1 else ""
+        raise ConfigError(
+            f"{flag} {path} holds committed results ({tracked[0]}{more}): write your run "
+            f"elsewhere (runs/<name>/ or a profile of its own name), or set "
+            f"{UPDATE_COMMITTED_ENV}=1 (./reproduce.sh --update-committed) to write over them"
+        )
+
+
+def output_folder(path: str | Path, flag: str = "--out", *, committed: bool = False) -> Path:
+    """``path`` as a folder a command may write into, checked before any work: not an existing
+    file (which used to fail only once the work was done, with a traceback), not a folder of
+    committed results (which a run used to overwrite) unless ``committed`` (the command's own
+    default place) or :data:`UPDATE_COMMITTED_ENV`."""
+    path = Path(path)
+    for above in (path, *path.parents):
+        if above.exists() and not above.is_dir():
+            raise ConfigError(
+                f"{flag} {path}: {above} is a file, not a folder: give a folder (made if absent)"
+            )
+    if not committed:
+        _refuse_committed(path, flag)
+    return path
+
+
+def output_file(path: str | Path, flag: str = "--out", suffix: str | None = None) -> Path:
+    """``path`` as a file a command may write, checked before any work: not a folder, not
+    under a file, with ``suffix`` when one is required (a file's own command rewrites it)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{flag} {path} is a folder: give the path of a file to write")
+    if suffix is not None and path.suffix.lower() != suffix:
+        raise ConfigError(f"{flag} {path}: give a path ending in {suffix}")
+    output_folder(path.parent, flag, committed=True)
+    return path
+
+
 def repo_relative(path: str | Path) -> str:
     """``path`` relative to the repository when it lies inside it (results carry no machine
     paths), else as given."""

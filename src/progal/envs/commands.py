@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from progal.command_registry import command, positive_int
+from progal.command_registry import command, non_negative_int, positive_int
 from progal.envs.episode import suite_list
 from progal.utils.tables import print_table
 
@@ -272,7 +272,7 @@ def data_check(args: argparse.Namespace) -> int:
 
 def _configure_frames(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="results/figures", help="the folder of the PNGs")
-    p.add_argument("--seed", type=int, default=0, help="the scene seed of every suite")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="the scene seed of every suite")
     p.add_argument("--resolution", type=int, default=128, help="camera resolution (pixels)")
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from progal.command_registry import command
+from progal.command_registry import command, non_negative_int
 from progal.config import REPO_ROOT
 from progal.utils.tables import print_table
 
@@ -15,7 +15,7 @@ def _configure_perturbations(p: argparse.ArgumentParser) -> None:
     p.add_argument("action", choices=("list", "gallery"), help="list the registry or draw it")
     p.add_argument("--out", default=str(GALLERY_PATH), help="gallery PNG path")
     p.add_argument("--suite", default="object", help="suite of the gallery's episode")
-    p.add_argument("--seed", type=int, default=0, help="episode seed of the gallery")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="episode seed of the gallery")
     p.add_argument("--resolution", type=int, default=128, help="camera resolution (px)")
 
 
@@ -32,8 +32,10 @@ def perturbations(args: argparse.Namespace) -> int:
         rows = [{k: r[k] for k in ("name", "magnitude", "changes")} for r in registry_rows()]
         print_table(rows, as_json=args.json)
         return 0
+    from progal.config import output_file
     from progal.envs.perturbations.gallery import render_gallery
 
+    output_file(args.out, suffix=".png")  # before any scene is built
     path = render_gallery(args.out, args.suite, args.seed, args.resolution)
     print(path)
     return 0
@@ -44,7 +46,9 @@ def _configure_cab(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("action", choices=("stats", "build"), help="print tab:cab-stats, or build")
     p.add_argument("--file", default=str(CAB_PATH), help="the benchmark file")
-    p.add_argument("--seed", type=int, default=GENERATOR_SEED, help="generator seed (build)")
+    p.add_argument(
+        "--seed", type=non_negative_int, default=GENERATOR_SEED, help="generator seed (build)"
+    )
     p.add_argument(
         "--check", action="store_true", help="build: exit 2 unless the file is bit-identical"
     )

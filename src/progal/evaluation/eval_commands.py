@@ -11,9 +11,10 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
-from progal.command_registry import command
-from progal.config import ConfigError, load_profile
+from progal.command_registry import command, non_negative_int, variant_name
+from progal.config import ConfigError, load_profile, output_folder
 from progal.utils.machine import machine
 from progal.utils.tables import print_table
 
@@ -31,11 +32,13 @@ def _subject_args(p: argparse.ArgumentParser, *, policies: bool, variant_help: s
     help_ = variant_help or "a trained variant of the profile"
     if policies:
         who = p.add_mutually_exclusive_group(required=True)
-        who.add_argument("--variant", help=help_)
+        who.add_argument("--variant", type=variant_name, help=help_)
         who.add_argument("--policy", help="any policy class, package.module:Class (the protocol)")
     else:
-        p.add_argument("--variant", required=True, help=help_)
-    p.add_argument("--seed", type=int, default=0, help="the training seed's checkpoint")
+        p.add_argument("--variant", type=variant_name, required=True, help=help_)
+    p.add_argument(
+        "--seed", type=non_negative_int, default=0, help="the training seed's checkpoint"
+    )
     p.add_argument("--checkpoint", type=Path, help="another checkpoint of the variant")
 
 
@@ -100,9 +103,13 @@ def _configure(p: argparse.ArgumentParser) -> None:
         help="what to run (cab: as progal cab-eval; --split evaluation --final reads CAB's test)",
     )
     who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--variant", help="a trained variant of the profile (its checkpoints)")
+    who.add_argument(
+        "--variant", type=variant_name, help="a trained variant of the profile (its checkpoints)"
+    )
     who.add_argument("--policy", help="any policy class, package.module:Class (the protocol)")
-    p.add_argument("--seeds", type=int, nargs="+", help="training seeds (default: the profile's)")
+    p.add_argument(
+        "--seeds", type=non_negative_int, nargs="+", help="training seeds (default: the profile's)"
+    )
     p.add_argument("--episodes-per-cell", type=_positive, help="default: the profile's eval size")
     p.add_argument("--only", help="perturbations whose name starts with this (e.g. camera)")
     p.add_argument(
@@ -143,6 +150,8 @@ def eval_cmd(args: argparse.Namespace) -> int:
     _check_split(args)
     if not args.variant:
         policy_class(args.policy)  # a bad --policy is refused before anything is planned
+    if args.out is not None:
+        output_folder(args.out)  # not a file, not committed results
     if args.instructions and args.benchmark != "cab":
         raise ConfigError("--instructions counts CAB instructions: give it with --benchmark cab")
     seeds = args.seeds if args.seeds is not None else list(profile.seeds)
@@ -287,8 +296,12 @@ def cab_eval_cmd(args: argparse.Namespace) -> int:
 
 
 def _configure_rescore(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--variant", required=True, help="a variant with CAB rows on disk")
-    p.add_argument("--seeds", type=int, nargs="+", help="training seeds (default: the profile's)")
+    p.add_argument(
+        "--variant", type=variant_name, required=True, help="a variant with CAB rows on disk"
+    )
+    p.add_argument(
+        "--seeds", type=non_negative_int, nargs="+", help="training seeds (default: the profile's)"
+    )
 
 
 @command(
@@ -313,7 +326,25 @@ def cab_rescore_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_cab(profile, spec, identity: dict, out: Path, *, seed: int, final: bool, limit, rollout):
+def run_cab(profile, spec, identity: dict, out: Path, **kw: Any) -> list[dict]:
+    """:func:`_run_cab` holding ``out``'s write lock (:mod:`progal.utils.lock`): a second CAB
+    evaluation into one folder is refused in one line, never interleaved with the first."""
+    from progal.utils.lock import folder_lock
+
+    if spec.policy:
+        from progal.evaluation.protocol import policy_class
+
+        if not callable(getattr(policy_class(spec.policy), "ambiguity", None)):
+            raise ConfigError(
+                f"--policy {spec.policy!r}: CAB scores a policy by its ambiguity() (larger = "
+                f"more ambiguous, read after each act); the class has none (see "
+                f"progal.evaluation.protocol)"
+            )
+    with folder_lock(out, "CAB evaluation folder"):
+        return _run_cab(profile, spec, identity, out, **kw)
+
+
+def _run_cab(profile, spec, identity: dict, out: Path, *, seed: int, final: bool, limit, rollout):
     """One subject's CAB evaluation (:func:`progal.evaluation.cab_eval.evaluate_cab`): the
     rows of val (and of test when ``final``) and the metrics of its gate rows, written to
     ``out/seed<k>_<split>.json`` and ``out/seed<k>_metrics.json``; returns the metrics rows.
@@ -327,15 +358,6 @@ def run_cab(profile, spec, identity: dict, out: Path, *, seed: int, final: bool,
     from progal.evaluation.evaluator import build_agent
     from progal.utils.io import atomic_write_json
 
-    if spec.policy:
-        from progal.evaluation.protocol import policy_class
-
-        if not callable(getattr(policy_class(spec.policy), "ambiguity", None)):
-            raise ConfigError(
-                f"--policy {spec.policy!r}: CAB scores a policy by its ambiguity() (larger = "
-                f"more ambiguous, read after each act); the class has none (see "
-                f"progal.evaluation.protocol)"
-            )
     agent = build_agent(spec)
     splits = ("val", "test") if final else ("val",)
     rows = {}

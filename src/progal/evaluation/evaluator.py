@@ -261,7 +261,17 @@ def tasks_of(cells: list[Cell]) -> Iterator[list[Cell]]:
     yield from (groups[k] for k in sorted(groups))
 
 
-def run_cells(
+def run_cells(spec: AgentSpec, cells: list[Cell], out: Path, identity: dict[str, str], **kw: Any):
+    """:func:`_run_cells` holding ``out``'s write lock: a second evaluation into the same
+    folder is refused in one line (it used to run every missing cell again beside the first,
+    doing the work twice; :mod:`progal.utils.lock`)."""
+    from progal.utils.lock import folder_lock
+
+    with folder_lock(out, "evaluation folder"):
+        return _run_cells(spec, cells, out, identity, **kw)
+
+
+def _run_cells(
     spec: AgentSpec,
     cells: list[Cell],
     out: Path,

@@ -11,10 +11,12 @@ Heavy imports (torch, the agents, the rollout loop) stay inside :func:`rollout_s
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from pathlib import Path
 
 from progal.config import ConfigError, repo_relative
 from progal.utils.io import atomic_write_json
+from progal.utils.lock import folder_lock
 
 #: The outcomes other than success that a rollout row counts.
 OUTCOMES = ("grounding_fail", "grasp_fail", "planning_fail", "clarify")
@@ -50,50 +52,57 @@ def rollout_suites(
     if episodes < 1:  # 0 episodes "succeed" at 0/0 with a NaN rate: refuse, write nothing
         raise ConfigError(f"episodes={episodes}: a rollout needs at least 1 episode per suite")
     policy, meta = load_checkpoint(ckpt, variant=trained_as(variant))
+    if meta.get("seed") is not None and meta["seed"] != seed:
+        raise ConfigError(
+            f"checkpoint {ckpt} was trained with seed {meta['seed']}, not {seed}: its rows "
+            f"would be labelled seed {seed}; pass --seed {meta['seed']} or that seed's checkpoint"
+        )
     torch.set_num_threads(1)
     agent = make_agent(policy, variant, backbone=backbone_path(profile))
-    rows, total_s, total_n = [], 0, 0
-    for suite in suites:
-        results = evaluate(
-            agent,
-            suite,
-            episodes,
-            seed=seed,
-            seed_base=split_base(split),
-            final=split == "evaluation",
-            resolution=profile.render.resolution,
-            execute=execute,
-            max_steps=profile.eval.max_steps,
-        )
-        rate = wilson(sum(r.success for r in results), len(results))
-        total_s, total_n = total_s + rate.successes, total_n + rate.n
-        outcomes = {o: sum(r.outcome == o for r in results) for o in OUTCOMES}
-        rows.append({"suite": suite, "success": rate, **outcomes})
-        if out is not None:  # the result (same seed -> same bytes) and, apart, its timing
-            episodes_ = [r.result_dict() for r in results]
-            atomic_write_json(
-                out / f"{suite}.json",
-                {
-                    "variant": variant,
-                    "seed": seed,
-                    "checkpoint": repo_relative(ckpt),
-                    "checkpoint_sha256": meta.get("sha256"),
-                    "data_key": data_key_of(meta.get("data")),
-                    "split": split,
-                    "successes": rate.successes,
-                    "n": rate.n,
-                    "rate": rate.rate,
-                    "wilson95": [rate.low, rate.high],
-                    "episodes": episodes_,
-                },
+    # one writer per folder: two rollouts into it would interleave (progal.utils.lock)
+    with folder_lock(out, "rollout folder") if out is not None else nullcontext():
+        rows, total_s, total_n = [], 0, 0
+        for suite in suites:
+            results = evaluate(
+                agent,
+                suite,
+                episodes,
+                seed=seed,
+                seed_base=split_base(split),
+                final=split == "evaluation",
+                resolution=profile.render.resolution,
+                execute=execute,
+                max_steps=profile.eval.max_steps,
             )
-            atomic_write_json(
-                out / f"{suite}.timing.json",
-                {
-                    "wall_s": [round(r.wall_s, 3) for r in results],
-                    "latency_ms": [r.extra.get("latency_ms", {}) for r in results],
-                },
-            )
+            rate = wilson(sum(r.success for r in results), len(results))
+            total_s, total_n = total_s + rate.successes, total_n + rate.n
+            outcomes = {o: sum(r.outcome == o for r in results) for o in OUTCOMES}
+            rows.append({"suite": suite, "success": rate, **outcomes})
+            if out is not None:  # the result (same seed -> same bytes) and, apart, its timing
+                episodes_ = [r.result_dict() for r in results]
+                atomic_write_json(
+                    out / f"{suite}.json",
+                    {
+                        "variant": variant,
+                        "seed": seed,
+                        "checkpoint": repo_relative(ckpt),
+                        "checkpoint_sha256": meta.get("sha256"),
+                        "data_key": data_key_of(meta.get("data")),
+                        "split": split,
+                        "successes": rate.successes,
+                        "n": rate.n,
+                        "rate": rate.rate,
+                        "wilson95": [rate.low, rate.high],
+                        "episodes": episodes_,
+                    },
+                )
+                atomic_write_json(
+                    out / f"{suite}.timing.json",
+                    {
+                        "wall_s": [round(r.wall_s, 3) for r in results],
+                        "latency_ms": [r.extra.get("latency_ms", {}) for r in results],
+                    },
+                )
     mean = wilson(total_s, total_n)
     pooled = {o: sum(r[o] for r in rows) for o in OUTCOMES}
     rows.append({"suite": "all", "success": mean, **pooled})

@@ -13,7 +13,7 @@ import argparse
 import json
 from pathlib import Path
 
-from progal.command_registry import command
+from progal.command_registry import command, non_negative_int
 from progal.config import ConfigError
 from progal.utils.tables import print_table
 
@@ -21,7 +21,7 @@ DEFAULT_LEXICON = Path("results/lexicon/sealed_v1.json")
 
 
 def _configure_lexicon(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--seed", type=int, default=0, help="seed of the tune/sealed split")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the tune/sealed split")
     p.add_argument("--out", type=Path, default=DEFAULT_LEXICON, help="where to write the JSON")
     p.add_argument("--force", action="store_true", help="overwrite an existing lexicon file")
 
@@ -54,7 +54,7 @@ def _configure_eval(p: argparse.ArgumentParser) -> None:
     p.add_argument("--half", choices=("tune", "sealed"), default="tune", help="which half")
     p.add_argument("--final", action="store_true", help="required to read the sealed half")
     p.add_argument("--n", type=int, default=100, help="instructions per slot and per form")
-    p.add_argument("--seed", type=int, default=0, help="seed of the instructions")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the instructions")
     p.add_argument(
         "--heldout",
         action="store_true",

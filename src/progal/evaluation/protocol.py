@@ -25,6 +25,7 @@ privileged), such as :class:`ExpertPolicy`.
 from __future__ import annotations
 
 import importlib
+import inspect
 from typing import Any, Protocol
 
 import numpy as np
@@ -86,6 +87,15 @@ def policy_class(spec: str) -> type:
     missing = [m for m in ("reset", "act") if not callable(getattr(cls, m, None))]
     if missing:
         raise ConfigError(f"--policy {spec!r}: {attr} lacks {', '.join(missing)} (see protocol)")
+    try:  # the evaluator builds it as Class(): one that needs arguments is refused here
+        inspect.signature(cls).bind()
+    except TypeError as err:
+        raise ConfigError(
+            f"--policy {spec!r}: {attr}() cannot be built without arguments ({err}): give "
+            f"its parameters defaults, or wrap it in a class that can"
+        ) from None
+    except ValueError:  # no signature to read (a builtin): left to the first build
+        pass
     return cls
 
 

@@ -26,7 +26,7 @@ import argparse
 import json
 from pathlib import Path
 
-from progal.command_registry import command
+from progal.command_registry import command, non_negative_int
 from progal.utils.tables import print_table
 
 CHECKS = ("validate", "infonce", "bound", "bottleneck", "lipschitz", "selective")
@@ -35,7 +35,7 @@ TRAINED = ("bound", "bottleneck", "lipschitz")
 
 def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("check", choices=CHECKS, help="which check to run")
-    p.add_argument("--seed", type=int, default=0, help="seed of the synthetic draws")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the synthetic draws")
     p.add_argument(
         "--n",
         type=int,

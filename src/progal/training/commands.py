@@ -13,8 +13,14 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from progal.command_registry import command, non_negative_int, positive_int
-from progal.config import ConfigError, load_profile, repo_relative
+from progal.command_registry import (
+    command,
+    non_negative_int,
+    positive_int,
+    variant_name,
+    variant_or_all,
+)
+from progal.config import ConfigError, load_profile, output_folder, repo_relative
 from progal.evaluation.nominal import pool_rollouts, rollout_suites
 from progal.training.runs import CHUNK, run_dir, train_variant
 from progal.utils.io import atomic_write_json
@@ -27,7 +33,9 @@ if TYPE_CHECKING:
 
 
 def _configure_train(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--variant", required=True, help="a variant name (progal variants lists them)")
+    p.add_argument(
+        "--variant", type=variant_name, required=True, help="a variant (progal variants lists them)"
+    )
     p.add_argument("--seed", type=non_negative_int, required=True, help="the training seed")
     p.add_argument("--steps", type=positive_int, help="override the profile's train.steps")
 
@@ -132,7 +140,12 @@ def arrays_cmd(args: argparse.Namespace) -> int:
 def _configure_rollout(p: argparse.ArgumentParser) -> None:
     from progal.envs.episode import suite_list
 
-    p.add_argument("--variant", required=True, help="a variant of the profile (its checkpoint)")
+    p.add_argument(
+        "--variant",
+        type=variant_name,
+        required=True,
+        help="a variant of the profile (its checkpoint)",
+    )
     p.add_argument(
         "--seed", type=non_negative_int, default=0, help="training seed (picks the checkpoint)"
     )
@@ -179,7 +192,7 @@ def rollout_cmd(args: argparse.Namespace) -> int:
     )
     suites = SUITE_NAMES if args.suite == "all" else tuple(args.suite.split(","))
     episodes = profile.eval.episodes_per_cell if args.episodes is None else args.episodes
-    out = Path(args.out) if args.out else None
+    out = output_folder(args.out) if args.out else None  # checked before the work
     rows = rollout_suites(
         profile,
         args.variant,
@@ -200,7 +213,12 @@ def rollout_cmd(args: argparse.Namespace) -> int:
 
 
 def _configure_nominal(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--variant", default="progal", help="a variant, or 'all' (the profile's)")
+    p.add_argument(
+        "--variant",
+        type=variant_or_all,
+        default="progal",
+        help="a variant, or 'all' (the profile's)",
+    )
 
 
 def pooled_nominal(profile, variant: str) -> dict[str, dict]:

@@ -27,7 +27,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from progal.command_registry import command
+from progal.command_registry import command, variant_name
 from progal.config import ConfigError, Profile, load_profile
 from progal.utils.tables import print_table
 
@@ -51,7 +51,9 @@ def plateau_dir(profile: Profile, variant: str, point: str, fraction: float, cap
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--variant", required=True, help="a swept variant (the profile's sweep)")
+    p.add_argument(
+        "--variant", type=variant_name, required=True, help="a swept variant (the profile's sweep)"
+    )
     p.add_argument("--point", help="a grid point (default: the selected one, else the base)")
     p.add_argument(
         "--demos-fraction",
