@@ -6,10 +6,16 @@ A checkpoint is a ``torch.save`` of a plain dict (never a pickled module):
 trained as, so that a rollout labelled ``base_oft`` can never run ProGAL's network;
 ``sha256`` is the hash of the variant, config and every tensor's bytes, so that a file whose
 bytes changed after it was written (a flipped bit, an edit, a cut-off copy that still
-unpickles) is refused instead of silently evaluated. :func:`load_checkpoint` rebuilds the
-policy from the stored config and checks all three; a missing, truncated or foreign file
-raises :class:`CheckpointError` saying what to do. Checkpoints written before the hash
-existed still load, with a warning.
+unpickles) is refused instead of silently evaluated. ``record_sha256`` covers that hash and
+everything else a result is labelled by (:func:`record_hash`): the training seed, the data
+(the demo build's key and the backbone's sha256, in ``data``), the training record (``train``:
+lr, steps, batch, schedule), the snapshot's ``steps`` and the profile, so that a checkpoint
+whose seed or data was edited is refused too. ``sha256`` stays the network's identity (what a
+rollout records as ``checkpoint_sha256``, what the sweep compares). :func:`load_checkpoint`
+rebuilds the policy from the stored config and checks them; a missing, truncated or foreign
+file raises :class:`CheckpointError` saying what to do. Checkpoints written before either hash
+existed still load by the rule of their time: without ``sha256``, with a warning; without
+``record_sha256`` (the committed checkpoints), their network checked by ``sha256``.
 
 The bytes of a checkpoint depend only on its content: torch's zip names its records after the
 file it writes to, so the payload is serialised in memory (a fixed record name) and then
@@ -59,6 +65,20 @@ def content_hash(variant: str, config: dict[str, Any], state_dict: dict[str, Any
     return h.hexdigest()
 
 
+#: The payload keys that are not a checkpoint's labels (the rest are: :func:`record_hash`).
+NOT_LABELS = frozenset(
+    {"format", "variant", "sha256", "record_sha256", "config", "state_dict", "git"}
+)
+
+
+def record_hash(payload: dict[str, Any]) -> str:
+    """SHA-256 of the network's content hash and every label of the checkpoint: each payload
+    key but :data:`NOT_LABELS` (seed, profile, train, data, steps, and any added later)."""
+    labels = {k: v for k, v in payload.items() if k not in NOT_LABELS}
+    text = json.dumps({"sha256": payload["sha256"], "labels": labels}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def save_checkpoint(
     path: str | Path, policy: torch.nn.Module, *, variant: str | None = None, **extra: object
 ) -> Path:
@@ -76,6 +96,7 @@ def save_checkpoint(
         "git": git_commit(),
         **extra,
     }
+    payload["record_sha256"] = record_hash(payload)
     return atomic_write_bytes(path, torch_bytes(payload))
 
 
@@ -111,10 +132,13 @@ def load_checkpoint(path: str | Path, variant: str | None = None) -> tuple[torch
             f"cannot be verified (retrain it to add one)",
             file=sys.stderr,
         )
-    elif content_hash(stored, config, payload["state_dict"]) != payload["sha256"]:
+    elif content_hash(stored, config, payload["state_dict"]) != payload["sha256"] or (
+        "record_sha256" in payload and record_hash(payload) != payload["record_sha256"]
+    ):
         raise CheckpointError(
             f"checkpoint {path} does not match its content hash: its bytes changed after it "
-            f"was written (a damaged or edited copy): {redo}."
+            f"was written (a damaged or edited copy, its weights or its labels: seed, data, "
+            f"training record): {redo}."
         )
     try:
         policy = make_policy(config_from_dict(config))
