@@ -40,14 +40,17 @@ usage_error() { printf '[reproduce] error: %s (try ./reproduce.sh help)\n' "$*" 
 # pytest's. doctor and targets pass other options on to progal (which checks them); run,
 # table, figure and paper refuse an option or word they do not take, rather than ignore it.
 VERB_GIVEN=""
+PROFILE_GIVEN=""
+CLUSTER_GIVEN=""
+VERBS="run test doctor table figure paper targets unlock"
 POSITIONAL=()
 UNKNOWN=()
 while [ $# -gt 0 ]; do
   case "$1" in
-    --profile) [ $# -ge 2 ] || usage_error "--profile needs a name or a YAML path"; PROFILE=$2; shift 2 ;;
-    --profile=*) PROFILE=${1#*=}; shift ;;
-    --cluster) [ $# -ge 2 ] || usage_error "--cluster needs a name (slurm)"; CLUSTER=$2; shift 2 ;;
-    --cluster=*) CLUSTER=${1#*=}; shift ;;
+    --profile) [ $# -ge 2 ] || usage_error "--profile needs a name or a YAML path"; PROFILE=$2; PROFILE_GIVEN=1; shift 2 ;;
+    --profile=*) PROFILE=${1#*=}; PROFILE_GIVEN=1; shift ;;
+    --cluster) [ $# -ge 2 ] || usage_error "--cluster needs a name (slurm)"; CLUSTER=$2; CLUSTER_GIVEN=1; shift 2 ;;
+    --cluster=*) CLUSTER=${1#*=}; CLUSTER_GIVEN=1; shift ;;
     --update-committed) UPDATE_COMMITTED=1; shift ;;
     -h|--help|help) sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     --) shift; POSITIONAL+=("$@"); break ;;
@@ -67,6 +70,16 @@ if [ -n "$CLUSTER" ] && [ ! -d "workflow/profiles/$CLUSTER" ]; then
   usage_error "unknown --cluster '$CLUSTER': the executors are $(ls workflow/profiles | grep -vx local | paste -sd, -)"
 fi
 [ -z "$UPDATE_COMMITTED" ] || [ "$VERB" = run ] || usage_error "--update-committed is an option of run only"
+# a word where the verb belongs that is no verb (a typo: ./reproduce.sh tset) is named as one
+if [ -z "$VERB_GIVEN" ] && [ ${#POSITIONAL[@]} -gt 0 ]; then
+  usage_error "unknown verb '${POSITIONAL[0]}': the verbs are ${VERBS// /, }"
+fi
+# test, doctor and targets read no profile and run on no cluster: say so rather than ignore it
+case "$VERB" in
+  test|doctor|targets)
+    [ -z "$PROFILE_GIVEN" ] || usage_error "'$VERB' takes no --profile (it reads no profile)"
+    [ -z "$CLUSTER_GIVEN" ] || usage_error "'$VERB' takes no --cluster (it runs here)" ;;
+esac
 case "$VERB" in
   test) ;;
   doctor|targets) ARGS=(${UNKNOWN[@]+"${UNKNOWN[@]}"} ${POSITIONAL[@]+"${POSITIONAL[@]}"}) ;;

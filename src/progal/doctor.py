@@ -48,6 +48,16 @@ def diagnose() -> tuple[list[dict[str, str | int | None]], str | None]:
     except NoRenderDeviceError as err:
         rows.append({"check": "render device", "value": "none"})
         fix = str(err)
+    # the planner reads WordNet 3.0 (progal.planning.wordnet): checked here, not at first plan
+    from progal.planning.wordnet import DATA_FILES, INSTALL_HINT, source_dir
+
+    src = source_dir()
+    missing = [f for f in DATA_FILES if not (src / f).is_file()]
+    rows.append(
+        {"check": "wordnet", "value": f"missing {missing[0]} in {src}" if missing else str(src)}
+    )
+    if missing:
+        fix = "; ".join(x for x in (fix, f"WordNet 3.0 not found in {src}: {INSTALL_HINT}") if x)
     return rows, fix
 
 

@@ -12,6 +12,7 @@ import argparse
 import csv
 import json
 import math
+import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -88,6 +89,10 @@ def _configure(p: argparse.ArgumentParser) -> None:
         formatter_class=raw,
     )
     retrieval.add_argument("--logits", required=True, metavar="FILE", help=".npz or .csv")
+    for parser in (cab, retrieval):  # the flag every table command takes (it used to refuse)
+        parser.add_argument(
+            "--json", action="store_true", help="print as JSON (the only form it prints)"
+        )
 
 
 @command("metrics", "CAB or retrieval metrics of a score file, printed as JSON", _configure)
@@ -129,6 +134,12 @@ def _read_csv(
     if not lines:
         raise ConfigError(f"{path}: empty file; write a header row ({', '.join(needed)}) and data")
     header, rows = lines[0], lines[1:]
+    twice = sorted({c for c in header if header.count(c) > 1})
+    if twice:  # it used to be scored on the first copy, silently
+        raise ConfigError(
+            f"{path}: column {', '.join(map(repr, twice))} appears twice in the header; "
+            "give every column its own name"
+        )
     missing = [c for c in needed if c not in header]
     if missing:
         raise ConfigError(
@@ -215,7 +226,7 @@ def read_retrieval_logits(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             with np.load(path) as data:
                 arrays = {k: data[k] for k in ("logits", "target") if k in data.files}
                 found = ", ".join(data.files) or "none"
-        except (OSError, ValueError) as err:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:  # cut off, foreign
             raise ConfigError(
                 f"{path}: not a readable .npz ({err}); save it with np.savez"
             ) from err

@@ -246,13 +246,13 @@ def detector_eval_cmd(args: argparse.Namespace) -> int:
     from progal.utils.io import atomic_write_json
 
     profile = load_profile(args.profile)
+    perturbation = make_perturbation(args.perturbation) if args.perturbation else None
     backbone = Path(args.backbone) if args.backbone else backbone_path(profile)
     learned = make_detector("learned", backbone=backbone)  # a clear error when it is missing
     detectors = {
         "learned": lambda env: learned,
         "oracle": lambda env: make_detector("oracle", labels=labels_from_env(env)),
     }
-    perturbation = make_perturbation(args.perturbation) if args.perturbation else None
     pooled = evaluate_detectors(
         detectors,
         _suites(args.suite),

@@ -28,6 +28,7 @@ from collections.abc import Mapping
 from typing import Any, ClassVar
 
 from progal.envs.hooks import IdentityHooks
+from progal.errors import UserError
 
 N_LEVELS = 5
 LEVELS: tuple[int, ...] = tuple(range(1, N_LEVELS + 1))
@@ -43,8 +44,9 @@ DIMENSIONS: tuple[str, ...] = (
 )
 
 
-class PerturbationError(ValueError):
-    """An unknown perturbation name or level; the message lists the valid ones."""
+class PerturbationError(UserError, ValueError):
+    """An unknown perturbation name or level; the message lists the valid ones (a user's
+    mistake: ``progal`` prints it as one line and exits 2)."""
 
 
 class Perturbation(IdentityHooks):
