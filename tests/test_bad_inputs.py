@@ -667,3 +667,58 @@ def test_the_readme_table_is_generated() -> None:
 
 if __name__ == "__main__":  # rewrite the README's table from CASES
     README.write_text(_readme_with_table(README.read_text()))
+
+
+def test_a_finished_training_rerun_keeps_its_record_and_a_busy_run_folder_is_refused(
+    tmp_path, monkeypatch
+) -> None:
+    """``train_variant`` with its data and its loop stubbed: the rerun of a finished run trains
+    nothing and keeps ``train.json`` as it was (it used to rewrite it with ``resumed_from``),
+    and a run folder another process is writing is refused before anything is written."""
+    import torch
+
+    import progal.models.checkpoint as checkpoint
+    import progal.models.modeling as modeling
+    import progal.training.data as data
+    import progal.training.trainer as trainer
+    from progal.config import load_profile
+    from progal.training.runs import train_variant
+    from progal.utils.lock import FolderBusyError
+
+    arrays = {"source": '{"key": "k"}', "episode": torch.zeros(4), "actions": torch.zeros(4, 7)}
+    monkeypatch.setattr(data, "training_arrays", lambda *a, **k: arrays)
+    monkeypatch.setattr(data, "episode_subset", lambda a, fraction: a)
+    monkeypatch.setattr(data, "policy_inputs", lambda a, cfg: a)
+
+    class Tiny:
+        def prepare(self, *a, **k) -> None:
+            pass
+
+    monkeypatch.setattr(modeling, "make_policy", lambda cfg: Tiny())
+    monkeypatch.setattr(
+        checkpoint, "save_checkpoint", lambda path, *a, **k: Path(path).write_bytes(b"weights")
+    )
+    profile = load_profile("smoke")
+    steps = profile.train.steps
+    calls = []
+
+    def train(policy, data, cfg, seed, state, meta, **k):
+        calls.append(1)
+        done = Path(state).exists()
+        Path(state).write_bytes(b"state")
+        return trainer.TrainResult(steps, 1.0, {"loss": 0.5}, steps if done else 0)
+
+    monkeypatch.setattr(trainer, "train", train)
+    out = tmp_path / "run"
+    assert train_variant(profile, "progal", 0, out)["resumed_from"] == 0
+    record = (out / "train.json").read_bytes()
+    assert train_variant(profile, "progal", 0, out)["resumed_from"] == 0  # the record's
+    assert (out / "train.json").read_bytes() == record and len(calls) == 2
+    holder = _hold_lock(out)
+    try:
+        with pytest.raises(FolderBusyError, match=r"training run .* is being written by pid"):
+            train_variant(profile, "progal", 0, out)
+    finally:
+        holder.kill()
+        holder.wait()
+    assert len(calls) == 2

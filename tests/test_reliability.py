@@ -57,6 +57,9 @@ def test_bad_arguments_are_one_line_and_exit_2(argv, needle, capsys, tmp_path) -
 def test_zero_train_steps_are_refused_in_the_config_too() -> None:
     with pytest.raises(ConfigError, match="at least 1 step"):
         TrainConfig(steps=0)
+    for lr in (float("inf"), float("nan"), 0.0):  # inf trained a network 99.8% NaN, exit 0
+        with pytest.raises(ConfigError, match=r"train\.lr"):
+            TrainConfig(lr=lr)
 
 
 def _policy_checkpoint(path: Path, variant: str = "progal") -> Path:

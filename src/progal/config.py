@@ -83,6 +83,10 @@ class TrainConfig:
             raise ConfigError(f"train.steps={self.steps!r}: train for at least 1 step")
         if self.log_every < 1:
             raise ConfigError(f"train.log_every={self.log_every!r}: log every 1 step or more")
+        for key in ("lr", "weight_decay", "grad_clip"):  # inf or NaN trains a network of NaNs
+            value = getattr(self, key)
+            if not (math.isfinite(value) and value >= 0) or (key == "lr" and value == 0):
+                raise ConfigError(f"train.{key}={value!r}: give a finite number > 0")
         if self.warmup_steps > self.steps:
             object.__setattr__(self, "warmup_steps", self.steps)
 
