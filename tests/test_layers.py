@@ -60,6 +60,10 @@ LAZY_UPWARD: dict[tuple[str, str], str] = {
         "constructed; the registry's configs read perception's constants, so the registry "
         "cannot sit on the floor, and it imports ConfigError from progal.errors"
     ),
+    ("progal.command_registry", "progal.models.configuration"): (
+        "--variant is checked against the same registry when the command line is parsed "
+        "(an unknown name used to be answered as a missing checkpoint), for the same reason"
+    ),
 }
 
 Graph = Mapping[str, Iterable[str]]
