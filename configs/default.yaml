@@ -15,8 +15,8 @@ eval: {episodes_per_cell: 10, perturbation_episodes: 2, breakdown_episodes: 10, 
 # The shared visual backbone, pretrained once on the demo frames (progal.config.BackboneConfig).
 backbone: {steps: 8000, centre_weight: 0.25}
 # The recorded tuning on validation scenes (progal.training.sweep): around (lr 1e-3, width
-# 64, chunk 1) one axis at a time; every point trains once to the cap of 6000 steps and its
+# 64, chunk 8) one axis at a time (chunk for Base VLA only; OpenVLA's own 1 is its other value); every point trains once to the cap of 6000 steps and its
 # snapshots at 1500 / 3000 / 6000 steps are scored on 40 validation episodes (10 a suite);
 # the best (point, steps) trains every seed; the full model's ablations take its budget.
 sweep: {variants: [progal, base_vla, base_oft], lr: [0.001, 0.0003], width: [64, 128],
-  chunk: [1, 8], curve: [1500, 3000, 6000], episodes_per_suite: 10}
+  chunk: [8, 1], curve: [1500, 3000, 6000], episodes_per_suite: 10}

@@ -111,4 +111,5 @@ def test_synthetic_rows_train_the_policies(name: str) -> None:
     assert torch.isfinite(loss)
     if "entity_mask" in rows:
         assert rows["entity_mask"].sum(-1).tolist() == [3] * 4
+    if "positive" in rows:
         assert int(rows["positive"].max()) < 3

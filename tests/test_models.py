@@ -24,14 +24,17 @@ def _batch(cfg, b: int = 3, n: int = 5, seed: int = 0) -> dict[str, torch.Tensor
         "tokens": torch.randn(b, TOKEN_GRID**2, cfg.token_dim, generator=g).half(),
         "oracle_maps": torch.rand(b, TOKEN_GRID**2, ORACLE_DIM, generator=g).half(),
     }
+    mask = torch.ones(b, n, dtype=torch.bool)
+    mask[0, 3:] = False  # padding
     if isinstance(cfg, MonolithicConfig):
         return images | {
+            "entity_feats": torch.randn(b, n, ENTITY_FEATURE_DIM, generator=g),
+            "entity_mask": mask,
             "proprio": torch.randn(b, cfg.proprio_dim, generator=g),
             "instr_id": torch.tensor([0, 1, 0][:b]),
             "actions": torch.rand(b, cfg.chunk, 7, generator=g) * 2 - 1,
+            "action_valid": torch.tensor([cfg.chunk, 1, max(1, cfg.chunk - 1)][:b]),
         }
-    mask = torch.ones(b, n, dtype=torch.bool)
-    mask[0, 3:] = False  # padding
     templates = ["grasp_red_mug", "place_on_blue_plate", "grasp_block_left_of_green_mug"]
     return {
         "template_tokens": torch.stack([template_tokens(parse_template(t)) for t in templates[:b]]),
@@ -268,10 +271,10 @@ def test_spatial_softmax_finds_a_hot_pixel() -> None:
 
 
 @pytest.mark.parametrize("encoder", ["backbone", "scratch"])
-@pytest.mark.parametrize("name", ["base_vla", "base_oft"])
+@pytest.mark.parametrize("name", ["base_vla_pixels", "base_oft_pixels"])
 def test_baselines_read_patch_tokens_and_retrieve_from_patches_only(name: str, encoder) -> None:
-    """The pretrained-backbone tokens (every registered baseline), or the from-scratch stem
-    with its keypoint token (the checkpoints made before the backbone)."""
+    """The pixel stand-ins: the pretrained-backbone tokens, or the from-scratch stem with its
+    keypoint token (the checkpoints made before the backbone)."""
     cfg = variant_config(name, encoder=encoder, keypoints=encoder == "scratch")
     policy = make_policy(cfg).eval()
     policy.set_instructions(["pick up the red mug", "put the block on the plate"])
@@ -332,10 +335,12 @@ def test_language_is_standardised_by_training_statistics_and_old_weights_read_ra
     assert fresh.model.lang_mean.abs().sum() == 0 and bool((fresh.model.lang_std == 1).all())
 
 
-@pytest.mark.parametrize("name", ["base_vla", "base_oft"])
+@pytest.mark.parametrize("name", ["base_vla_pixels", "base_oft_pixels"])
 def test_baselines_standardise_proprio_with_saved_training_stats(name: str, tmp_path) -> None:
-    """q_t enters the image baselines standardised by the training rows' statistics, which
-    travel in the checkpoint, so a rollout (raw q_t from the env) sees what training saw.
+    """q_t enters the baselines' proprio token standardised by the training rows' statistics,
+    which travel in the checkpoint, so a rollout (raw q_t from the env) sees what training saw
+    (shown on the pixel stand-ins: the object-token ones also read raw q_t in each entity's
+    relative geometry, which standardising before the call would move).
     Raw q_t (TCP positions varying by a few cm beside a unit quaternion) left Base OFT's
     translation actions near a constant fit after thousands of steps."""
     policy = _make(name).eval()
@@ -474,7 +479,8 @@ def test_prepare_sets_the_table_and_fits_statistics_only_when_asked(name: str) -
 def test_base_vla_predicts_and_trains_on_its_chunk() -> None:
     """Base VLA's ``chunk`` (a sweep axis) is the number of actions it predicts, trains on and
     returns to execute; its ambiguity score reads the first action's tokens only. Chunk 1
-    (OpenVLA's own, the registered value) is the network it always was: 7 queries."""
+    (OpenVLA's own, the registered value): one query per action, its 7 token distributions read
+    off it (the pixel stand-ins keep one query per token)."""
     import dataclasses
 
     from progal.models.baselines import BaseVLA
@@ -485,7 +491,9 @@ def test_base_vla_predicts_and_trains_on_its_chunk() -> None:
     p1 = BaseVLA(one)
     torch.manual_seed(0)
     p8 = BaseVLA(eight)
-    assert p1.backbone.queries.shape[1] == 7 and p8.backbone.queries.shape[1] == 56
+    assert p1.backbone.queries.shape[1] == 1 and p8.backbone.queries.shape[1] == 8
+    pixels = BaseVLA(variant_config("base_vla_pixels", chunk=8))
+    assert pixels.backbone.queries.shape[1] == 56
     for p in (p1, p8):
         p.set_instructions(["pick up the red mug", "put the block on the blue plate"])
     batch = _batch(eight)  # eight actions a row
@@ -502,3 +510,42 @@ def test_base_vla_predicts_and_trains_on_its_chunk() -> None:
         entropy = -(first.exp() * first).sum(-1).mean()
         assert torch.allclose(out["entropy"], entropy)
         assert torch.allclose(p8.ambiguity_score(batch)[:1], entropy[None])
+
+
+@pytest.mark.parametrize("name", ["base_vla", "base_oft", "base_oft_oracle"])
+def test_object_token_baselines_read_every_entity_as_a_set(name: str) -> None:
+    """The object-token baselines: one token per valid entity, no positional embedding, so
+    permuting the entity slots (valid and padded alike) changes no output; a padded slot gets
+    no attention; the query attention over E_t is a distribution whose entropy is returned as
+    the ambiguity signal; compaction drops padding without changing the prediction."""
+    from progal.models.baselines import compact_entities
+
+    policy = _make(name).eval()
+    batch = _batch(policy.config)
+    perm = torch.tensor([4, 2, 0, 3, 1])
+    moved = batch | {
+        "entity_feats": batch["entity_feats"][:, perm],
+        "entity_mask": batch["entity_mask"][:, perm],
+    }
+    with torch.no_grad():
+        ref = policy.predict_chunk(batch)
+        assert torch.allclose(ref, policy.predict_chunk(moved), atol=1e-5)
+        assert torch.allclose(ref, policy.predict_chunk(compact_entities(batch)), atol=1e-5)
+        att = policy.query_entity_attention(batch)
+        assert torch.all(att[0, 3:] == 0)  # padding
+        assert torch.allclose(att.sum(-1), torch.ones(3))
+        scores = policy.select_action({k: v[0] for k, v in batch.items()})
+    assert torch.isclose(scores["entropy"], attention_entropy(att[:1])[0], atol=1e-5)
+    assert policy.entity_scorer() == "entity attention"
+
+
+def test_the_baselines_loss_skips_the_padded_chunk_steps() -> None:
+    """``mask_padding``: a chunk step past ``action_valid`` does not enter the loss."""
+    policy = _make("base_oft").train()
+    batch = _batch(policy.config)
+    loss, _ = policy(batch)
+    changed = batch["actions"].clone()
+    changed[1, 1:] = 5.0  # row 1 keeps one valid step: the rest is padding
+    assert torch.isclose(loss, policy(batch | {"actions": changed})[0])
+    changed[1, 0] = 0.9
+    assert not torch.isclose(loss, policy(batch | {"actions": changed})[0])

@@ -83,10 +83,22 @@ def _planted_arrays(episodes: int = 16, frames: int = 5) -> dict:
     }
 
 
+#: Recall@K of a scorer under which every candidate ties: exactly K/N (the planted arrays hold 3
+#: entities a frame, so the hard negatives give 1/3).
+ALL_TIED = {
+    ("marginal", 8, 1): 1 / 8,
+    ("marginal", 8, 5): 5 / 8,
+    ("marginal", 16, 1): 1 / 16,
+    ("marginal", 32, 1): 1 / 32,
+    ("hard (in-scene, N=3)", 3, 1): 1 / 3,
+}
+
+
 def _base_vla(attention):
-    """An untrained Base VLA whose patch attention is ``attention(batch)``: every other part of
-    the retrieval path (frame choice, inputs, footprints, marginal draws, Recall@K) is real."""
-    policy = make_policy(variant_config("base_vla"))
+    """An untrained pixel Base VLA whose patch attention is ``attention(batch)``: every other
+    part of the retrieval path (frame choice, inputs, footprints, marginal draws, Recall@K) is
+    real."""
+    policy = make_policy(variant_config("base_vla_pixels"))
     policy.patch_attention = attention
     return policy
 
@@ -111,21 +123,13 @@ def test_attention_retrieval_is_exact_on_planted_attention() -> None:
 
     rows = retrieval_rows(_base_vla(uniform), arrays, frames=1000, camera=CAMERA)
     got = {(r["negatives"], r["n"], r["k"]): r["recall"] for r in rows}
-    assert got == pytest.approx(
-        {
-            ("marginal", 8, 1): 1 / 8,
-            ("marginal", 8, 5): 5 / 8,
-            ("marginal", 16, 1): 1 / 16,
-            ("marginal", 32, 1): 1 / 32,
-            ("hard (in-scene, N=3)", 3, 1): 1 / 3,
-        }
-    )
+    assert got == pytest.approx(ALL_TIED)
 
 
 def test_attention_retrieval_with_the_real_network_is_deterministic() -> None:
     arrays = _planted_arrays()
     torch.manual_seed(0)
-    policy = make_policy(variant_config("base_vla"))
+    policy = make_policy(variant_config("base_vla_pixels"))
     rows = retrieval_rows(policy, arrays, frames=40, camera=CAMERA)
     assert rows == retrieval_rows(policy, arrays, frames=40, camera=CAMERA)
     assert {r["queries"] for r in rows if r["negatives"] == "marginal"} == {40}
@@ -133,10 +137,29 @@ def test_attention_retrieval_with_the_real_network_is_deterministic() -> None:
         retrieval_rows(policy, arrays, frames=40)
 
 
+@pytest.mark.parametrize("name", ["base_vla", "base_oft"])
+def test_entity_token_retrieval_ties_exactly_and_is_deterministic(name: str) -> None:
+    """The object-token baselines score each candidate by the instruction's attention on its
+    token, a candidate of another frame swapped into e+'s slot of the query frame: with every
+    entity given the same mass, every candidate ties and Recall@K is exactly K/N; with the real
+    network the rows are the same on a second call."""
+    arrays = _planted_arrays()
+    torch.manual_seed(0)
+    policy = make_policy(variant_config(name))
+    assert scorer_of(policy) == "entity attention"
+    rows = retrieval_rows(policy, arrays, frames=40)
+    assert rows == retrieval_rows(policy, arrays, frames=40)
+    assert {r["queries"] for r in rows if r["negatives"] == "marginal"} == {40}
+    policy.text_entity_attention = lambda b: b["entity_mask"].double() * 0.25
+    got = {(r["negatives"], r["n"], r["k"]): r["recall"] for r in retrieval_rows(policy, arrays)}
+    assert got == pytest.approx(ALL_TIED)
+
+
 def test_a_policy_with_nothing_to_score_entities_is_refused() -> None:
-    assert scorer_of(make_policy(variant_config("base_vla"))) == "attention mass"
+    assert scorer_of(make_policy(variant_config("base_vla_pixels"))) == "attention mass"
+    assert scorer_of(make_policy(variant_config("base_vla"))) == "entity attention"
     assert scorer_of(make_policy(variant_config("progal"))) == "SACA logits"
-    for name in ("base_oft", "cond_L"):
+    for name in ("base_oft_pixels", "cond_L"):
         with pytest.raises(ConfigError, match="no SACA"):
             scorer_of(make_policy(variant_config(name)))
 

@@ -9,8 +9,9 @@
   falls back to the grasp sub-goal when the fingers close on nothing. SACA binds s_t to E_t;
   pi_fast acts on (g_t, q_t) only. An instruction pi_slow cannot map is not guessed: the agent
   abstains with [CLARIFY].
-- :class:`MonolithicAgent` feeds the Base VLA / Base OFT the image, the instruction tokens and
-  q_t, and nothing else.
+- :class:`MonolithicAgent` feeds the Base VLA / Base OFT the scene (E_t from the same GSM, or
+  the frame's patch tokens for the pixel stand-ins), the instruction tokens and q_t, and
+  nothing else.
 
 q_t has one layout for every model: TCP position (3), TCP quaternion wxyz (4), the two finger
 joints (2), from ``obs["extra"]["tcp_pose"]`` and ``obs["agent"]["qpos"]`` (the perturbation
@@ -78,6 +79,32 @@ def frame_inputs(obs: dict[str, Any], cfg: Any, backbone: str | Path | None) -> 
     return {"tokens": tokens}
 
 
+def make_gsm(env: Any, detector: str, backbone: str | Path | None, recalibrated: bool):
+    """(GSM, calibration) for one episode: the Grounded State Module over ``detector``
+    (``learned``: the profile's backbone; ``oracle``: the env's id table), reset with the
+    episode's seed, and the policy camera's calibration it lifts with (nominal unless
+    ``recalibrated``). Every agent that reads E_t perceives through this."""
+    from progal.perception.detector import labels_from_env
+    from progal.perception.detector_factory import make_detector
+    from progal.perception.gsm import GroundedStateModule
+
+    u = env.unwrapped
+    oracle = detector == "oracle"  # the id table is the oracle's only
+    gsm = GroundedStateModule(
+        make_detector(detector, backbone=backbone, labels=labels_from_env(env) if oracle else None)
+    )
+    gsm.reset(int(u._episode_seed[0]) if hasattr(u, "_episode_seed") else 0)
+    return gsm, u.policy_camera_params(recalibrated=recalibrated)
+
+
+def perceive(gsm: Any, calib: dict, obs: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """E_t after this frame, padded: (feats (N, F), mask (N,)) with N = ``MAX_ENTITIES``."""
+    from progal.perception.dataset import MAX_ENTITIES
+    from progal.perception.detector import Frame
+
+    return gsm.update(Frame.from_obs(obs), calib).padded(MAX_ENTITIES)
+
+
 class ProgalAgent:
     """pi_slow -> GSM -> SACA -> pi_fast, the full model and its ablations.
 
@@ -109,23 +136,14 @@ class ProgalAgent:
 
     def reset(self, env: Any) -> None:
         from progal.models.modeling import template_tokens
-        from progal.perception.detector import labels_from_env
-        from progal.perception.detector_factory import make_detector
-        from progal.perception.gsm import GroundedStateModule
         from progal.planning.planner import instruction_embedding
         from progal.planning.scheduler import SubgoalScheduler
 
         u = env.unwrapped
         self.env = env
-        self.calib = u.policy_camera_params(recalibrated=self.recalibrated)
-        oracle = self.policy.config.detector == "oracle"  # the id table is the oracle's only
-        detector = make_detector(
-            self.policy.config.detector,
-            backbone=self.backbone,
-            labels=labels_from_env(env) if oracle else None,
+        self.gsm, self.calib = make_gsm(
+            env, self.policy.config.detector, self.backbone, self.recalibrated
         )
-        self.gsm = GroundedStateModule(detector)
-        self.gsm.reset(int(u._episode_seed[0]) if hasattr(u, "_episode_seed") else 0)
         self.instruction_emb = torch.from_numpy(
             np.asarray(instruction_embedding(u.instruction), np.float32)
         )
@@ -146,9 +164,6 @@ class ProgalAgent:
             self.scheduler.step(np.asarray(obs["agent"]["qpos"]).reshape(-1))
 
     def act(self, obs: dict[str, Any]) -> AgentStep:
-        from progal.perception.dataset import MAX_ENTITIES
-        from progal.perception.detector import Frame
-
         inputs: dict[str, torch.Tensor] = {
             "instruction_emb": self.instruction_emb,
             "q": torch.from_numpy(proprio(obs)),
@@ -163,7 +178,7 @@ class ProgalAgent:
         if self.policy.config.key_source == "patches":  # no_gsm: SACA reads the camera frame
             inputs |= frame_inputs(obs, self.policy.config, self.backbone)
         else:
-            feats, mask = self.gsm.update(Frame.from_obs(obs), self.calib).padded(MAX_ENTITIES)
+            feats, mask = perceive(self.gsm, self.calib, obs)
             if not mask.any():  # nothing perceived (nor remembered): hold still, look again
                 return AgentStep(hold_action(obs))
             inputs |= {
@@ -206,8 +221,13 @@ def frame_scores(out: dict, feats: np.ndarray, mask: np.ndarray, goal: Any) -> d
 
 
 class MonolithicAgent:
-    """Base VLA / Base OFT: image (the frozen backbone's tokens) + instruction tokens + q_t ->
-    actions; ``base_oft_oracle`` also reads the oracle's pooled class masks and depth."""
+    """Base VLA / Base OFT: the scene, the instruction tokens and q_t straight into the network.
+
+    The object-token baselines (``scene="entities"``) perceive E_t through the same GSM as
+    ProGAL (:func:`make_gsm`: its detector, nominal calibration and memory) and read every
+    entity; nothing plans, verifies or schedules. The pixel stand-ins read the frozen
+    backbone's tokens of the frame (``base_oft_pixels_oracle`` also the oracle's pooled class
+    masks and depth)."""
 
     def __init__(
         self,
@@ -217,29 +237,34 @@ class MonolithicAgent:
         *,
         recalibrated: bool = False,
     ) -> None:
-        """``recalibrated`` is accepted as :class:`ProgalAgent` takes it (:func:`make_agent`
-        builds either alike) and has no effect: the image baselines read no calibration."""
+        """``recalibrated``: the GSM lifts with the true calibration (entity scenes; the pixel
+        stand-ins read no calibration, so it has no effect on them)."""
         if policy.config.agent != "monolithic":
             raise TypeError(f"{name}: not a monolithic policy")
         self.policy = policy.eval()
         self.name = name
         self.backbone = backbone
+        self.recalibrated = recalibrated
+        self.last_scores: dict[str, Any] = {}
 
     def reset(self, env: Any) -> None:
         from progal.perception.detector import labels_from_env
 
-        self.policy.set_instructions([env.unwrapped.instruction])
-        self.labels = labels_from_env(env) if self.policy.config.oracle_maps else None
-
-    def act(self, obs: dict[str, Any]) -> AgentStep:
-        import time
-
         cfg = self.policy.config
-        t0 = time.perf_counter()
-        inputs = frame_inputs(obs, cfg, self.backbone) | {
-            "proprio": torch.from_numpy(proprio(obs)),
-            "instr_id": torch.tensor(0),
-        }
+        self.policy.set_instructions([env.unwrapped.instruction])
+        self.labels = labels_from_env(env) if cfg.oracle_maps else None
+        if cfg.scene == "entities":
+            self.gsm, self.calib = make_gsm(env, cfg.detector, self.backbone, self.recalibrated)
+
+    def scene_inputs(self, obs: dict[str, Any]) -> dict[str, torch.Tensor] | None:
+        """The scene tokens' inputs of this frame, or None where E_t is empty."""
+        cfg = self.policy.config
+        if cfg.scene == "entities":
+            feats, mask = perceive(self.gsm, self.calib, obs)
+            if not mask.any():
+                return None
+            return {"entity_feats": torch.from_numpy(feats), "entity_mask": torch.from_numpy(mask)}
+        inputs = frame_inputs(obs, cfg, self.backbone)
         if cfg.oracle_maps:
             from progal.perception.backbone import oracle_maps
 
@@ -248,10 +273,26 @@ class MonolithicAgent:
             inputs["oracle_maps"] = oracle_maps(
                 seg, self.labels, np.asarray(cam["depth"])[:1, ..., 0]
             )[0]
+        return inputs
+
+    def act(self, obs: dict[str, Any]) -> AgentStep:
+        import time
+
+        t0 = time.perf_counter()
+        scene = self.scene_inputs(obs)
+        if scene is None:  # nothing perceived (nor remembered): hold still, look again
+            return AgentStep(hold_action(obs))
+        inputs = scene | {"proprio": torch.from_numpy(proprio(obs)), "instr_id": torch.tensor(0)}
         t1 = time.perf_counter()
         out = self.policy.select_action(inputs)
         entropy = out.get("entropy")
         timing = {"backbone_ms": 1e3 * (t1 - t0), "policy_ms": 1e3 * (time.perf_counter() - t1)}
+        if "attention" in out:
+            self.last_scores = frame_scores(
+                out, scene["entity_feats"].numpy(), scene["entity_mask"].numpy(), None
+            )
+        if "token_entropy" in out:
+            self.last_scores["token_entropy"] = float(out["token_entropy"])
         return AgentStep(
             out["action_chunk"].numpy(),
             entropy=float(entropy) if entropy is not None else None,

@@ -453,19 +453,23 @@ def synthetic_rows(cfg: Any, n: int, n_entities: int, seed: int = 0) -> dict[str
     g = torch.Generator().manual_seed(seed)
     actions = torch.rand(n, cfg.chunk, 7, generator=g) * 2 - 1
     tokens = torch.randn(n, TOKEN_GRID**2, cfg.token_dim, generator=g).half()
-    if "instr_id" in cfg.input_keys:  # the image baselines' rows: an instruction table's index
+    mask = (torch.arange(MAX_ENTITIES) < n_entities).expand(n, -1).clone()
+    feats = torch.randn(n, MAX_ENTITIES, ENTITY_FEATURE_DIM, generator=g) * mask[..., None]
+    if "instr_id" in cfg.input_keys:  # the baselines' rows: an instruction table's index
         rows = {
+            "entity_feats": feats,
+            "entity_mask": mask,
             "tokens": tokens,
             "proprio": torch.randn(n, cfg.proprio_dim, generator=g),
             "instr_id": torch.zeros(n, dtype=torch.long),
             "actions": actions,
+            "action_valid": torch.randint(1, cfg.chunk + 1, (n,), generator=g),
         }
         if cfg.oracle_maps:
             rows["oracle_maps"] = torch.rand(n, TOKEN_GRID**2, ORACLE_DIM, generator=g).half()
-        return rows
-    mask = (torch.arange(MAX_ENTITIES) < n_entities).expand(n, -1).clone()
+        names = [cfg.input_renames.get(k, k) for k in cfg.input_keys]
+        return {k: rows[k] for k in names}
     fields = [torch.randint(0, len(v) + 1, (n,), generator=g) for _, v in TEMPLATE_FIELDS]
-    feats = torch.randn(n, MAX_ENTITIES, ENTITY_FEATURE_DIM, generator=g) * mask[..., None]
     rows = {
         "entity_feats": feats,
         "entity_mask": mask,

@@ -14,7 +14,9 @@ Gates (:mod:`progal.evaluation.clarify`), each fitted on the ``val`` split and a
 - ``entropy`` (the entropy_only row): a threshold on H_t alone, no calibration of probability;
 - ``calibrated_gamma`` (labelled, never ProGAL's): also reads |Gamma(s_t)|, which is CAB's own
   ambiguity rule applied to the GSM;
-- Base VLA: a threshold on its action-token entropy;
+- the baselines: a threshold on Base VLA's action-token entropy (``token_entropy``), and for
+  the object-token baselines the ``calibrated`` and ``entropy`` gates on the entropy and
+  margin of their action queries' attention over E_t (the analogue of H_t);
 - ``policy_score``: a reader's policy through the protocol (:mod:`progal.evaluation.protocol`,
   ``progal cab-eval --policy`` or ``progal eval --benchmark cab --policy``): a threshold on its
   own ``ambiguity()`` on the first frame, fitted on val as Base VLA's is.
@@ -52,14 +54,34 @@ def significant(x: Any, digits: int = SCORE_DIGITS) -> np.ndarray:
 GATE_ROWS = ("calibrated", "entropy", "calibrated_gamma", "token_entropy", "policy_score")
 
 
-def gates_for(variant: str, policy: bool = False) -> list[str]:
-    """The gate rows ``cab-eval`` scores for ``variant``: the token-entropy threshold for the
-    image baselines (no SACA signals), the SACA gates for every other variant; for a reader's
-    ``policy`` (``variant`` is then its name), the threshold on its own score."""
+def attends_entities(rows: list[dict] | None) -> bool:
+    """Whether CAB rows carry an attention over E_t (a margin): every ProGAL row with SACA, and
+    the object-token baselines' rows (their action queries' attention over the entity
+    tokens); the pixel stand-ins' rows have none."""
+    return bool(rows) and any(r.get("margin") is not None for r in rows)
+
+
+def gates_for(variant: str, policy: bool = False, rows: list[dict] | None = None) -> list[str]:
+    """The gate rows ``cab-eval`` scores for ``variant``: the SACA gates for the ProGAL
+    variants; for a baseline (``base_*``) the token-entropy threshold, and where its ``rows``
+    carry an attention over E_t (the object-token baselines, :func:`attends_entities`) the
+    calibrated gate and the entropy threshold on that attention beside it (the analogue of
+    SACA's H_t; ``calibrated_gamma`` reads the planner's |Gamma(s_t)|, which a baseline has
+    not); for a reader's ``policy`` (``variant`` is then its name), the threshold on its own
+    score."""
     if policy:
         return ["policy_score"]
-    saca = [g for g in GATE_ROWS if g != "policy_score"]
-    return [g for g in saca if (g == "token_entropy") == variant.startswith("base_")]
+    if variant.startswith("base_"):
+        entity = ["calibrated", "entropy"] if attends_entities(rows) else []
+        token = ["token_entropy"] if not rows or _has_token_entropy(rows) else []
+        return [*entity, *token]
+    return [g for g in GATE_ROWS if g not in ("policy_score", "token_entropy")]
+
+
+def _has_token_entropy(rows: list[dict]) -> bool:
+    """Rows whose policy has action tokens: an OpenVLA-style head (the object-token rows
+    record ``token_entropy``; the pixel stand-ins' rows hold it as their only ``entropy``)."""
+    return not attends_entities(rows) or any(r.get("token_entropy") is not None for r in rows)
 
 
 def cab_items(split: str, path: Any = None) -> list[tuple[dict, dict]]:
@@ -102,6 +124,7 @@ def cab_row(env: Any, agent: Any, scene: dict, item: dict, rollout: bool, seed: 
         "clarified_first_frame": bool(step.clarify),
         "score": step.entropy,
         "entropy": scores.get("entropy", step.entropy),
+        "token_entropy": scores.get("token_entropy"),
         "margin": scores.get("margin"),
         "n_entities": scores.get("n_entities"),
         "n_matches": scores.get("n_matches"),
@@ -190,15 +213,16 @@ def limited(items: list, limit: int) -> list:
     return [items[k] for k in sorted(picked)]
 
 
-def gate_scores(rows: list[dict]):
-    """:class:`~progal.evaluation.clarify.GateScores` of rows with SACA signals."""
+def gate_scores(rows: list[dict], entropy: str = "entropy"):
+    """:class:`~progal.evaluation.clarify.GateScores` of rows with SACA signals; ``entropy``:
+    the column the entropy slot reads (``token_entropy`` for that gate on rows recording both)."""
     from progal.evaluation.clarify import GateScores
 
     def col(name: str, fill: float) -> np.ndarray:
-        return np.array([fill if r[name] is None else r[name] for r in rows], float)
+        return np.array([fill if r.get(name) is None else r[name] for r in rows], float)
 
     return GateScores(
-        col("entropy", 0.0), col("n_entities", 2.0), col("n_matches", 0.0), col("margin", 1.0)
+        col(entropy, 0.0), col("n_entities", 2.0), col("n_matches", 0.0), col("margin", 1.0)
     )
 
 
@@ -223,8 +247,9 @@ def gated_scores(gate: str, val: list[dict], test: list[dict]) -> tuple[np.ndarr
         model = make_gate(gate).fit(gate_scores(fit_rows), y)
         raw, threshold = model.probability(gate_scores(test)), 0.5
     elif gate in ("entropy", "token_entropy", "policy_score"):
-        model = EntropyGate().fit(gate_scores(fit_rows), y)
-        raw, threshold = gate_scores(test).entropy, float(model.threshold)
+        key = "token_entropy" if gate == "token_entropy" and attends_entities(val) else "entropy"
+        model = EntropyGate().fit(gate_scores(fit_rows, key), y)
+        raw, threshold = gate_scores(test, key).entropy, float(model.threshold)
     else:
         raise ConfigError(f"unknown CAB gate {gate!r}: choose one of {GATE_ROWS}")
     top = 1.0 if calibrated else max(float(np.max(raw)), threshold) + 1.0
@@ -265,7 +290,8 @@ def rescore(folder: Any, seed: int, variant: str, policy: bool = False) -> dict[
     val_doc = read_json(val_path)
     test = read_json(test_path)["rows"] if test_path.exists() else None
     identity = {k: v for k, v in val_doc.items() if k != "rows"}
-    return {**identity, "table": metrics_table(gates_for(variant, policy), val_doc["rows"], test)}
+    gates = gates_for(variant, policy, val_doc["rows"])
+    return {**identity, "table": metrics_table(gates, val_doc["rows"], test)}
 
 
 def metrics_table(gates: list[str], val: list[dict], test: list[dict] | None) -> list[dict]:

@@ -389,7 +389,8 @@ def _run_cab(profile, spec, identity: dict, out: Path, *, seed: int, final: bool
                 file=sys.stderr,
             )
         atomic_write_json(out / f"seed{seed}_{split}.json", doc)
-    table = metrics_table(gates_for(spec.name, bool(spec.policy)), rows["val"], rows.get("test"))
+    gates = gates_for(spec.name, bool(spec.policy), rows["val"])
+    table = metrics_table(gates, rows["val"], rows.get("test"))
     atomic_write_json(out / f"seed{seed}_metrics.json", {**identity, "table": table})
     for split in splits:  # the run is whole: its files hold every row (a rerun runs afresh)
         log = out / f"seed{seed}_{split}.rows.jsonl"

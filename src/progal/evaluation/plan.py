@@ -42,6 +42,10 @@ EVALUATIONS: dict[str, tuple[str, ...]] = {
         "base_oft",
         "progal_oracle",
         "base_oft_oracle",
+        # the pixel stand-ins (paper profile)
+        "base_vla_pixels",
+        "base_oft_pixels",
+        "base_oft_pixels_oracle",
     ),
     "cab": ("progal", "no_gac", "entropy_only", "base_vla"),
     "language_ignorance": (

@@ -41,7 +41,7 @@ def scorer_of(policy: Any) -> str:
     """The policy's entity scorer (:meth:`progal.models.policy.Policy.entity_scorer`), or an
     error for a policy with none (Base OFT, the ProGAL variants without SACA over entities)."""
     scorer = policy.entity_scorer()
-    if scorer in ("SACA logits", "attention mass"):
+    if scorer in ("SACA logits", "attention mass", "entity attention"):
         return scorer
     raise ConfigError(
         f"{policy.config.name} has no SACA over GSM entities and no instruction-to-patch "
@@ -139,6 +139,39 @@ def attention_scores(
     return own, lambda i, js: (pos_cover[js] @ att[i]).numpy(), scene
 
 
+@torch.no_grad()
+def entity_token_scores(policy: Any, batch: dict[str, torch.Tensor], chunk: int = 256) -> tuple:
+    """The object-token baselines' retrieval score, the parts of :func:`saca_scores`: the
+    attention mass of the instruction tokens on an entity token (last layer,
+    :meth:`progal.models.baselines._Monolithic.text_entity_attention`). A candidate from
+    another frame is scored in the query frame's scene in e+'s place (its features swapped into
+    e+'s slot, the other entities as they are), so every candidate of a query, e+ included, is
+    scored in the same context."""
+    pos = batch["positive"]
+    rows = torch.arange(len(pos))
+    inputs = {k: v for k, v in batch.items() if k != "positive"}
+
+    def mass(b: dict[str, torch.Tensor]) -> torch.Tensor:
+        return torch.cat(
+            [
+                policy.text_entity_attention({k: v[i : i + chunk] for k, v in b.items()}).double()
+                for i in range(0, len(b["entity_mask"]), chunk)
+            ]
+        )
+
+    scene = mass(inputs).masked_fill(~inputs["entity_mask"], float("-inf"))
+    own = scene[rows, pos].numpy()
+    pos_feats = inputs["entity_feats"][rows, pos]  # (B, F): each frame's e+
+
+    def against(i: int, js: np.ndarray) -> np.ndarray:
+        js_t = torch.as_tensor(js, dtype=torch.long)
+        b = {k: v[i : i + 1].expand(len(js_t), *v.shape[1:]).clone() for k, v in inputs.items()}
+        b["entity_feats"][:, int(pos[i])] = pos_feats[js_t]
+        return mass(b)[:, int(pos[i])].numpy()
+
+    return own, against, scene
+
+
 def retrieval_rows(
     policy: Any,
     arrays: dict[str, Any],
@@ -147,17 +180,19 @@ def retrieval_rows(
     camera: dict | None = None,
 ) -> list[dict]:
     """Recall@K per (negatives, N, K) over ``frames`` validation frames with a positive: from
-    SACA's logits for a policy with SACA over GSM entities, from the attention mass on each
-    entity's footprint for Base VLA (``camera``: the frames' nominal calibration). Both read
-    the same frames, candidates and marginal draws for the same arrays and seed."""
+    SACA's logits for a policy with SACA over GSM entities, from the instruction tokens'
+    attention on each entity token for the object-token baselines, from the attention mass on
+    each entity's footprint for the pixel stand-ins (``camera``: the frames' nominal
+    calibration). All read the same frames, candidates and marginal draws for the same arrays
+    and seed."""
     scorer = scorer_of(policy)
     rng = np.random.default_rng(seed)
     rows_idx = query_frames(arrays, frames, rng)
-    if scorer == "attention mass":
-        if camera is None:
-            raise ConfigError("attention-mass retrieval needs the frames' nominal camera")
+    if scorer in ("attention mass", "entity attention"):
         policy.eval()
         policy.prepare(arrays, fit_stats=False)  # the validation instruction table
+    if scorer == "attention mass" and camera is None:
+        raise ConfigError("attention-mass retrieval needs the frames' nominal camera")
     batch = frame_inputs(policy, arrays, rows_idx)
     pos = batch["positive"]
     if scorer == "attention mass":
@@ -168,6 +203,8 @@ def retrieval_rows(
         cover = cover * arrays["entity_mask"][rows_idx][..., None]
         batch["entity_mask"] = arrays["entity_mask"][rows_idx]
         parts = attention_scores(policy, batch, cover)
+    elif scorer == "entity attention":
+        parts = entity_token_scores(policy, batch)
     else:
         parts = saca_scores(policy, batch)
     return _rows(*parts, pos, arrays["episode"][rows_idx].numpy(), rng)

@@ -33,6 +33,9 @@ FAST_CONDITIONS = ("g", "instruction", "template")
 CLARIFY_GATES = ("calibrated", "entropy")
 #: Where image patch tokens come from (:mod:`progal.models.vision`).
 ENCODERS = ("backbone", "scratch")
+#: What a monolithic baseline's scene tokens are: one per GSM entity (the object-token
+#: baselines, VIMA / VIOLA style) or the backbone's image patches (the pixel stand-ins).
+SCENES = ("entities", "patches")
 
 
 @dataclass(frozen=True)
@@ -206,19 +209,31 @@ class ProgalConfig:
 
 @dataclass(frozen=True)
 class MonolithicConfig:
-    """Sizes of a monolithic image policy: the Base VLA and Base OFT baselines.
+    """Sizes of a monolithic policy: the Base VLA and Base OFT baselines (no planner, no
+    template, no verification, no scheduler, no phase, no label of the target).
 
-    One network reads patch tokens, instruction tokens and proprio (no grounding step);
-    ``policy`` picks the head: ``base_vla`` (7 x 256 bins, cross-entropy, for each of ``chunk``
-    actions; 1, OpenVLA's one step, is its registered value) or ``base_oft`` (a continuous
-    chunk of ``chunk`` actions, L1, FiLM). ``keypoints`` adds a
-    spatial-softmax keypoint token to the patch tokens of the from-scratch encoder
-    (:class:`progal.models.vision.PatchEncoder`). ``encoder``: ``backbone`` (every registered
-    baseline) reads the frozen tokens of the profile's pretrained backbone (``token_dim`` wide,
-    set from the training arrays), ``scratch`` the conv stem trained with the policy (the
-    checkpoints made before the backbone existed; they rebuild with it). ``oracle_maps``
-    (``base_oft_oracle``) appends the oracle detector's pooled class masks and depth to every
-    token: the information-matched control of the oracle-perception rows.
+    One transformer fuses scene tokens, instruction tokens, a proprio token and action
+    queries, token to token. ``scene`` picks the scene tokens:
+
+    - ``entities`` (``base_vla``, ``base_oft``, ``base_oft_oracle``): one token per entity of
+      the GSM's set E_t, perceived through ``detector`` (the same learned detector, lifting
+      and memory ProGAL's GSM uses; ``oracle`` for the control), each token its 23 entity
+      features (class, colour, mean RGB, centroid, extent, yaw, confidence) plus, for *every*
+      entity, the fixed relative features ProGAL's pi_fast reads for its attended one
+      (centroid minus TCP, extent, yaw error: :func:`progal.models.geometry.relative_geometry`).
+      No positional embedding on entities, order shuffled in training: a set.
+    - ``patches`` (``base_vla_pixels``, ``base_oft_pixels``): the frozen pretrained backbone's
+      8 x 8 patch tokens (``encoder="backbone"``, ``token_dim`` wide) or a conv stem trained
+      from scratch (``encoder="scratch"``, older checkpoints); ``keypoints`` adds a
+      spatial-softmax token to the latter, ``oracle_maps`` appends the oracle detector's pooled
+      class masks and depth to every patch (``base_oft_pixels_oracle``).
+
+    ``policy`` picks the head: ``base_vla`` (OpenVLA-style: 7 x 256 bins, cross-entropy, for
+    each of ``chunk`` actions) or ``base_oft`` (OFT-style: a continuous chunk of ``chunk``
+    actions decoded in parallel, L1, FiLM language conditioning of the scene tokens).
+    ``mask_padding``: the loss skips a chunk's steps past the end of the active sub-goal (the
+    arrays pad them with a hold action that is never executed, since a chunk stops at its first
+    gripper event: :func:`progal.evaluation.rollout.executable`).
     """
 
     name: str = "base_vla"
@@ -234,8 +249,27 @@ class MonolithicConfig:
     encoder: str = "backbone"
     token_dim: int = 81
     oracle_maps: bool = False
+    scene: str = "entities"
+    detector: str = "learned"
+    entity_dim: int = ENTITY_FEATURE_DIM
+    mask_padding: bool = True
 
     def __post_init__(self) -> None:
+        if self.scene not in SCENES:
+            raise ConfigError(f"MonolithicConfig.scene={self.scene!r}: choose one of {SCENES}")
+        if self.detector not in DETECTOR_KINDS:
+            raise ConfigError(
+                f"MonolithicConfig.detector={self.detector!r}: choose one of {DETECTOR_KINDS}"
+            )
+        if self.scene == "patches" and self.detector != "learned":
+            raise ConfigError(
+                f"MonolithicConfig.detector={self.detector!r} needs scene='entities' (the pixel "
+                "stand-ins read no detector; oracle_maps is their oracle control)"
+            )
+        if self.scene == "entities" and (self.oracle_maps or self.keypoints):
+            raise ConfigError(
+                "MonolithicConfig.oracle_maps / keypoints are options of scene='patches'"
+            )
         if self.encoder not in ENCODERS:
             raise ConfigError(
                 f"MonolithicConfig.encoder={self.encoder!r}: choose one of {ENCODERS}"
@@ -261,11 +295,16 @@ class MonolithicConfig:
     @property
     def input_keys(self) -> tuple[str, ...]:
         """The training-array keys this baseline reads (``progal.training.data.policy_inputs``):
-        the frame (backbone tokens or pixels), q_t, the instruction's index, the actions, and
-        for ``oracle_maps`` the oracle's pooled maps."""
-        image = "tokens" if self.encoder == "backbone" else "rgb"
+        the scene (E_t, or the frame's backbone tokens or pixels), q_t, the instruction's index,
+        the actions, for ``oracle_maps`` the oracle's pooled maps, and for ``mask_padding`` the
+        number of each chunk's steps inside the active sub-goal."""
+        if self.scene == "entities":
+            scene: tuple[str, ...] = ("entity_feats", "entity_mask")
+        else:
+            scene = ("tokens" if self.encoder == "backbone" else "rgb",)
         extra = ("oracle_maps",) if self.oracle_maps else ()
-        return (image, "q", "instr_id", "actions", *extra)
+        valid = ("action_valid",) if self.mask_padding else ()
+        return (*scene, "q", "instr_id", "actions", *extra, *valid)
 
     @property
     def input_renames(self) -> dict[str, str]:
@@ -296,7 +335,7 @@ class MonolithicConfig:
     @property
     def agent(self) -> str:
         """The test-time agent that runs this variant (``progal.evaluation.agents.AGENTS``):
-        frame, instruction tokens and q_t straight into the network."""
+        the scene (E_t or the frame), instruction tokens and q_t straight into the network."""
         return "monolithic"
 
     def to_dict(self) -> dict[str, Any]:
@@ -324,19 +363,26 @@ def config_from_dict(data: dict[str, Any]) -> VariantConfig:
         data = {**data, "detector": "oracle"}
     if "encoder" not in data:  # stored before the pretrained backbone: the conv stem
         data = {**data, "encoder": "scratch"}
+    if CONFIG_CLASSES[policy] is MonolithicConfig and "scene" not in data:
+        # stored before the object-token baselines: a pixel stand-in, trained on unmasked chunks
+        data = {**data, "scene": "patches", "mask_padding": False}
     return CONFIG_CLASSES[policy](**data)
 
 
 def detector_of(cfg: VariantConfig) -> str:
-    """The detector whose training arrays ``cfg`` trains on (the image baselines read the
+    """The detector whose training arrays ``cfg`` trains on (the pixel stand-ins read the
     frames of the default, learned-detector arrays)."""
-    return cfg.detector if isinstance(cfg, ProgalConfig) else "learned"
+    return cfg.detector
 
 
 #: O_t for the fig:success_LI variants: a DeepSets encoding of E_t of this width.
 #: The fig:success_LI variants share every input but the conditioning vector: O_t and q_t,
 #: and no relative-geometry features (which exist only for g_t).
 OBS_FEATURES: dict[str, Any] = {"use_obs_features": True, "obs_dim": 64, "fast_geometry": False}
+
+#: The pixel stand-ins' scene: the backbone's patch tokens, trained on unmasked chunks as
+#: before the object-token baselines existed.
+PIXELS: dict[str, Any] = {"scene": "patches", "mask_padding": False}
 
 VARIANTS: dict[str, Callable[[], VariantConfig]] = {
     "progal": lambda: ProgalConfig(),
@@ -362,7 +408,17 @@ VARIANTS: dict[str, Callable[[], VariantConfig]] = {
     "base_vla": lambda: MonolithicConfig(name="base_vla", policy="base_vla", chunk=1),
     "base_oft": lambda: MonolithicConfig(name="base_oft", policy="base_oft"),
     "base_oft_oracle": lambda: MonolithicConfig(
-        name="base_oft_oracle", policy="base_oft", oracle_maps=True
+        name="base_oft_oracle", policy="base_oft", detector="oracle"
+    ),
+    # the pixel stand-ins (patch tokens of the frozen backbone), trained in the paper profile
+    "base_vla_pixels": lambda: MonolithicConfig(
+        name="base_vla_pixels", policy="base_vla", chunk=1, **PIXELS
+    ),
+    "base_oft_pixels": lambda: MonolithicConfig(
+        name="base_oft_pixels", policy="base_oft", **PIXELS
+    ),
+    "base_oft_pixels_oracle": lambda: MonolithicConfig(
+        name="base_oft_pixels_oracle", policy="base_oft", oracle_maps=True, **PIXELS
     ),
 }
 
@@ -381,7 +437,10 @@ def trained_as(variant: str) -> str:
 #: hyperparameters (:func:`progal.training.sweep.selected`): the image baselines' control
 #: differs from Base OFT in its input only (``oracle_maps``), so it takes Base OFT's learning
 #: rate, steps and width, and differs from it in exactly what its name says.
-TUNED_AS: dict[str, str] = {"base_oft_oracle": "base_oft"}
+TUNED_AS: dict[str, str] = {
+    "base_oft_oracle": "base_oft",
+    "base_oft_pixels_oracle": "base_oft_pixels",
+}
 
 
 def tuned_as(variant: str) -> str:
@@ -470,19 +529,34 @@ VARIANT_INFO: dict[str, VariantInfo] = {
         "none (a control for the no_slow row, beside progal_qnorm)",
     ),
     "base_vla": VariantInfo(
-        "monolithic image + instruction-token policy (the pretrained backbone's frozen patch "
-        "tokens), 7 x 256 action bins (no grounding)",
-        "Base VLA (OpenVLA) rows of every table",
+        "monolithic object-token VLA with an OpenVLA-style head: one transformer over the GSM's "
+        "entity tokens (each with its geometry relative to the gripper), the instruction's "
+        "tokens and q_t; 7 x 256 action bins (no planner, no verification, no target label)",
+        "Base VLA (OpenVLA) rows of every table: object-token VLA (OpenVLA-style head)",
     ),
     "base_oft": VariantInfo(
-        "monolithic policy (as base_vla's backbone) with FiLM, proprio and a continuous L1 "
-        "action chunk",
-        "Table tab:libero-robustness: OpenVLA-OFT+",
+        "as base_vla with an OFT-style head: FiLM language conditioning of the entity tokens and "
+        "a continuous action chunk decoded in parallel, L1",
+        "Table tab:libero-robustness: OpenVLA-OFT+: object-token VLA (OFT-style head)",
     ),
     "base_oft_oracle": VariantInfo(
-        "base_oft with the oracle detector's class masks and depth appended to every patch "
-        "token: Base OFT under the oracle perception of progal_oracle",
+        "base_oft on the oracle detector's entities (the simulator's segmentation): Base OFT "
+        "under the oracle perception of progal_oracle",
         "none (a control: OFT against ProGAL at equal, oracle perception)",
+    ),
+    "base_vla_pixels": VariantInfo(
+        "base_vla reading the frozen backbone's 8 x 8 patch tokens instead of entity tokens "
+        "(the pixel stand-in of the earlier results)",
+        "none (the pixel stand-in for Base VLA; paper profile only)",
+    ),
+    "base_oft_pixels": VariantInfo(
+        "base_oft reading the frozen backbone's 8 x 8 patch tokens instead of entity tokens",
+        "none (the pixel stand-in for Base OFT; paper profile only)",
+    ),
+    "base_oft_pixels_oracle": VariantInfo(
+        "base_oft_pixels with the oracle detector's class masks and depth appended to every "
+        "patch token",
+        "none (the pixel stand-ins' oracle control; paper profile only)",
     ),
 }
 
@@ -492,6 +566,9 @@ VARIANT_INFO: dict[str, VariantInfo] = {
 REFERENCE: dict[str, str] = {
     "base_oft_oracle": "base_oft",
     "base_vla": "base_oft",
+    "base_vla_pixels": "base_vla",
+    "base_oft_pixels": "base_oft",
+    "base_oft_pixels_oracle": "base_oft_pixels",
     "no_slow_qnorm": "progal_qnorm",
 }
 
@@ -519,7 +596,10 @@ ALLOWED_DIFFERENCES: dict[str, frozenset[str]] = {
     "no_slow_qnorm": frozenset({"query_from"}),
     "base_oft": frozenset(),  # its own reference: a different policy class
     "base_vla": frozenset({"policy", "chunk"}),
-    "base_oft_oracle": frozenset({"oracle_maps"}),
+    "base_oft_oracle": frozenset({"detector"}),
+    "base_vla_pixels": frozenset({"scene", "mask_padding"}),
+    "base_oft_pixels": frozenset({"scene", "mask_padding"}),
+    "base_oft_pixels_oracle": frozenset({"oracle_maps"}),
 }
 
 

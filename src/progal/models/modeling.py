@@ -55,6 +55,7 @@ from torch import nn
 
 from progal.envs.vocabulary import ACTIONS, COLOURS, RELATIONS, SIZES, SubGoal
 from progal.models.configuration import PHASES, ProgalConfig, VariantConfig
+from progal.models.geometry import GEO_SCALE, attention_entropy, relative_geometry
 from progal.models.policy import Policy
 from progal.models.vision import PatchEncoder, TokenProjector, image_input
 from progal.perception.features import (
@@ -266,11 +267,6 @@ class SacaOutput:
     keys: torch.Tensor  # (B, N, d)
 
 
-def attention_entropy(a: torch.Tensor) -> torch.Tensor:
-    """H = -sum a log a with 0 log 0 = 0, over the last axis."""
-    return -(torch.where(a > 0, a * a.clamp_min(1e-30).log(), torch.zeros_like(a))).sum(-1)
-
-
 class PatchGround(nn.Module):
     """Embed_gnd for ``no_gsm``: patch keys and values (B, P, d) and an all-valid mask on a
     row-major grid, from the frozen backbone's tokens (``encoder="backbone"``, 8 x 8) or from
@@ -361,14 +357,12 @@ class FastPolicy(nn.Module):
     MLP from learning a subtraction of two ~5 cm-scale inputs (BC converges much faster).
     """
 
-    GEO_SCALE = 10.0
+    GEO_SCALE = GEO_SCALE
     N_GEOMETRY = 10  # 3 relative position + 3 extent + 4 relative yaw
 
     def geometry(self, g: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """Features of the attended entity relative to the gripper, all functions of (g_t, q_t):
-        (centroid(g) - TCP position) and the extent in decimetres, and the yaw error between the
-        entity's perceived grasp orientation and the fingers' closing direction, as
-        (cos, sin) of k (phi - psi) for k = 4 (block faces) and k = 2 (mug axis)."""
+        """Features of the attended entity relative to the gripper, all functions of (g_t, q_t)
+        (:func:`relative_geometry` of g_t's passthrough slices)."""
         if not self.uses_geometry:
             return ()
         base = self.cfg.d
@@ -377,19 +371,8 @@ class FastPolicy(nn.Module):
             width = SLICES[name].stop - SLICES[name].start
             offsets[name] = slice(base, base + width)
             base += width
-        centroid, extent = g[:, offsets["centroid"]], g[:, offsets["extent"]]
-        yaw = g[:, offsets["yaw"]]
-        w, x, y, z = q[:, 3], q[:, 4], q[:, 5], q[:, 6]  # TCP quaternion (wxyz)
-        psi = torch.atan2(1 - 2 * (x * x + z * z), 2 * (x * y - w * z))  # closing direction
-        rel = []
-        for i, k in ((0, 4), (2, 2)):
-            c, s_ = yaw[:, i], yaw[:, i + 1]
-            ck, sk = torch.cos(k * psi), torch.sin(k * psi)
-            rel += [c * ck + s_ * sk, s_ * ck - c * sk]
-        return (
-            (centroid - q[:, :3]) * self.GEO_SCALE,
-            extent * self.GEO_SCALE,
-            torch.stack(rel, dim=-1),
+        return relative_geometry(
+            g[:, offsets["centroid"]], g[:, offsets["extent"]], g[:, offsets["yaw"]], q
         )
 
     def __init__(self, cfg: ProgalConfig) -> None:

@@ -326,7 +326,7 @@ def cab_curves(
                 "n": len(target),
                 "file": _relative(source, root),
             }
-            orderings = [(g, *gated_scores(g, val, target)) for g in gates_for(variant)]
+            orderings = [(g, *gated_scores(g, val, target)) for g in gates_for(variant, rows=val)]
             for gate, score, _ in orderings:
                 coverage, risk = risk_coverage(-score, 1 - correct)
                 out.append(

@@ -191,6 +191,29 @@ def phase_index(arrays: dict[str, Any]) -> torch.Tensor:
     return total - start
 
 
+def action_valid(arrays: dict[str, Any]) -> torch.Tensor:
+    """(B,) long: how many of each row's chunk steps lie inside its active sub-goal, the rest
+    being the hold padding :func:`progal.perception.dataset.subgoal_chunk` appends (a
+    monolithic baseline's loss skips them: ``MonolithicConfig.mask_padding``).
+
+    From the arrays' own columns: rows are frames in (episode, step) order, a sub-goal is a
+    run of rows of one episode and one phase (:func:`phase_index`), and a chunk starting at row
+    t keeps min(K, rows left in the run)."""
+    ep, chunk = arrays["episode"], arrays["actions"].shape[1]
+    # arrays without templates (hand-made ones) hold one sub-goal an episode
+    key = ep * 1024 + (phase_index(arrays) if "template_tokens" in arrays else 0)
+    n = len(key)
+    if n == 0:
+        return torch.zeros(0, dtype=torch.long)
+    last = torch.ones(n, dtype=torch.bool)  # the last row of each run
+    last[:-1] = key[1:] != key[:-1]
+    idx = torch.arange(n)
+    # the index of each row's run end: the first run end at or after it
+    ends = torch.where(last, idx, torch.full_like(idx, n))
+    run_end = ends.flip(0).cummin(0).values.flip(0)
+    return (run_end - idx + 1).clamp(max=chunk)
+
+
 def episode_subset(arrays: dict[str, Any], fraction: float, seed: int = 0) -> dict[str, Any]:
     """The rows of a seeded ``fraction`` of the demo episodes (the data axis of a learning
     curve: success against demos). The kept episodes are a prefix of one seeded permutation
@@ -228,6 +251,8 @@ def policy_inputs(arrays: dict[str, Any], cfg: VariantConfig) -> dict[str, torch
     keys = cfg.input_keys
     if "phase" in keys and "phase" not in arrays:
         arrays = {**arrays, "phase": phase_index(arrays)}
+    if "action_valid" in keys and "action_valid" not in arrays:
+        arrays = {**arrays, "action_valid": action_valid(arrays)}
     missing = [k for k in keys if k not in arrays]
     if missing:
         raise ConfigError(
