@@ -8,7 +8,10 @@
   advances at gripper events, the rule that segments the demonstrations into sub-goals, and
   falls back to the grasp sub-goal when the fingers close on nothing. SACA binds s_t to E_t;
   pi_fast acts on (g_t, q_t) only. An instruction pi_slow cannot map is not guessed: the agent
-  abstains with [CLARIFY].
+  abstains with [CLARIFY]. One whose noun is none of our categories is closed at the first
+  frame the GSM perceives entities, by elimination over them (Gamma(s_t) without the category,
+  :mod:`progal.planning.elimination`; eq. 1's O_t): exactly one entity must match the other
+  words, else [CLARIFY]. Without the GSM (``no_gsm``) there is no M_t to eliminate in: [CLARIFY].
 - :class:`MonolithicAgent` feeds the Base VLA / Base OFT the image, the instruction tokens and
   q_t, and nothing else.
 
@@ -108,7 +111,6 @@ class ProgalAgent:
         self.last_scores: dict[str, Any] = {}
 
     def reset(self, env: Any) -> None:
-        from progal.models.modeling import template_tokens
         from progal.perception.detector import labels_from_env
         from progal.perception.detector_factory import make_detector
         from progal.perception.gsm import GroundedStateModule
@@ -136,9 +138,36 @@ class ProgalAgent:
             self.scheduler = SubgoalScheduler(("grasp", "place_on") * PHASES)
             return
         self.plan = self.planner.plan(u.instruction)
+        self._use_plan()
+
+    def _use_plan(self) -> None:
+        """The template tokens and the scheduler of an ok plan (nothing for another)."""
+        from progal.models.modeling import template_tokens
+        from progal.planning.scheduler import SubgoalScheduler
+
         self.tokens = [template_tokens(g) for g in self.plan.subgoals] if self.plan.ok else []
         if self.plan.ok:
             self.scheduler = SubgoalScheduler([g.action for g in self.plan.subgoals])
+
+    def _bind(self, feats: np.ndarray, mask: np.ndarray) -> bool:
+        """Close an open plan by elimination over the perceived entities (module docstring)."""
+        from progal.perception.features import SLICES
+        from progal.perception.gsm import entity_category, entity_colour, entity_size
+        from progal.planning.elimination import SceneEntity
+
+        scene = [
+            SceneEntity(
+                entity_category(f),
+                entity_colour(f),
+                entity_size(f),
+                tuple(float(v) for v in f[SLICES["centroid"]][:2]),
+            )
+            for f, m in zip(feats, mask, strict=True)
+            if m
+        ]
+        self.plan = self.plan.bind(scene)
+        self._use_plan()
+        return self.plan.ok
 
     def observe_step(self, obs: dict[str, Any]) -> None:
         """q_t after every control step, for the sub-goal scheduler."""
@@ -153,23 +182,27 @@ class ProgalAgent:
             "instruction_emb": self.instruction_emb,
             "q": torch.from_numpy(proprio(obs)),
         }
-        if self.planner_free:
-            inputs["phase"] = torch.tensor(min(self.scheduler.index, PHASES - 1))
-        elif not self.plan.ok:
-            return AgentStep(np.zeros((0, 7), np.float32), clarify=True)
-        else:
-            k = min(self.scheduler.index, len(self.tokens) - 1)
-            inputs["template_tokens"] = self.tokens[k]
-        if self.policy.config.key_source == "patches":  # no_gsm: SACA reads the camera frame
+        clarify = AgentStep(np.zeros((0, 7), np.float32), clarify=True)
+        patches = self.policy.config.key_source == "patches"  # no_gsm: SACA reads the frame
+        if not self.planner_free and not self.plan.ok and (patches or not self.plan.needs_scene):
+            return clarify
+        if patches:
             inputs |= frame_inputs(obs, self.policy.config, self.backbone)
         else:
             feats, mask = self.gsm.update(Frame.from_obs(obs), self.calib).padded(MAX_ENTITIES)
             if not mask.any():  # nothing perceived (nor remembered): hold still, look again
                 return AgentStep(hold_action(obs))
+            if not self.planner_free and self.plan.needs_scene and not self._bind(feats, mask):
+                return clarify
             inputs |= {
                 "entity_feats": torch.from_numpy(feats),
                 "entity_mask": torch.from_numpy(mask),
             }
+        if self.planner_free:
+            inputs["phase"] = torch.tensor(min(self.scheduler.index, PHASES - 1))
+        else:
+            k = min(self.scheduler.index, len(self.tokens) - 1)
+            inputs["template_tokens"] = self.tokens[k]
         out = self.policy.select_action(inputs)
         entropy = out.get("entropy")  # cond_L / cond_s have no SACA, hence no H_t
         timing = dict(out.get("timing", {}))

@@ -14,7 +14,10 @@ the evaluation sets are:
 
 Accuracy is exact match of the template list with the episode's sub-goals; an unresolved
 result (an explicit refusal) and a wrong one (a silent error) both count against it and are
-reported separately.
+reported separately. A plan left open by a noun of none of our categories is closed by
+elimination (:meth:`progal.planning.planner.PlanResult.bind`) over the episode's true scene
+(:func:`scene_entities`): the oracle's perception, so that the score is the language side's;
+the agent closes it over what its GSM perceives.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import numpy as np
 from progal.envs.episode import sample_episode
 from progal.envs.instructions import HELD_OUT_LEXICON, realise_instruction
 from progal.envs.language import REWRITE_KINDS, rewrite
+from progal.planning.elimination import SceneEntity
 
 FORMS: dict[str, str] = {
     "object": "simple",
@@ -43,6 +47,20 @@ class EvalInstruction:
     form: str
     text: str
     templates: tuple[str, ...]
+    scene: tuple[SceneEntity, ...] = ()
+
+
+def scene_entities(spec) -> tuple[SceneEntity, ...]:
+    """An episode's objects and plates as the grounding stage would perceive them, exactly."""
+    return tuple(
+        SceneEntity(p.spec.category, p.spec.colour, p.spec.size, (float(p.x), float(p.y)))
+        for p in (*spec.objects, *spec.receptacles)
+    )
+
+
+def _plan(plan: Callable[[str], object], text: str, scene: tuple[SceneEntity, ...]):
+    result = plan(text)
+    return result.bind(scene) if getattr(result, "needs_scene", False) else result
 
 
 def eval_instructions(n_per_form: int, seed: int = 0) -> list[EvalInstruction]:
@@ -60,7 +78,8 @@ def eval_instructions(n_per_form: int, seed: int = 0) -> list[EvalInstruction]:
             }
             for kind in REWRITE_KINDS:
                 texts[kind] = rewrite(spec.instruction, kind, 1 + i % 5, rng)
-            out += [EvalInstruction(s, form, texts[s], spec.templates) for s in SETS]
+            scene = scene_entities(spec)
+            out += [EvalInstruction(s, form, texts[s], spec.templates, scene) for s in SETS]
     return out
 
 
@@ -73,7 +92,7 @@ def planner_accuracy(
     """
     tallies: dict[tuple[str, str], list[int]] = {}
     for item in eval_instructions(n_per_form, seed):
-        result = plan(item.text)
+        result = _plan(plan, item.text, item.scene)
         good = result.ok and tuple(result.templates) == item.templates
         outcome = 0 if good else (2 if result.ok else 1)
         for key in ((item.set, item.form), (item.set, "all")):
@@ -110,8 +129,8 @@ SLOT_PRESENT: dict[str, Callable[[tuple], bool]] = {
 }
 
 
-def _outcome(plan: Callable[[str], object], text: str, templates: tuple[str, ...]) -> str:
-    result = plan(text)
+def _outcome(plan: Callable[[str], object], text: str, templates: tuple[str, ...], scene=()) -> str:
+    result = _plan(plan, text, scene)
     if not result.ok:
         return "refused"
     return "correct" if tuple(result.templates) == templates else "wrong"
@@ -133,7 +152,15 @@ def sealed_items(lexicon, half: str, n: int, seed: int = 0) -> list[dict]:
             spec = sample_episode(suite, seed * 100_000 + i)
             rng = np.random.default_rng([seed, 1, k, i])
             text = realise_instruction(spec.subgoals, spec.instruction_type, rng, whole)
-            items.append({"scope": "form", "key": form, "text": text, "templates": spec.templates})
+            items.append(
+                {
+                    "scope": "form",
+                    "key": form,
+                    "text": text,
+                    "templates": spec.templates,
+                    "scene": scene_entities(spec),
+                }
+            )
     for k, slot in enumerate(SLOTS):
         only = lexicon.lexicon(half, (slot,))
         found, i = 0, 0
@@ -145,7 +172,15 @@ def sealed_items(lexicon, half: str, n: int, seed: int = 0) -> list[dict]:
                 continue
             rng = np.random.default_rng([seed, 2, k, i])
             text = realise_instruction(spec.subgoals, spec.instruction_type, rng, only)
-            items.append({"scope": "slot", "key": slot, "text": text, "templates": spec.templates})
+            items.append(
+                {
+                    "scope": "slot",
+                    "key": slot,
+                    "text": text,
+                    "templates": spec.templates,
+                    "scene": scene_entities(spec),
+                }
+            )
             found += 1
     return items
 
@@ -156,7 +191,7 @@ def sealed_accuracy(
     """Rows (scope, key, n, correct, refused, wrong): per slot, per form and over all forms."""
     tallies: dict[tuple[str, str], dict[str, int]] = {}
     for item in sealed_items(lexicon, half, n, seed):
-        outcome = _outcome(plan, item["text"], item["templates"])
+        outcome = _outcome(plan, item["text"], item["templates"], item["scene"])
         keys = [(item["scope"], item["key"])]
         if item["scope"] == "form":
             keys.append(("form", "all"))

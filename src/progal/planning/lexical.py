@@ -116,6 +116,25 @@ def category_of(phrase: str) -> Reading:
     return _first_in(synsets[:1], category_extensions())
 
 
+PHYSICAL_SENSE = "physical_entity.n.01"  # what an object on the table is, in WordNet
+
+
+@cache
+def is_object_noun(phrase: str) -> bool:
+    """Whether the most frequent noun sense of ``phrase`` is-a physical entity (WordNet's
+    hypernym closure): a thing that can stand on the table, of whatever kind. Colour and
+    other attribute nouns ("purple", "teal"), acts ("step") and locations ("front") are not.
+    """
+    synsets = wordnet().synsets(lemma_key(phrase), "n")
+    if not synsets:
+        return False
+    physical = wordnet().synset(PHYSICAL_SENSE)
+    first = synsets[0]
+    return first == physical or physical in first.closure(
+        lambda s: s.hypernyms() + s.instance_hypernyms()
+    )
+
+
 @cache
 def colour_noun_of(phrase: str) -> Reading:
     """The colour of a WordNet colour name (noun, or adjective via its related noun)."""

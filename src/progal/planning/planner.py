@@ -5,8 +5,9 @@ The paper's pi_slow is Qwen-2.5-VL-7B prompted to emit ``grasp_green_mug``-style
 once per episode. Its own ablation reports that a non-LLM template extractor keeps most of the
 gains; this is that extractor: a lexicon over the *training* words of
 :mod:`progal.envs.vocabulary`, plus general-purpose knowledge for words the lexicon lacks.
-Departures from the paper: no VLM, no image input (``O_t`` and ``M_{t-1}`` of eq. 1 are unused:
-every suite's sub-goals follow from the instruction alone); the planner is deterministic.
+Departures from the paper: no VLM; the image input (``O_t`` of eq. 1) is read only through the
+GSM's entities, and only to close a sub-goal whose noun is none of our categories (rule 5);
+``M_{t-1}`` is unused; the planner is deterministic.
 
 What the planner knows is the training vocabulary and general resources, nothing else: it
 never reads the held-out word lists of the Language perturbation, and a test
@@ -55,7 +56,21 @@ How an instruction is parsed (:meth:`Planner.plan`):
    sentences that parse and end in ``place_on``; if none does, the sentences that parse. The
    other sentences are context and listed in ``ignored``, except that a sentence that fails to
    parse while holding a *training* verb ("put", "pick up") is a failed command and makes the
-   whole instruction unresolved.
+   whole instruction unresolved, and so is one that names the plate, unless it is *plate
+   context*: it names only the plate, with no command verb ("Then locate the red plate."): no
+   object word of ours (lexicon or WordNet), no "it", no place verb (WordNet's troponyms of
+   the training place verbs' sense), every colour it reads one a place target of the command
+   may have, and some command sentence places. A plate sentence beside a command that does not
+   place may carry the target, so it stays a failed command.
+5. A noun that WordNet files under none of our categories, but whose most frequent sense is a
+   physical thing (:func:`progal.planning.lexical.is_object_noun`; one word or a WordNet
+   compound), leaves its sub-goal *open* (category unknown) when the rest of the sentence
+   parses: :attr:`PlanResult.needs_scene`, with the noun in ``unresolved``. The planner alone
+   never guesses it; :meth:`PlanResult.bind` closes it by elimination over the perceived
+   entities, the supplement's attribute filter Gamma(s_t) applied without the category, and
+   only when the instruction's other words (colour, size, relation) pick out exactly one
+   object (:mod:`progal.planning.elimination`). This is where eq. 1's O_t enters pi_slow:
+   the agent binds at the first frame its GSM perceives entities; anything else: [CLARIFY].
 
 Anything that does not parse is returned as :class:`PlanResult` with ``unresolved`` naming the
 words (or ``reason`` saying why), never a silent guess.
@@ -63,7 +78,9 @@ words (or ``reason`` saying why), never a silent guess.
 
 from __future__ import annotations
 
+import dataclasses
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cache
 
@@ -73,8 +90,16 @@ from progal.config import ConfigError
 from progal.envs import vocabulary as V
 from progal.envs.vocabulary import SubGoal
 from progal.planning.colours import ColourKnowledge, colour_of, is_colour_word
+from progal.planning.elimination import OpenGoal, SceneEntity, eliminate
 from progal.planning.encoder import encode
-from progal.planning.lexical import category_of, colour_noun_of, direction_of, size_of, verb_of
+from progal.planning.lexical import (
+    category_of,
+    colour_noun_of,
+    direction_of,
+    is_object_noun,
+    size_of,
+    verb_of,
+)
 
 STOP_WORDS = frozenset(
     [
@@ -212,18 +237,49 @@ class PlanResult:
     pieces: tuple[Mapping, ...]
     reason: str = ""
     ignored: tuple[str, ...] = ()  # skipped words and context sentences (module doc, 2 and 4)
+    # the sub-goals as worded, when a noun is none of our categories (module doc, 5)
+    open_goals: tuple[OpenGoal, ...] = ()
 
     @property
     def ok(self) -> bool:
         return not self.unresolved and not self.reason and bool(self.subgoals)
 
     @property
+    def needs_scene(self) -> bool:
+        """Parsed, but a noun is none of our categories: :meth:`bind` decides by elimination."""
+        return bool(self.open_goals) and not self.reason and not self.subgoals
+
+    @property
+    def eliminated(self) -> bool:
+        """Whether the sub-goals were closed by elimination over a scene."""
+        return self.ok and bool(self.open_goals)
+
+    @property
     def templates(self) -> list[str]:
         return [g.template for g in self.subgoals]
 
+    def bind(self, scene: Sequence[SceneEntity]) -> PlanResult:
+        """Close the open sub-goals against the perceived entities (Gamma(s_t) without the
+        category, :mod:`progal.planning.elimination`); unchanged unless :attr:`needs_scene`."""
+        if not self.needs_scene:
+            return self
+        subgoals, why = eliminate(self.open_goals, scene)
+        unresolved = () if subgoals else self.unresolved
+        return dataclasses.replace(self, subgoals=subgoals, unresolved=unresolved, reason=why)
+
     def to_json(self) -> dict:
         if self.ok:
-            return {"status": "ok", "subgoals": self.templates}
+            out: dict = {"status": "ok", "subgoals": self.templates}
+            if self.open_goals:
+                out["eliminated"] = [n for g in self.open_goals for n in g.nouns]
+            return out
+        if self.needs_scene:
+            return {
+                "status": "needs_scene",
+                "subgoals": [g.template for g in self.open_goals],
+                "words": list(self.unresolved),
+                "reason": "resolved by elimination over the scene's entities",
+            }
         return {"status": "unresolved", "words": list(self.unresolved), "reason": self.reason}
 
 
@@ -281,23 +337,61 @@ class Planner:
         parsed = [(s, self._plan_sentence(s)) for s in sentences(instruction)]
         if not parsed:
             return PlanResult(instruction, (), (), (), reason="empty instruction")
-        ok = [(s, r) for s, r in parsed if r.ok]
-        placing = [(s, r) for s, r in ok if r.subgoals[-1].action == "place_on"]
-        commands = placing or ok
-        failed = [r for s, r in parsed if not r.ok and set(tokenize(s)) & COMMAND_WORDS]
+        good = [(s, r) for s, r in parsed if r.ok or r.needs_scene]
+        placing = [(s, r) for s, r in good if _goals_of(r)[-1].action == "place_on"]
+        commands = placing or good
+        targets = [g for _, r in placing for g in _goals_of(r) if g.action == "place_on"]
+        failed = [
+            r
+            for s, r in parsed
+            if not (r.ok or r.needs_scene) and self._failed_command(tokenize(s), targets)
+        ]
         if failed or not commands:
             worst = failed[0] if failed else max((r for _, r in parsed), key=_content)
             return PlanResult(instruction, (), worst.unresolved, worst.pieces, worst.reason)
         ignored = [w for _, r in commands for w in r.ignored]
         ignored += [s.strip() for s, r in parsed if all(r is not c for _, c in commands)]
-        return PlanResult(
-            instruction,
-            tuple(g for _, r in commands for g in r.subgoals),
-            (),
-            tuple(p for _, r in commands for p in r.pieces),
-            "",
-            tuple(ignored),
-        )
+        pieces = tuple(p for _, r in commands for p in r.pieces)
+        if any(r.needs_scene for _, r in commands):
+            goals = tuple(g for _, r in commands for g in _goals_of(r))
+            unresolved = tuple(w for _, r in commands for w in r.unresolved)
+            return PlanResult(instruction, (), unresolved, pieces, "", tuple(ignored), goals)
+        subgoals = tuple(g for _, r in commands for g in r.subgoals)
+        return PlanResult(instruction, subgoals, (), pieces, "", tuple(ignored))
+
+    def _failed_command(self, tokens: list[str], targets: list[OpenGoal]) -> bool:
+        """Whether a sentence that gives no sub-goals makes the instruction unresolved
+        (module docstring, rule 4): it holds a training verb, or it names the plate and is not
+        plate context (:meth:`_plate_context`)."""
+        if set(tokens) & TRAIN_VERB_WORDS:
+            return True
+        if not set(tokens) & RECEPTACLE_WORDS:
+            return False
+        return not self._plate_context(tokens, targets)
+
+    def _plate_context(self, tokens: list[str], targets: list[OpenGoal]) -> bool:
+        """A sentence that names only the plate, with no command verb, beside a command that
+        places: no object (a category word of ours, by the lexicon or WordNet, or "it"), no
+        place verb (WordNet's troponyms of the training place verbs' sense), and every colour
+        it reads is one a place target of the command may have. Anything else that names the
+        plate may be the command itself, so it stays a failed command."""
+        if not targets or "it" in tokens:
+            return False
+        for t in tokens:
+            if t in STOP_WORDS or t == ",":
+                continue
+            hit = LEXICON.get((t,))
+            if hit is not None and hit[0] == "category" and hit[1] not in V.RECEPTACLES:
+                return False
+            if hit is None and category_of(t).value in V.CATEGORIES:
+                return False
+            if verb_of(t).value == "place":
+                return False
+            if is_colour_word(t) or colour_noun_of(t).known:
+                c = self.colour(t)
+                if c is None or not any(g.colour in (None, c) for g in targets):
+                    return False
+        return True
 
     def _plan_sentence(self, sentence: str) -> PlanResult:
         tokens = tokenize(sentence)
@@ -308,9 +402,29 @@ class Planner:
         pieces = [p for p in pieces if p.slot != "skip"]
         unresolved = tuple(p.text for p in pieces if p.value is None)
         if unresolved:
+            if all(self._unknown_noun(p) for p in pieces if p.value is None):
+                goals, reason = _goals(pieces)
+                if goals and not reason:  # rule 5: the scene decides
+                    return PlanResult(
+                        sentence, (), unresolved, tuple(pieces), "", ignored, tuple(goals)
+                    )
             return PlanResult(sentence, (), unresolved, tuple(pieces), "", ignored)
-        subgoals, reason = _subgoals(pieces)
-        return PlanResult(sentence, tuple(subgoals), (), tuple(pieces), reason, ignored)
+        goals, reason = _goals(pieces)
+        subgoals = () if reason else tuple(g.closed() for g in goals)
+        return PlanResult(sentence, subgoals, (), tuple(pieces), reason, ignored)
+
+    @staticmethod
+    def _unknown_noun(piece: Mapping) -> bool:
+        """A category piece whose noun WordNet files under none of our categories but whose
+        most frequent sense is a physical thing (rule 5): never an attribute noun ("purple"),
+        a size or direction word, nor a token WordNet lacks."""
+        text = piece.text
+        return (
+            piece.slot == "category"
+            and is_object_noun(text)
+            and size_of(text).value is None
+            and not any(direction_of(w) for w in text.split())
+        )
 
     def _parse(self, tokens: list[str]) -> list[Mapping] | None:
         """Viterbi over (position, grammar state); returns the best full parse's pieces."""
@@ -375,7 +489,11 @@ class Planner:
                 value = self.mapped(text, slot)
                 if value is not None:
                     yield i + k, nxt(slot), Mapping(text, slot, value, content - PIECE_COST)
-                elif k == 1 or (slot == "colour" and is_colour_word(text)):
+                elif (
+                    k == 1
+                    or (slot == "colour" and is_colour_word(text))
+                    or (slot == "category" and k == munch)  # a compound none of ours
+                ):
                     yield i + k, nxt(slot), Mapping(text, slot, None, UNRESOLVED_SCORE)
 
     @staticmethod
@@ -446,15 +564,20 @@ def _content(result: PlanResult) -> int:
     return sum(p.slot not in ("conj", "skip") for p in result.pieces)
 
 
-def _subgoals(pieces: list[Mapping]) -> tuple[list[SubGoal], str]:
-    """Clauses of (slot, value) pieces -> sub-goals (rule 3 of the module docstring)."""
+def _goals_of(result: PlanResult) -> tuple[OpenGoal, ...]:
+    return result.open_goals or tuple(OpenGoal.of(g) for g in result.subgoals)
+
+
+def _goals(pieces: list[Mapping]) -> tuple[list[OpenGoal], str]:
+    """Clauses of (slot, value) pieces -> sub-goals, open where a noun is none of our categories
+    (rules 3 and 5 of the module docstring)."""
     clauses: list[list[Mapping]] = [[]]
     for p in pieces:
         if p.slot == "conj":
             clauses.append([])
         else:
             clauses[-1].append(p)
-    out: list[SubGoal] = []
+    out: list[OpenGoal] = []
     for clause in clauses:
         verb, nps = clause[0], _noun_phrases(clause[1:])
         obj, target = nps[0], nps[1] if len(nps) > 1 else None
@@ -467,26 +590,22 @@ def _subgoals(pieces: list[Mapping]) -> tuple[list[SubGoal], str]:
                 return [], "a plate is a place target, not an object to grasp"
             out.append(obj)
             continue
-        if target.category not in V.RECEPTACLES:
+        if target.category is not None and target.category not in V.RECEPTACLES:
             return [], f"place target {target.template[6:]!r} is not a receptacle"
         if obj is not None and obj.category in V.RECEPTACLES:
             return [], "a plate is a place target, not an object to grasp"
         if obj is not None:
             out.append(obj)
-        out.append(
-            SubGoal(
-                "place_on", target.category, target.colour, target.size, target.relation, target.ref
-            )
-        )
+        out.append(dataclasses.replace(target, action="place_on"))
     return out, ""
 
 
-def _noun_phrases(pieces: list[Mapping]) -> list[SubGoal | None]:
+def _noun_phrases(pieces: list[Mapping]) -> list[OpenGoal | None]:
     """Split a clause's pieces after the verb into NPs; 'it' gives None."""
-    nps: list[SubGoal | None] = []
+    nps: list[OpenGoal | None] = []
     attrs: dict[str, str] = {}
     relation: str | None = None
-    head: SubGoal | None = None
+    head: OpenGoal | None = None
     for p in pieces:
         if p.slot in ATTR_SLOTS:
             attrs[p.slot] = p.value
@@ -495,10 +614,11 @@ def _noun_phrases(pieces: list[Mapping]) -> list[SubGoal | None]:
         elif p.slot == "relation":
             relation, head = p.value, nps.pop()
         elif p.slot == "category":
-            g = SubGoal("grasp", p.value, attrs.get("colour"), attrs.get("size"))
+            noun = p.text if p.value is None else ""
+            g = OpenGoal("grasp", p.value, attrs.get("colour"), attrs.get("size"), noun=noun)
             attrs = {}
             if relation is not None and head is not None:
-                g = SubGoal("grasp", head.category, head.colour, head.size, relation, g)
+                g = dataclasses.replace(head, relation=relation, ref=g)
                 relation = None
             nps.append(g)
     return nps
