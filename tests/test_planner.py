@@ -176,3 +176,147 @@ def test_planner_config_is_validated() -> None:
 def test_instruction_embedding_for_no_slow() -> None:
     e = instruction_embedding("pick up the red block")
     assert e.shape == (384,)
+
+
+# --- The two structural rules of issue 39 (planner module docstring, rules 4 and 5). ---
+
+
+def test_a_sentence_naming_only_the_plate_is_context() -> None:
+    """Rule 4: "Then locate the blue plate." beside a command that places on it is context."""
+    p = default_planner()
+    text = "Pick up the red cube and put it on the blue plate. Then locate the blue plate."
+    result = p.plan(text)
+    assert result.templates == ["grasp_red_block", "place_on_blue_plate"], result.to_json()
+    assert "Then locate the blue plate" in result.ignored
+    # ... but not when it could be the command: no command sentence places, it names an
+    # object or "it", or it reads a colour no place target of the command has
+    for bad in (
+        "Pick up the red cube. Then locate the blue plate.",
+        "Pick up the red cube and put it on the blue plate. Then locate the mug near the plate.",
+        "Pick up the red cube and put it on the blue plate. Then locate it on the plate.",
+        "Pick up the red cube and put it on the blue plate. Then locate the green plate.",
+    ):
+        assert not p.plan(bad).ok, (bad, p.plan(bad).to_json())
+
+
+def _scene(*entities):
+    from progal.planning.elimination import SceneEntity
+
+    return [SceneEntity(c, col, size, xy) for c, col, size, xy in entities]
+
+
+SCENE = _scene(
+    ("mug", "red", "small", (0.0, 0.0)),
+    ("block", "blue", "large", (0.0, 0.10)),  # left of the red mug (+y is left)
+    ("mug", "green", "large", (0.10, -0.10)),
+    ("plate", "blue", "large", (-0.10, 0.0)),
+    ("plate", "red", "large", (-0.10, 0.20)),
+)
+
+
+def test_an_unknown_noun_is_left_to_the_scene_never_guessed() -> None:
+    """Rule 5: a physical noun of none of our categories leaves the sub-goal open; the planner
+    alone refuses it and names it; a non-physical or unknown token stays plainly unresolved."""
+    p = default_planner()
+    result = p.plan("pick up the red spoon and put it on the blue plate")
+    assert result.needs_scene and not result.ok and result.unresolved == ("spoon",)
+    assert result.to_json()["subgoals"] == ["grasp_red_?", "place_on_blue_plate"]
+    for text in ("pick up the red zxqv", "pick up the purple block", "pick up the red step"):
+        assert not p.plan(text).needs_scene, text
+
+
+@pytest.mark.parametrize(
+    ("text", "templates"),
+    [
+        (
+            "pick up the red spoon and put it on the blue plate",
+            ["grasp_red_mug", "place_on_blue_plate"],
+        ),
+        ("pick up the large blue gadget", ["grasp_large_blue_block"]),
+        ("pick up the spoon left of the red mug", ["grasp_block_left_of_red_mug"]),
+        ("pick up the block left of the red spoon", ["grasp_block_left_of_red_mug"]),
+        ("put the green mug on the red dish", ["grasp_green_mug", "place_on_red_plate"]),
+    ],
+)
+def test_an_unknown_noun_is_closed_when_the_other_words_pick_out_one_object(
+    text: str, templates: list[str]
+) -> None:
+    """Gamma(s_t) without the category (supplement, "Symbolic Template Resolution")."""
+    result = default_planner().plan(text).bind(SCENE)
+    assert result.ok and result.eliminated, result.to_json()
+    assert result.templates == templates
+
+
+@pytest.mark.parametrize(
+    ("text", "why"),
+    [
+        ("pick up the spoon", "3 objects"),  # every graspable entity
+        ("pick up the large spoon", "2 objects"),  # the blue block and the green mug
+        ("pick up the yellow spoon", "no object"),
+        ("pick up the spoon behind the blue block", "no object"),
+        ("put the red mug on the large dish", "2 objects"),  # two plates
+    ],
+)
+def test_an_unknown_noun_is_clarified_when_ambiguous_or_absent(text: str, why: str) -> None:
+    result = default_planner().plan(text).bind(SCENE)
+    assert not result.ok and why in result.reason, result.to_json()
+
+
+def test_plan_eval_closes_open_plans_over_the_episode_scene() -> None:
+    """Nouns of none of our categories in the training generator's sentences: elimination over
+    the true scene is never wrong (it acts only where one object fits) and often right."""
+    import dataclasses
+
+    import numpy as np
+
+    from progal.envs.episode import sample_episode
+    from progal.envs.instructions import TRAIN_LEXICON, realise_instruction
+    from progal.evaluation.planner_eval import FORMS, scene_entities
+
+    nouns = {"block": ("gadget",), "mug": ("spoon",), "bottle": ("container",), "fruit": ("toy",)}
+    lex = dataclasses.replace(TRAIN_LEXICON, categories=nouns)
+    outcomes = []
+    for k, suite in enumerate(FORMS):
+        for i in range(8):
+            spec = sample_episode(suite, i)
+            text = realise_instruction(
+                spec.subgoals, spec.instruction_type, np.random.default_rng([k, i]), lex
+            )
+            plan = default_planner().plan(text)
+            assert plan.needs_scene, (text, plan.to_json())
+            bound = plan.bind(scene_entities(spec))
+            outcomes.append(bound.ok and tuple(bound.templates) == spec.templates)
+            assert not bound.ok or outcomes[-1], (text, bound.to_json(), spec.templates)
+    assert sum(outcomes) >= 8
+
+
+def test_the_agent_closes_an_open_plan_over_its_gsm_entities() -> None:
+    from progal.envs.vocabulary import COLOURS
+    from progal.evaluation.agents import ProgalAgent
+    from progal.perception.features import ENTITY_CATEGORIES, ENTITY_FEATURE_DIM, SLICES
+
+    def node(category: str, colour: str, xy: tuple[float, float]):
+        import numpy as np
+
+        f = np.zeros(ENTITY_FEATURE_DIM, np.float32)
+        f[SLICES["category"].start + ENTITY_CATEGORIES.index(category)] = 1
+        f[SLICES["colour"].start + COLOURS.index(colour)] = 1
+        f[SLICES["centroid"]] = (*xy, 0.03)
+        return f
+
+    import numpy as np
+
+    feats = np.stack(
+        [
+            node("mug", "red", (0, 0)),
+            node("block", "blue", (0, 0.1)),
+            node("plate", "blue", (-0.1, 0)),
+        ]
+    )
+    agent = ProgalAgent.__new__(ProgalAgent)
+    agent.plan = default_planner().plan("pick up the red spoon and put it on the blue plate")
+    assert agent._bind(feats, np.ones(3, bool))
+    assert agent.plan.templates == ["grasp_red_mug", "place_on_blue_plate"]
+    assert len(agent.tokens) == 2 and agent.scheduler.actions == ("grasp", "place_on")
+    agent.plan = default_planner().plan("pick up the spoon and put it on the blue plate")
+    assert not agent._bind(feats, np.ones(3, bool)) and not agent.plan.ok
