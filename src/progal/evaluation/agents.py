@@ -82,22 +82,65 @@ def frame_inputs(obs: dict[str, Any], cfg: Any, backbone: str | Path | None) -> 
     return {"tokens": tokens}
 
 
-def make_gsm(env: Any, detector: str, backbone: str | Path | None, recalibrated: bool):
+def make_gsm(
+    env: Any,
+    detector: str,
+    backbone: str | Path | None,
+    recalibrated: bool,
+    self_calibrate: bool = False,
+):
     """(GSM, calibration) for one episode: the Grounded State Module over ``detector``
     (``learned``: the profile's backbone; ``oracle``: the env's id table), reset with the
     episode's seed, and the policy camera's calibration it lifts with (nominal unless
-    ``recalibrated``). Every agent that reads E_t perceives through this."""
+    ``recalibrated``). Every agent that reads E_t perceives through this.
+
+    ``self_calibrate`` (default off; :attr:`GSMConfig.self_calibrate`): the GSM fits the camera
+    to the robot each episode (:mod:`progal.perception.self_calibration`) and lifts with the
+    fit, or with the nominal calibration where the fit falls back. The robot's pixels come from
+    the segmentation's link ids (the oracle's, :class:`OracleRobotPixels`), for the learned
+    detector too until the backbone has a ``robot`` class: a learned robot mask replaces them
+    through the same :class:`~progal.perception.self_calibration.RobotPixels` interface."""
     from progal.perception.detector import labels_from_env
     from progal.perception.detector_factory import make_detector
-    from progal.perception.gsm import GroundedStateModule
+    from progal.perception.gsm import GroundedStateModule, GSMConfig
 
     u = env.unwrapped
     oracle = detector == "oracle"  # the id table is the oracle's only
     gsm = GroundedStateModule(
-        make_detector(detector, backbone=backbone, labels=labels_from_env(env) if oracle else None)
+        make_detector(detector, backbone=backbone, labels=labels_from_env(env) if oracle else None),
+        GSMConfig(self_calibrate=self_calibrate),
     )
-    gsm.reset(int(u._episode_seed[0]) if hasattr(u, "_episode_seed") else 0)
-    return gsm, u.policy_camera_params(recalibrated=recalibrated)
+    seed = int(u._episode_seed[0]) if hasattr(u, "_episode_seed") else 0
+    calib = u.policy_camera_params(recalibrated=recalibrated)
+    calibrator = None
+    if self_calibrate and not recalibrated:
+        from progal.perception.self_calibration import (
+            OracleRobotPixels,
+            SelfCalibrator,
+            panda_lite_model,
+            robot_base_from_env,
+            robot_links_from_env,
+        )
+
+        calibrator = SelfCalibrator(
+            _robot_model(robot_base_from_env(env), panda_lite_model),
+            OracleRobotPixels(robot_links_from_env(env)),
+            calib,
+            seed=seed,
+        )
+    gsm.reset(seed, calibrator)
+    return gsm, calib
+
+
+_MODELS: dict[bytes, Any] = {}
+
+
+def _robot_model(base: np.ndarray, make: Any) -> Any:
+    """The robot's link model, built once per mounting pose (sampling its meshes takes ~1 s)."""
+    key = np.asarray(base, np.float64).round(6).tobytes()
+    if key not in _MODELS:
+        _MODELS[key] = make(base)
+    return _MODELS[key]
 
 
 def perceive(gsm: Any, calib: dict, obs: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
@@ -105,7 +148,16 @@ def perceive(gsm: Any, calib: dict, obs: dict[str, Any]) -> tuple[np.ndarray, np
     from progal.perception.dataset import MAX_ENTITIES
     from progal.perception.detector import Frame
 
-    return gsm.update(Frame.from_obs(obs), calib).padded(MAX_ENTITIES)
+    qpos = np.asarray(obs["agent"]["qpos"]).reshape(-1) if "agent" in obs else None
+    return gsm.update(Frame.from_obs(obs), calib, qpos).padded(MAX_ENTITIES)
+
+
+def episode_extra(agent: Any) -> dict[str, Any]:
+    """What an agent adds to its episode's record: the self-calibration's (which calibration
+    was used and why), when it ran."""
+    gsm = getattr(agent, "gsm", None)
+    rec = gsm.calibration_record() if hasattr(gsm, "calibration_record") else None
+    return {"calibration": rec} if rec is not None else {}
 
 
 class ProgalAgent:
@@ -124,6 +176,7 @@ class ProgalAgent:
         name: str,
         recalibrated: bool = False,
         backbone: str | Path | None = None,
+        self_calibrate: bool = False,
     ) -> None:
         from progal.planning.planner import default_planner
 
@@ -132,6 +185,7 @@ class ProgalAgent:
         self.policy = policy.eval()
         self.name = name
         self.recalibrated = recalibrated
+        self.self_calibrate = self_calibrate
         self.backbone = backbone
         self.planner = default_planner()
         self.gsm = None
@@ -144,7 +198,7 @@ class ProgalAgent:
         u = env.unwrapped
         self.env = env
         self.gsm, self.calib = make_gsm(
-            env, self.policy.config.detector, self.backbone, self.recalibrated
+            env, self.policy.config.detector, self.backbone, self.recalibrated, self.self_calibrate
         )
         self.instruction_emb = torch.from_numpy(
             np.asarray(instruction_embedding(u.instruction), np.float32)
@@ -186,6 +240,9 @@ class ProgalAgent:
         self.plan = self.plan.bind(scene)
         self._use_plan()
         return self.plan.ok
+
+    def episode_extra(self) -> dict[str, Any]:
+        return episode_extra(self)
 
     def observe_step(self, obs: dict[str, Any]) -> None:
         """q_t after every control step, for the sub-goal scheduler."""
@@ -269,15 +326,18 @@ class MonolithicAgent:
         backbone: str | Path | None = None,
         *,
         recalibrated: bool = False,
+        self_calibrate: bool = False,
     ) -> None:
         """``recalibrated``: the GSM lifts with the true calibration (entity scenes; the pixel
-        stand-ins read no calibration, so it has no effect on them)."""
+        stand-ins read no calibration, so it has no effect on them); ``self_calibrate``: the
+        GSM fits the camera to the robot (:func:`make_gsm`)."""
         if policy.config.agent != "monolithic":
             raise TypeError(f"{name}: not a monolithic policy")
         self.policy = policy.eval()
         self.name = name
         self.backbone = backbone
         self.recalibrated = recalibrated
+        self.self_calibrate = self_calibrate
         self.last_scores: dict[str, Any] = {}
 
     def reset(self, env: Any) -> None:
@@ -287,7 +347,12 @@ class MonolithicAgent:
         self.policy.set_instructions([env.unwrapped.instruction])
         self.labels = labels_from_env(env) if cfg.oracle_maps else None
         if cfg.scene == "entities":
-            self.gsm, self.calib = make_gsm(env, cfg.detector, self.backbone, self.recalibrated)
+            self.gsm, self.calib = make_gsm(
+                env, cfg.detector, self.backbone, self.recalibrated, self.self_calibrate
+            )
+
+    def episode_extra(self) -> dict[str, Any]:
+        return episode_extra(self)
 
     def scene_inputs(self, obs: dict[str, Any]) -> dict[str, torch.Tensor] | None:
         """The scene tokens' inputs of this frame, or None where E_t is empty."""
@@ -338,10 +403,14 @@ def make_agent(
     name: str,
     recalibrated: bool = False,
     backbone: str | Path | None = None,
+    self_calibrate: bool = False,
 ):
     """The agent class a policy's config calls for (its ``agent``, :data:`AGENTS`);
-    ``backbone``: the pretrained backbone the learned detector reads through (the profile's)."""
-    return AGENTS[policy.config.agent](policy, name, recalibrated=recalibrated, backbone=backbone)
+    ``backbone``: the pretrained backbone the learned detector reads through (the profile's);
+    ``self_calibrate``: the GSM's self-calibration (default off, :func:`make_gsm`)."""
+    return AGENTS[policy.config.agent](
+        policy, name, recalibrated=recalibrated, backbone=backbone, self_calibrate=self_calibrate
+    )
 
 
 #: The agent class of each config's ``agent`` (``ProgalConfig.agent``, ``MonolithicConfig.agent``).

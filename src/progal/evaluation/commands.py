@@ -261,3 +261,75 @@ def read_retrieval_logits(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             f"write the 0-based index of the true candidate (0..{c - 1})"
         )
     return logits, target.astype(int)
+
+
+def _configure_calib_eval(p: argparse.ArgumentParser) -> None:
+    from progal.evaluation.calib_eval import SHIFTS
+
+    p.add_argument("--suite", default="spatial", help="a suite, a comma list, or 'all'")
+    p.add_argument("--episodes", type=int, default=3, help="validation scenes per suite and shift")
+    p.add_argument("--frames", type=int, default=3, help="frames per episode fed to the fit")
+    p.add_argument("--stride", type=int, default=12, help="expert steps between frames")
+    p.add_argument(
+        "--shifts", default=",".join(SHIFTS), help="comma list: nominal and dev/camera:<shape>"
+    )
+    p.add_argument("--no-focal", action="store_true", help="fit the extrinsics only")
+    p.add_argument(
+        "--out",
+        default="results/default/diagnostics/calibration/calib_eval.json",
+        help="write the rows and per-episode records here (JSON, atomically)",
+    )
+
+
+@command(
+    "calib-eval",
+    "the GSM's self-calibration on validation scenes: rotation/translation error, fallback "
+    "rate, centroid error, nominal and under each development camera shift",
+    _configure_calib_eval,
+    table=True,
+    profile=True,
+)
+def calib_eval_cmd(args: argparse.Namespace) -> int:
+    import sys
+
+    from progal.config import git_commit, load_profile
+    from progal.envs.commands import _suites
+    from progal.evaluation.calib_eval import run_calibration, summarise
+    from progal.seeds import VALIDATION_SEED_BASE
+    from progal.utils.io import atomic_write_json
+    from progal.utils.tables import print_table
+
+    profile = load_profile(args.profile)
+    shifts = tuple(s.strip() for s in args.shifts.split(",") if s.strip())
+    records = run_calibration(
+        _suites(args.suite),
+        args.episodes,
+        args.frames,
+        args.stride,
+        profile.render.resolution,
+        shifts,
+        fit_focal=not args.no_focal,
+    )
+    rows = summarise(records)
+    if args.out:
+        atomic_write_json(
+            args.out,
+            {
+                "command": "progal " + " ".join(sys.argv[1:]),
+                "commit": git_commit(),
+                "split": "validation",
+                "seeds": list(range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + args.episodes)),
+                "suite": args.suite,
+                "frames": args.frames,
+                "stride": args.stride,
+                "robot_pixels": "oracle (segmentation link ids)",
+                "rows": rows,
+                "episodes": records,
+            },
+        )
+    title = (
+        f"self-calibration on validation scenes ({args.suite}, {args.episodes} scenes x "
+        f"{args.frames} frames per shift)"
+    )
+    print_table(rows, as_json=args.json, title=title)
+    return 0

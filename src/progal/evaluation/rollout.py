@@ -204,8 +204,18 @@ def run_episode(
         instruction_type=u.episode.instruction_type,
         frames=frames,
         wall_s=time.perf_counter() - t0,
-        extra={"latency_ms": {k: float(np.mean(v)) for k, v in latency.items()}},
+        extra={
+            "latency_ms": {k: float(np.mean(v)) for k, v in latency.items()},
+            **_agent_extra(agent),
+        },
     )
+
+
+def _agent_extra(agent: Any) -> dict[str, Any]:
+    """The agent's own additions to the record: its ``episode_extra()`` where it has one
+    (the self-calibration's: which calibration the GSM used and why)."""
+    extra = getattr(agent, "episode_extra", None)
+    return dict(extra()) if callable(extra) else {}
 
 
 def evaluate(

@@ -217,7 +217,11 @@ def pretrain_backbone_cmd(args: argparse.Namespace) -> int:
 
 def _configure_detector_eval(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backbone", help="a backbone.pt (default: the profile's pretrained one)")
-    p.add_argument("--perturbation", help="a perturbation NAME:LEVEL, e.g. sensor/gaussian:5")
+    p.add_argument(
+        "--perturbation",
+        help="a perturbation NAME:LEVEL, e.g. sensor/gaussian:5, or a development one, "
+        "dev/<family>:<arg> (progal.evaluation.dev_perturbations), e.g. dev/noise:3",
+    )
     p.add_argument("--suite", default="all", help="a suite, a comma list, or 'all'")
     p.add_argument("--episodes", type=int, default=10, help="validation scenes per suite")
     p.add_argument("--frames", type=int, default=4, help="frames per scene")
@@ -246,7 +250,12 @@ def detector_eval_cmd(args: argparse.Namespace) -> int:
     from progal.utils.io import atomic_write_json
 
     profile = load_profile(args.profile)
-    perturbation = make_perturbation(args.perturbation) if args.perturbation else None
+    from progal.evaluation.dev_perturbations import is_dev_name, make_dev_perturbation
+
+    if is_dev_name(args.perturbation):  # the development set (validation seeds, as always)
+        perturbation = make_dev_perturbation(args.perturbation)
+    else:
+        perturbation = make_perturbation(args.perturbation) if args.perturbation else None
     backbone = Path(args.backbone) if args.backbone else backbone_path(profile)
     learned = make_detector("learned", backbone=backbone)  # a clear error when it is missing
     detectors = {

@@ -70,6 +70,13 @@ class GSMConfig:
     surface_bias: float = SURFACE_BIAS
     occluded_decay: float = 0.9
     vanish_margin: float = 0.01
+    #: Self-calibration (:mod:`progal.perception.self_calibration`): lift with the camera
+    #: fitted to the robot instead of the calibration passed in. OFF by default: every
+    #: committed result lifts with the nominal calibration (the canonical run decides).
+    self_calibrate: bool = False
+    #: The first ``calib_frames`` frames of an episode feed the fit; it runs at the first
+    #: (so lifting starts calibrated) and again at the last of them (more arm poses).
+    calib_frames: int = 3
 
     def __post_init__(self) -> None:
         if not 1 <= self.n_max <= 256:
@@ -86,6 +93,8 @@ class GSMConfig:
             raise ConfigError(f"GSMConfig.occluded_decay={self.occluded_decay!r} must be in (0, 1]")
         if self.vanish_margin < 0:
             raise ConfigError(f"GSMConfig.vanish_margin={self.vanish_margin!r} must be >= 0")
+        if self.calib_frames < 1:
+            raise ConfigError(f"GSMConfig.calib_frames={self.calib_frames!r} must be >= 1")
 
 
 @dataclass
@@ -157,19 +166,51 @@ class GroundedStateModule:
     def __init__(self, detector: Detector, config: GSMConfig | None = None) -> None:
         self.detector = detector
         self.config = config or GSMConfig()
+        self.calibrator: Any = None
         self.reset(0)
 
-    def reset(self, seed: int) -> None:
+    def reset(self, seed: int, calibrator: Any = None) -> None:
+        """Start an episode; ``calibrator``: a fresh
+        :class:`~progal.perception.self_calibration.SelfCalibrator` for it (used only with
+        ``config.self_calibrate``)."""
         c = self.config
         self.memory = EntityMemory(n_max=c.n_max, assoc_radius=c.assoc_radius, ema=c.ema)
         self.detector.reset(seed)
         self.step = 0
+        self.calibrator = calibrator if c.self_calibrate else None
+        self.calibration: Any = None  # the CalibrationEstimate in use (None: the one passed)
 
-    def update(self, frame: Frame, calib: dict[str, Any]) -> EntityState:
-        """Process one frame with calibration ``calib`` (intrinsic_cv, extrinsic_cv) -> E_t."""
+    def _self_calibrate(self, frame: Frame, qpos: np.ndarray | None) -> None:
+        """Feed the episode's first frames to the calibrator; fit at the first and the last
+        of them. A fit that is not accepted keeps the calibration passed in (its record says
+        so); a new accepted one moves the remembered centroids with the camera."""
+        n = self.config.calib_frames
+        if self.calibrator is None or qpos is None or self.step >= n:
+            return
+        self.calibrator.observe(frame, qpos)
+        if self.step not in (0, n - 1):
+            return
+        old = self.calibration
+        est = self.calibrator.fit()
+        self.calibration = est
+        if old is not None and old.used == "self" and est.used == "self":
+            self.memory.transform_centroids(old.extrinsic_cv, est.extrinsic_cv)
+
+    def calibration_record(self) -> dict[str, Any] | None:
+        """What the episode's record keeps of the self-calibration (None when off)."""
+        return None if self.calibration is None else self.calibration.record()
+
+    def update(
+        self, frame: Frame, calib: dict[str, Any], qpos: np.ndarray | None = None
+    ) -> EntityState:
+        """Process one frame with calibration ``calib`` (intrinsic_cv, extrinsic_cv) -> E_t;
+        ``qpos``: the observed joints, which the self-calibration reads (when on)."""
         import time
 
         c = self.config
+        self._self_calibrate(frame, qpos)
+        if self.calibration is not None and self.calibration.used == "self":
+            calib = self.calibration.calib()
         dets, feats = [], []
         t0 = time.perf_counter()
         detections = self.detector.detect(frame)

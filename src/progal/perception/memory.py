@@ -84,3 +84,14 @@ class EntityMemory:
     def forget(self, tracks: set[int]) -> None:
         """Drop the nodes with these track ids (entities seen to have left their place)."""
         self.nodes = [n for n in self.nodes if n.track not in tracks]
+
+    def transform_centroids(self, old_extrinsic: np.ndarray, new_extrinsic: np.ndarray) -> None:
+        """Move every node's centroid from the world of one camera calibration to another's
+        (the self-calibration refined its estimate: the same camera-frame point, re-lifted)."""
+        old, new = np.eye(4), np.eye(4)
+        old[:3, :4] = np.asarray(old_extrinsic, np.float64)[:3, :4]
+        new[:3, :4] = np.asarray(new_extrinsic, np.float64)[:3, :4]
+        move = np.linalg.inv(new) @ old
+        for n in self.nodes:
+            c = n.feats[SLICES["centroid"]]
+            n.feats[SLICES["centroid"]] = move[:3, :3] @ c + move[:3, 3]
