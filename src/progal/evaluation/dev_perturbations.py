@@ -225,18 +225,18 @@ class DevTexture(IdentityHooks):
 
     def on_episode(self, env: Any, rng: np.random.Generator) -> None:
         self.ids = _seg_ids_of(env, ("table", "ground"))
-        self.params = {
+        self.pattern_draw = {
             "angle": float(rng.uniform(0, math.pi)),
             "period": float(rng.uniform(6, 24)),
             "colours": rng.uniform(0, 255, (2, 3)),
             "noise_seed": int(rng.integers(2**31)),
         }
-        self.applied = {"angle": self.params["angle"], "period": self.params["period"]}
+        self.applied = {"angle": self.pattern_draw["angle"], "period": self.pattern_draw["period"]}
         self._pattern: dict[tuple[int, int], np.ndarray] = {}
 
     def pattern(self, h: int, w: int) -> np.ndarray:
         if (h, w) not in self._pattern:
-            p = self.params
+            p = self.pattern_draw
             v, u = np.mgrid[0:h, 0:w].astype(float)
             s = 0.5 + 0.5 * np.sin(
                 2 * math.pi * (u * math.cos(p["angle"]) + v * math.sin(p["angle"])) / p["period"]
