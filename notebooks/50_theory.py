@@ -33,6 +33,8 @@ from IPython.display import display
 results_dir: str = "results/default"
 # Where the tables (CSV, LaTeX) and figures (PNG, PDF) are written.
 out_dir: str = "results/default/theory"
+# Bootstrap replicates of the Lambda comparisons' intervals (the claims notebook's).
+boot: int = 2000
 
 # %%
 theory = Path(results_dir) / "theory"
@@ -215,19 +217,25 @@ if files["selective"]:
 # Lambda = 1 - E[I(L; a | O, q)] / log |L| per instruction type, from the final evaluation's
 # language-ignorance files (`progal language-ignorance`, the estimator of
 # `progal.evaluation.language_ignorance`, pooled over seeds with its bootstrap over scenes);
-# the verdict per (type, compared variant) is the rule of `progal.theory.language`: ProGAL's
-# whole 95% interval below the other's holds, above fails, overlapping is inconclusive.
+# the verdict per (type, compared variant) is the claims table's verdict on the same
+# comparison (`progal.theory.language.CLAIM_OF`): the rule of `progal.reporting.claims` on the
+# two-level bootstrap interval of the effect (a ratio against OpenVLA, a difference against the
+# ablations), so the comparison has the same interval and verdict here as in 61_claims. A
+# comparison with a model whose nominal success is below 50% is not testable.
 
 # %%
 from progal.evaluation.plan import EVALUATIONS  # noqa: E402
+from progal.reporting.ours import claim_verdicts  # noqa: E402
 from progal.reporting.results import expected, li_files, li_pooled  # noqa: E402
-from progal.theory.language import COMPARED, lambda_verdicts  # noqa: E402
+from progal.theory.language import COMPARED, claim_id, lambda_verdicts  # noqa: E402
 
 li_variants = [v for v in ("progal", *COMPARED) if v in EVALUATIONS["language_ignorance"]]
 pooled = li_pooled(li_files(results_dir, li_variants, "evaluation", expected(results_dir)))
 lam = pd.DataFrame(pooled)
 display(lam)
-verdicts = lambda_verdicts(pooled)
+kinds_done = sorted({r["type"] for r in pooled if r.get("lambda") is not None})
+ids = [claim_id(o, k) for k in kinds_done for o in COMPARED]
+verdicts = lambda_verdicts(pooled, claim_verdicts(results_dir, ids, boot=boot))
 if verdicts:
     show("lambda_verdicts", pd.DataFrame(verdicts))
 else:

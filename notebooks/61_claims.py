@@ -31,10 +31,15 @@ import pandas as pd
 from IPython.display import display
 
 from progal.reporting.claims import (
+    EXCEED_FACTOR,
+    GROUPS,
+    NOMINAL_FLOOR,
     NON_INFERIORITY_MARGIN,
     REPLICATE_FRACTION,
+    VERDICTS,
     claims_table,
     load_ours,
+    tally,
     write_claims,
 )
 from progal.reporting.ours import VARIANT_OF_ROW, ours_from_results
@@ -65,30 +70,42 @@ csv_path, json_path = write_claims(out, rows)
 table = pd.DataFrame([asdict(r) for r in rows])
 print(f"{len(ours)} of {len(rows)} claims have a result of ours (from {source})")
 print(
-    f"rule: replicate fraction {REPLICATE_FRACTION}, non-inferiority margin "
-    f"{NON_INFERIORITY_MARGIN}; wrote {csv_path}, {json_path}"
+    f"rule: replicates within {REPLICATE_FRACTION}-{EXCEED_FACTOR}x the paper's effect, "
+    f"reference models below {NOMINAL_FLOOR:.0%} nominal success not testable, "
+    f"non-inferiority margin {NON_INFERIORITY_MARGIN}; wrote {csv_path}, {json_path}"
 )
-print(table.verdict.value_counts().to_string())
+counts = pd.DataFrame(tally(rows)).loc[list(VERDICTS), [*GROUPS, "all"]]
+display(counts)
 
 # %%
+cols = ["claim", "comparison", "paper", "ours", "ours_low", "ours_high", "verdict"]
 with pd.option_context("display.max_rows", None, "display.max_colwidth", 70):
-    display(table[["claim", "comparison", "paper", "ours", "ours_low", "ours_high", "verdict"]])
+    for group in GROUPS:
+        print(group)
+        display(table[table.group == group][[*cols, "reference_nominal"]])
 
 # %% [markdown]
-# **What the table shows.** One row per comparison the paper makes: the paper's effect
-# (computed from its printed cells: a difference, a ratio for "3x-4x", or only a direction
-# where a figure prints no numbers), our value of the same quantity with its interval, and
-# the verdict of the pre-stated rule: *replicates* (our interval excludes zero, and it holds
-# the paper's value or our effect has its sign and is at least half of it), *direction only*
-# (right sign, interval excluding zero, under half), *does not replicate* (the other sign, or
-# an interval holding zero: one that also holds the paper's value is inconclusive at our n,
-# and its reason says so), or *not testable here* (no result, no interval, or hardware-bound
-# like latency).
+# **What the tables show.** The tally of verdicts by group (comparisons within ProGAL: its
+# ablations, conditioning variants and chance; comparisons with the baselines; ProGAL-VLA's
+# absolute levels), then one row per claim: the paper's value (computed from its printed
+# cells: a difference, a ratio for "3x-4x", a direction where a figure prints no numbers, or
+# a level), our value of the same quantity with its interval, the reference model's nominal
+# success, and the verdict of the pre-stated rule (`progal.reporting.claims`, in order):
+# *not testable here* (no result, or hardware-bound like latency); *not testable: the
+# baseline fails nominally* (the reference model succeeds in under 50% of its nominal
+# episodes); *replicates* (our interval excludes zero and holds the paper's value, or has its
+# sign at 0.5-2x its size); *exceeds* (more than twice the paper's effect, its value outside
+# our interval); *direction only* (right sign, under half); *inconclusive at this n* (our
+# interval holds zero and the paper's value); *does not replicate* (the other sign, or an
+# interval holding zero that rules out the paper's effect). A level *replicates* when our
+# interval holds the paper's number and *exceeds* or *does not replicate* when it lies wholly
+# on the better or the worse side.
 #
 # **What it does not show.** Whether our stand-ins are comparable to the paper's systems
 # (7B OpenVLA and OpenVLA-OFT+ against small models trained here: see the README and
 # paper/baselines.md), nor any check of the paper against itself (that is the audit, 60_audit).
-# A verdict judges our effect against the paper's effect, not our levels against its levels.
+# A comparison's verdict judges our effect against the paper's effect; the levels' rows judge
+# our numbers against the paper's numbers.
 
 # %% [markdown]
 # ## Reading the language-ignorance rows beside success

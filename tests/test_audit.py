@@ -209,14 +209,19 @@ def _claim(value: float | None, kind: C.Kind = "difference", direction: int = 1)
     ("paper", "ours", "interval", "expected"),
     [
         (10.0, 9.0, (8.0, 11.0), "replicates"),  # interval contains the paper's value
-        (10.0, 4.0, (-1.0, 12.0), "does not replicate"),  # holds the paper's value and zero
+        (10.0, 25.0, (8.0, 40.0), "replicates"),  # ... even with a point beyond twice
+        (10.0, 4.0, (-1.0, 12.0), "inconclusive at this n"),  # holds the paper's value and 0
         (10.0, 6.0, (5.0, 7.0), "replicates"),  # >= half, excludes zero
         (10.0, 5.0, (4.0, 6.0), "replicates"),  # exactly half
+        (10.0, 20.0, (19.0, 21.0), "replicates"),  # exactly twice
+        (10.0, 25.0, (22.0, 28.0), "exceeds"),  # beyond twice, interval above the paper's
+        (5.9, 49.9, (45.1, 54.3), "exceeds"),  # total-vs-oft+ as the old rule read it
         (10.0, 3.0, (1.0, 4.0), "direction only"),  # same sign, below half
-        (10.0, 3.0, (-1.0, 7.0), "does not replicate"),  # interval includes zero
+        (10.0, 3.0, (-1.0, 7.0), "does not replicate"),  # holds zero, not the paper's value
         (10.0, -3.0, (-4.0, -1.0), "does not replicate"),  # opposite sign
         (-0.5, -0.4, (-0.45, -0.3), "replicates"),  # lower is better, >= half
         (-0.5, -0.1, (-0.15, -0.05), "direction only"),
+        (-0.5, -1.5, (-1.8, -1.2), "exceeds"),
         (10.0, None, None, "not testable here"),
         (10.0, 9.0, None, "not testable here"),  # no interval
     ],
@@ -225,12 +230,34 @@ def test_verdict_difference(paper, ours, interval, expected):
     assert C.verdict(_claim(paper), ours, interval) == expected
 
 
+def _nominal(successes: int, n: int = 120) -> dict:
+    return {"variant": "base", "successes": successes, "n": n, "rate": successes / n}
+
+
+def test_a_comparison_against_a_model_that_fails_nominally_is_not_testable():
+    claim = _claim(5.9)
+    assert C.verdict(claim, 49.9, (45.1, 54.3), _nominal(0)) == C.BASELINE_FAILS
+    assert C.verdict(claim, 5.0, (4.0, 6.0), _nominal(59)) == C.BASELINE_FAILS  # 49.2%
+    assert C.verdict(claim, 5.0, (4.0, 6.0), _nominal(60)) == "replicates"  # 50%: judged
+    assert C.verdict(claim, 5.0, (4.0, 6.0), None) == "replicates"  # unknown: not gated
+    why = C.decide(claim, 49.9, (45.1, 54.3), _nominal(0))[1]
+    assert "0/120" in why and "below 50%" in why
+    # whatever the interval says: an inconclusive or an opposite one is not testable either
+    assert C.verdict(claim, -3.0, (-4.0, -1.0), _nominal(10)) == C.BASELINE_FAILS
+    # no value is still "not testable here", and a level has no reference to gate
+    assert C.verdict(claim, None, None, _nominal(0)) == "not testable here"
+    assert C.verdict(_claim(85.5, "level"), 86.0, (80.0, 90.0), _nominal(0)) == "replicates"
+
+
 def test_verdict_ratio_is_on_the_log_scale():
     claim = _claim(4.0, "ratio", -1)
     assert C.verdict(claim, 3.0, (2.5, 3.5)) == "replicates"  # log 3 >= log(4) / 2
     assert C.verdict(claim, 2.0, (1.8, 2.2)) == "replicates"  # log 2 = log(4) / 2
     assert C.verdict(claim, 1.5, (1.2, 1.8)) == "direction only"
-    assert C.verdict(claim, 1.1, (0.9, 1.3)) == "does not replicate"
+    assert C.verdict(claim, 10.0, (8.0, 12.0)) == "replicates"  # log 10 < 2 log 4 = log 16
+    assert C.verdict(claim, 20.0, (18.0, 22.0)) == "exceeds"  # log 20 > log 16
+    assert C.verdict(claim, 1.1, (0.9, 1.3)) == "does not replicate"  # holds 1, not 4
+    assert C.verdict(claim, 2.0, (0.9, 5.0)) == "inconclusive at this n"
     assert C.verdict(claim, 0.8, (0.7, 0.9)) == "does not replicate"
     with pytest.raises(ValueError):
         C.verdict(claim, 1.0, (0.0, 2.0))
@@ -239,13 +266,30 @@ def test_verdict_ratio_is_on_the_log_scale():
 def test_verdict_non_inferiority_and_direction():
     ni = _claim(0.15, "non_inferiority")
     assert C.verdict(ni, 0.0, (-0.04, 0.04)) == "replicates"
-    assert C.verdict(ni, -0.02, (-0.08, 0.04)) == "direction only"
+    assert C.verdict(ni, -0.02, (-0.08, 0.04)) == "inconclusive at this n"
     assert C.verdict(ni, -0.1, (-0.15, -0.06)) == "does not replicate"
     up = _claim(None, "direction", 1)
     assert C.verdict(up, 0.1, (0.05, 0.15)) == "replicates"
-    assert C.verdict(up, 0.1, (-0.05, 0.25)) == "does not replicate"
+    assert C.verdict(up, 0.1, (-0.05, 0.25)) == "inconclusive at this n"
+    assert C.verdict(up, -0.1, (-0.2, -0.05)) == "does not replicate"
     down = _claim(None, "direction", -1)
     assert C.verdict(down, -0.1, (-0.2, -0.01)) == "replicates"
+
+
+def test_verdict_of_an_absolute_level():
+    total = _claim(85.5, "level", 1)  # higher is better: Total 85.5 points
+    assert C.verdict(total, 50.4, (45.1, 54.3)) == "does not replicate"
+    assert C.verdict(total, 86.0, (80.0, 90.0)) == "replicates"
+    assert C.verdict(total, 95.0, (92.0, 98.0)) == "exceeds"
+    lam = _claim(0.08, "level", -1)  # lower is better: Lambda 0.08
+    assert C.verdict(lam, 0.14, (0.11, 0.16)) == "does not replicate"
+    assert C.verdict(lam, 0.05, (0.03, 0.07)) == "exceeds"
+    assert C.BY_ID["level-total"].paper_value == pytest.approx(85.5)
+    assert C.BY_ID["level-camera"].paper_value == pytest.approx(93.2)
+    groups = {c.id: c.group for c in C.CLAIMS}
+    assert groups["level-total"] == groups["latency-total"] == "absolute level"
+    assert groups["total-vs-oft+"] == groups["cab-auroc-vs-openvla"] == "against baselines"
+    assert groups["li-simple-vs-no-gac"] == groups["cab-aupr-vs-chance"] == "within ProGAL"
 
 
 def test_verdict_rejects_a_value_outside_its_interval():
@@ -262,6 +306,12 @@ def test_claims_from_the_reported_cells_and_the_table(tmp_path):
     rows = C.claims_table({"recall1-n8-vs-no-gac": {"value": 0.1, "interval": [0.05, 0.15]}})
     by = {r.claim: r for r in rows}
     assert by["recall1-n8-vs-no-gac"].verdict == "replicates"  # 0.1 >= 0.14 / 2
+    assert by["recall1-n8-vs-no-gac"].group == "within ProGAL"
+    failing = {"value": 0.1, "interval": [0.05, 0.15], "reference_nominal": _nominal(37)}
+    row = C.claims_table({"recall1-n8-vs-no-gac": failing})[
+        [c.id for c in C.CLAIMS].index("recall1-n8-vs-no-gac")
+    ]
+    assert (row.verdict, row.reference_nominal) == (C.BASELINE_FAILS, pytest.approx(37 / 120))
     assert all(r.verdict == "not testable here" for r in rows if r.claim != "recall1-n8-vs-no-gac")
     with pytest.raises(KeyError):
         C.claims_table({"no-such-claim": (1.0, (0.0, 2.0))})
@@ -278,3 +328,7 @@ def test_claims_from_the_reported_cells_and_the_table(tmp_path):
         sum(data["counts"].values()) == len(C.CLAIMS) == len(list(csv.DictReader(csv_path.open())))
     )
     assert not math.isnan(data["rule"]["replicate_fraction"])
+    assert data["rule"]["nominal_floor"] == 0.5 and data["rule"]["exceed_factor"] == 2.0
+    by_group = data["counts_by_group"]
+    assert by_group["within ProGAL"]["does not replicate"] == 1
+    assert sum(sum(by_group[g].values()) for g in C.GROUPS) == len(C.CLAIMS)

@@ -35,7 +35,9 @@ def _rollouts(root, variant: str, outcomes_by_seed: dict[int, list[str]]) -> Non
         folder = root / "rollouts" / variant / f"seed{seed}"
         folder.mkdir(parents=True)
         episodes = [{"success": o == "success", "outcome": o} for o in outcomes]
+        successes = sum(e["success"] for e in episodes)
         doc = {"seed": seed, "split": "evaluation", "episodes": episodes}
+        doc |= {"successes": successes, "n": len(episodes)}
         (folder / "spatial.json").write_text(json.dumps(doc))
 
 
@@ -51,7 +53,11 @@ def test_grounding_failures_and_success_come_from_the_nominal_episodes(tmp_path)
     assert O.claim_value(tmp_path, C.BY_ID["robot-vs-oft+"], boot=50) is None  # no rows
     ours = O.ours_from_results(tmp_path, boot=50)
     assert set(ours) == {"grounding-fail-vs-no-gac"}
-    assert C.claims_table(ours)  # the claims table takes it as it is
+    # no_gac succeeds in 2 of its 8 nominal episodes: the comparison is not testable
+    nominal = ours["grounding-fail-vs-no-gac"]["reference_nominal"]
+    assert nominal == {"variant": "no_gac", "successes": 2, "n": 8, "rate": 0.25}
+    by = {r.claim: r for r in C.claims_table(ours)}  # the claims table takes it as it is
+    assert by["grounding-fail-vs-no-gac"].verdict == C.BASELINE_FAILS
 
 
 def _cab_rows(rng, n: int, split: str) -> list[dict]:

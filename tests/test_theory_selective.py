@@ -175,7 +175,7 @@ def test_cli_writes_json_csv_and_provenance(tmp_path, capsys):
     )
 
 
-def test_lambda_ordering_verdicts_follow_the_interval_rule() -> None:
+def test_lambda_ordering_verdicts_are_the_claims_verdicts() -> None:
     from progal.theory.language import lambda_verdicts
 
     def row(variant, kind, lam, lo, hi):
@@ -188,6 +188,16 @@ def test_lambda_ordering_verdicts_follow_the_interval_rule() -> None:
         row("lang_to_fast", "simple", 0.02, 0.0, 0.04),
         {"variant": "progal", "status": "not evaluated yet"},
     ]
-    got = {r["other"]: r["verdict"] for r in lambda_verdicts(rows)}
-    assert got == {"base_vla": "holds", "no_gac": "inconclusive at this n", "lang_to_fast": "fails"}
-    assert lambda_verdicts(rows[:1], others=("base_vla",))[0]["verdict"] == "not evaluated"
+    judged = {
+        "li-factor-simple": {"verdict": "not testable: the baseline fails nominally"},
+        "li-simple-vs-no-gac": {"verdict": "inconclusive at this n", "value": -0.02},
+    }
+    got = {r["other"]: r["verdict"] for r in lambda_verdicts(rows, judged)}
+    assert got == {
+        "base_vla": "not testable: the baseline fails nominally",
+        "no_gac": "inconclusive at this n",
+        "lang_to_fast": "not testable here",  # the claims gave it no verdict
+    }
+    assert lambda_verdicts(rows, judged)[1]["effect"] == -0.02
+    none = lambda_verdicts(rows[:1], judged, others=("base_vla",))[0]
+    assert none["verdict"] == "not evaluated" and none["claim"] == "li-factor-simple"

@@ -1,33 +1,51 @@
 """Each quantitative claim of the abstract and the results, and the rule that judges ours.
 
 A :class:`Claim` is one comparison the paper makes (ProGAL-VLA against a baseline or an
-ablation, on one metric), with the paper's effect computed from its reported cells
-(:mod:`progal.reporting.reported`), never retyped. Our numbers come in from outside
-(:func:`claims_table` takes a mapping ``claim id -> (value, interval)``); a claim without one
-is "not testable here".
+ablation, on one metric), or one absolute level it reports for ProGAL-VLA, with the paper's
+value computed from its reported cells (:mod:`progal.reporting.reported`), never retyped. Our
+numbers come in from outside (:func:`claims_table` takes a mapping ``claim id -> Ours``:
+value, interval and, for a comparison, the reference model's nominal success); a claim
+without one is "not testable here".
 
-The verdict rule is fixed here, before any of our numbers are read:
+The verdict rule is fixed here (issue 42), before any of our numbers are read. In order:
 
-- **difference** and **ratio** claims (the effect is ``ours - reference``, or for ratios
-  ``log(ratio)``, so that "half the effect" means half on the log scale):
+1. *not testable here*: the claim is marked untestable (latency measured on other
+   hardware), or we have no value or no interval.
+2. *not testable: the baseline fails nominally*: the comparison's reference is a model
+   whose nominal success (final rollouts, every suite and seed pooled) is below
+   :data:`NOMINAL_FLOOR` (half). Beating a policy that does not do the task says nothing
+   about the paper's comparison, whatever the interval. Levels and the chance reference have
+   no reference model; a reference whose nominal success is unknown is not gated.
+3. **difference** and **ratio** claims (the effect is ``ours - reference``, for ratios
+   ``log(ratio)``, so "half" and "twice" the effect are on the log scale):
 
-  - *replicates*: our interval excludes zero, and it contains the paper's value or our
-    effect has the paper's sign and is at least :data:`REPLICATE_FRACTION` (half) of it;
-  - *direction only*: the paper's sign, interval excluding zero, effect below half;
-  - *does not replicate*: anything else: the opposite sign, or an interval containing zero
-    (also when it contains the paper's value: that is inconclusive at our n, not a
-    replication, and the reason says so). An interval that holds zero never replicates: the
-    data then cannot tell the paper's effect from none.
+   - *replicates*: our interval excludes zero and holds the paper's value, or it excludes
+     zero and our effect has the paper's sign and lies within [:data:`REPLICATE_FRACTION`,
+     :data:`EXCEED_FACTOR`] times the paper's;
+   - *exceeds*: the paper's sign, interval excluding zero and the paper's value, and our
+     effect more than :data:`EXCEED_FACTOR` (twice) the paper's: not a replication;
+   - *direction only*: the paper's sign, interval excluding zero, effect below half;
+   - *inconclusive at this n*: our interval holds both zero and the paper's value: the data
+     cannot tell the paper's effect from none;
+   - *does not replicate*: the opposite sign with an interval excluding zero, or an interval
+     that holds zero but excludes the paper's value (an effect as large as the paper's is
+     ruled out).
 
-- **non-inferiority** claims ("without harming unambiguous success"): *replicates* when our
-  interval's lower end is above ``-margin`` (:data:`NON_INFERIORITY_MARGIN`, in the metric's
-  unit); *direction only* when our point estimate is above ``-margin`` but the interval is
-  not; *does not replicate* otherwise.
-- **direction** claims (the paper states a direction and prints no number, for example
-  ``fig:success_LI``): *replicates* when our interval excludes zero on the paper's side,
-  *does not replicate* otherwise.
-- *not testable here*: no number of ours, no interval, or a claim marked untestable (for
-  example a latency measured on other hardware).
+   **direction** claims (the paper prints no number, ``fig:success_LI``): *replicates* when
+   our interval excludes zero on the paper's side, *does not replicate* when it excludes
+   zero on the other side, *inconclusive at this n* when it holds zero.
+4. **non-inferiority** claims ("without harming unambiguous success"): *replicates* when
+   our interval's lower end is above ``-margin`` (:data:`NON_INFERIORITY_MARGIN`, in the
+   metric's unit), *does not replicate* when its upper end is below ``-margin``,
+   *inconclusive at this n* otherwise.
+5. **level** claims (an absolute number the paper reports for ProGAL-VLA: Total 85.5,
+   AUROC, Lambda, Recall@1): *replicates* when our interval holds the paper's value,
+   *exceeds* when the whole interval lies on the metric's better side of it, *does not
+   replicate* when it lies on the worse side.
+
+One interval per comparison: every verdict on a claim's comparison, in the claims table or
+beside another table (the Lambda ordering of ``50_theory``), is :func:`decide` on the same
+value and interval (:func:`progal.reporting.ours.claim_value`).
 """
 
 from __future__ import annotations
@@ -37,22 +55,45 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from progal.reporting import reported as R
 from progal.utils.io import atomic_write_json, atomic_write_text, csv_text
 
-Kind = Literal["difference", "ratio", "non_inferiority", "direction"]
-Verdict = Literal["replicates", "direction only", "does not replicate", "not testable here"]
+Kind = Literal["difference", "ratio", "non_inferiority", "direction", "level"]
+Verdict = Literal[
+    "replicates",
+    "exceeds",
+    "direction only",
+    "inconclusive at this n",
+    "does not replicate",
+    "not testable: the baseline fails nominally",
+    "not testable here",
+]
+BASELINE_FAILS: Verdict = "not testable: the baseline fails nominally"
 VERDICTS: tuple[Verdict, ...] = (
     "replicates",
+    "exceeds",
     "direction only",
+    "inconclusive at this n",
     "does not replicate",
+    BASELINE_FAILS,
     "not testable here",
 )
+#: The claims' groups, for the tally: comparisons within ProGAL (its ablations, conditioning
+#: variants, chance), comparisons with the baselines, and ProGAL-VLA's absolute levels.
+GROUPS = ("within ProGAL", "against baselines", "absolute level")
+#: The paper's baseline rows (every other reference is a ProGAL variant or chance).
+BASELINE_ROWS = ("OpenVLA", "OpenVLA-OFT+")
 
 #: Our effect must reach this fraction of the paper's (same sign, interval excluding zero).
 REPLICATE_FRACTION = 0.5
+#: Beyond this multiple of the paper's effect (interval excluding the paper's value) a
+#: result "exceeds" the paper's rather than replicating it.
+EXCEED_FACTOR = 2.0
+#: A reference model with nominal success below this fraction fails nominally: no comparison
+#: against it is testable.
+NOMINAL_FLOOR = 0.5
 #: Largest harm still "not harming", for non-inferiority claims on a [0, 1] success rate.
 NON_INFERIORITY_MARGIN = 0.05
 
@@ -76,10 +117,20 @@ class Claim:
     stated: str = ""  # the comparison in words, where the generic wording does not fit
 
     @property
+    def group(self) -> str:
+        """One of :data:`GROUPS`."""
+        if self.kind == "level":
+            return "absolute level"
+        return "against baselines" if self.reference in BASELINE_ROWS else "within ProGAL"
+
+    @property
     def comparison(self) -> str:
         if self.stated:
             return self.stated
         sign = ">" if self.direction > 0 else "<"
+        if self.kind == "level":
+            unit = f" {self.unit}" if self.unit else ""
+            return f"{self.subject} {self.metric} = {self.paper_value:g}{unit} (the paper's)"
         if self.kind == "direction":
             return f"{self.subject} {sign} {self.reference} on {self.metric}"
         if self.kind == "non_inferiority":
@@ -97,11 +148,14 @@ class Claim:
 
 @dataclass(frozen=True)
 class Ours:
-    """Our number for one claim: the same quantity as the paper's value, with an interval."""
+    """Our number for one claim: the same quantity as the paper's value, with an interval,
+    and for a comparison the reference model's nominal success (``{"variant", "successes",
+    "n", "rate"}``; None where there is no reference model or it is unknown)."""
 
     value: float | None
     interval: tuple[float, float] | None = None
     source: str = ""
+    reference_nominal: Mapping[str, Any] | None = None
 
 
 def _effect(claim: Claim, x: float) -> float:
@@ -109,7 +163,10 @@ def _effect(claim: Claim, x: float) -> float:
 
 
 def decide(
-    claim: Claim, ours_value: float | None, ours_interval: tuple[float, float] | None
+    claim: Claim,
+    ours_value: float | None,
+    ours_interval: tuple[float, float] | None,
+    reference_nominal: Mapping[str, Any] | None = None,
 ) -> tuple[Verdict, str]:
     """(verdict, the reason in words) by the rule in the module docstring."""
     if not claim.testable:
@@ -123,47 +180,70 @@ def decide(
         raise ValueError(f"{claim.id}: our value {ours_value} is outside its interval {lo, hi}")
     if claim.kind == "ratio" and lo <= 0:
         raise ValueError(f"{claim.id}: a ratio interval must be positive, got {lo, hi}")
+    rate = None if reference_nominal is None else reference_nominal.get("rate")
+    if claim.kind != "level" and rate is not None and float(rate) < NOMINAL_FLOOR:
+        who = reference_nominal.get("variant", claim.reference)
+        count = ""
+        if reference_nominal.get("n"):
+            count = f" ({reference_nominal.get('successes')}/{reference_nominal['n']})"
+        return BASELINE_FAILS, (
+            f"{who}'s nominal success {float(rate):.0%}{count} is below {NOMINAL_FLOOR:.0%}"
+        )
+
+    d = claim.direction
+    if claim.kind == "level":
+        paper = float(claim.paper_value)
+        if lo <= paper <= hi:
+            return "replicates", "our interval holds the paper's level"
+        if min(d * (lo - paper), d * (hi - paper)) > 0:
+            return "exceeds", "our whole interval is on the better side of the paper's level"
+        return "does not replicate", "our whole interval is on the worse side of the paper's level"
 
     if claim.kind == "non_inferiority":
-        d = claim.direction
-        worst = min(d * lo, d * hi)
+        worst, best = sorted((d * lo, d * hi))
         if worst >= -claim.margin:
             return "replicates", f"interval excludes a harm larger than {claim.margin:g}"
-        if d * ours_value >= -claim.margin:
-            return "direction only", f"point estimate within {claim.margin:g}, interval is not"
-        return "does not replicate", f"harm larger than the margin {claim.margin:g}"
+        if best < -claim.margin:
+            return "does not replicate", f"interval is all a harm larger than {claim.margin:g}"
+        return "inconclusive at this n", f"interval holds harms on both sides of {claim.margin:g}"
 
     e, elo, ehi = _effect(claim, ours_value), _effect(claim, lo), _effect(claim, hi)
     excludes_zero = elo > 0 or ehi < 0
     if claim.kind == "direction" or claim.paper_value is None:
-        if excludes_zero and e * claim.direction > 0:
+        if not excludes_zero:
+            return "inconclusive at this n", "our interval holds zero"
+        if e * d > 0:
             return "replicates", "interval excludes zero on the paper's side"
-        return "does not replicate", "interval includes zero or has the other sign"
+        return "does not replicate", "interval excludes zero on the other side (opposite sign)"
 
     paper = _effect(claim, claim.paper_value)
     contains_paper = lo <= claim.paper_value <= hi
     if contains_paper and excludes_zero:
-        return "replicates", "our interval contains the paper's value and excludes zero"
+        return "replicates", "our interval holds the paper's value and excludes zero"
     if contains_paper:
-        return (
-            "does not replicate",
-            "inconclusive at this n: our interval holds the paper's value and zero",
-        )
-    same_sign = e * paper > 0
-    if same_sign and excludes_zero and abs(e) >= REPLICATE_FRACTION * abs(paper):
-        return "replicates", f"same sign, >= {REPLICATE_FRACTION:g} of the paper's effect"
-    if same_sign and excludes_zero:
-        return "direction only", f"same sign, below {REPLICATE_FRACTION:g} of the paper's effect"
+        return "inconclusive at this n", "our interval holds the paper's value and zero"
     if not excludes_zero:
-        return "does not replicate", "our interval includes zero"
-    return "does not replicate", "opposite sign"
+        return "does not replicate", "our interval holds zero and excludes the paper's value"
+    if e * paper < 0:
+        return "does not replicate", "opposite sign, interval excluding zero"
+    if abs(e) > EXCEED_FACTOR * abs(paper):
+        return "exceeds", f"same sign, more than {EXCEED_FACTOR:g}x the paper's effect"
+    if abs(e) >= REPLICATE_FRACTION * abs(paper):
+        return (
+            "replicates",
+            f"same sign, {REPLICATE_FRACTION:g}-{EXCEED_FACTOR:g}x the paper's effect",
+        )
+    return "direction only", f"same sign, below {REPLICATE_FRACTION:g} of the paper's effect"
 
 
 def verdict(
-    claim: Claim, ours_value: float | None, ours_interval: tuple[float, float] | None
+    claim: Claim,
+    ours_value: float | None,
+    ours_interval: tuple[float, float] | None,
+    reference_nominal: Mapping[str, Any] | None = None,
 ) -> Verdict:
-    """'replicates' | 'direction only' | 'does not replicate' | 'not testable here'."""
-    return decide(claim, ours_value, ours_interval)[0]
+    """One of :data:`VERDICTS` (:func:`decide` without the reason)."""
+    return decide(claim, ours_value, ours_interval, reference_nominal)[0]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -481,17 +561,76 @@ def _claims() -> list[Claim]:
             "ProGAL-VLA",
             "-",
             R.value(R.LATENCY, "mean", "Total"),
-            "difference",
-            1,
+            "level",
+            -1,
             "ms",
             testable=False,
             stated="per-step latency 96.4 ms (table; the text says 107.5 ms)",
             note="hardware-specific (7B backbones on GPUs); the table and text also disagree",
         ),
     ]
+    out += _level_claims()
     ids = [c.id for c in out]
     if len(set(ids)) != len(ids):
         raise ValueError("duplicate claim ids")
+    return out
+
+
+def _level_claims() -> list[Claim]:
+    """ProGAL-VLA's absolute levels: every cell of its row in the robustness table, the CAB
+    table and the retrieval / language-ignorance table that our evaluation measures."""
+    lev = "the paper's level"
+    out = []
+    for col in (*R.LIBERO_COLUMNS, R.LIBERO_TOTAL):
+        out.append(
+            Claim(
+                f"level-{col.lower()}",
+                "results, robustness (tab:libero-robustness)",
+                f"ProGAL-VLA's {col} success",
+                R.LIBERO,
+                col,
+                R.OURS_LIBERO,
+                lev,
+                R.value(R.LIBERO, R.OURS_LIBERO, col),
+                "level",
+                1,
+                "%",
+            )
+        )
+    for col in (*R.CAB_COLUMNS, R.CAB_TOTAL):
+        tag = col.lower().replace(" ", "-").replace("@", "")
+        out.append(
+            Claim(
+                f"level-cab-{tag}",
+                "results, CAB (tab:cab-ambiguity)",
+                f"ProGAL-VLA's CAB {col}",
+                R.CAB,
+                col,
+                R.OURS_CAB,
+                lev,
+                R.value(R.CAB, R.OURS_CAB, col),
+                "level",
+                R.CAB_DIRECTION[col],
+                "%" if col == "ECE" else "",
+            )
+        )
+    for col in (*R.LI_COLUMNS, "N=8 R@1", "N=16 R@1", "N=32 R@1"):
+        tag = col.lower().replace(" ", "-").replace("=", "").replace("@", "")
+        out.append(
+            Claim(
+                f"level-{tag}",
+                "results, retrieval and language ignorance (tab:core)",
+                f"ProGAL-VLA's {col}",
+                R.CORE,
+                col,
+                R.OURS_CORE,
+                lev,
+                R.value(R.CORE, R.OURS_CORE, col),
+                "level",
+                -1 if col in R.LI_COLUMNS else 1,
+                "",
+            )
+        )
     return out
 
 
@@ -508,6 +647,7 @@ def _coerce(x: Ours | Mapping | Sequence | float | None) -> Ours:
             x.get("value"),
             tuple(interval) if interval is not None else None,
             str(x.get("source", "")),
+            x.get("reference_nominal"),
         )
     if isinstance(x, int | float):
         return Ours(float(x))
@@ -528,6 +668,9 @@ class ClaimRow:
     verdict: Verdict
     reason: str
     ours_source: str = ""
+    kind: str = ""
+    group: str = ""
+    reference_nominal: float | None = None  # the reference model's nominal success rate
 
 
 def claims_table(
@@ -543,7 +686,7 @@ def claims_table(
     out = []
     for c in claims:
         o = _coerce(ours.get(c.id))
-        v, why = decide(c, o.value, o.interval)
+        v, why = decide(c, o.value, o.interval, o.reference_nominal)
         lo, hi = o.interval if o.interval is not None else (None, None)
         out.append(
             ClaimRow(
@@ -558,8 +701,21 @@ def claims_table(
                 v,
                 why,
                 o.source,
+                c.kind,
+                c.group,
+                None if o.reference_nominal is None else o.reference_nominal.get("rate"),
             )
         )
+    return out
+
+
+def tally(rows: Sequence[ClaimRow]) -> dict[str, dict[str, int]]:
+    """``{group: {verdict: count}}`` over :data:`GROUPS` and :data:`VERDICTS`, with an
+    ``"all"`` group."""
+    out = {
+        g: {v: sum(r.verdict == v and r.group == g for r in rows) for v in VERDICTS} for g in GROUPS
+    }
+    out["all"] = {v: sum(r.verdict == v for r in rows) for v in VERDICTS}
     return out
 
 
@@ -582,9 +738,12 @@ def write_claims(out_dir: str | Path, rows: Sequence[ClaimRow]) -> tuple[Path, P
         {
             "rule": {
                 "replicate_fraction": REPLICATE_FRACTION,
+                "exceed_factor": EXCEED_FACTOR,
+                "nominal_floor": NOMINAL_FLOOR,
                 "non_inferiority_margin": NON_INFERIORITY_MARGIN,
             },
             "counts": counts,
+            "counts_by_group": tally(rows),
             "rows": [asdict(r) for r in rows],
         },
     )

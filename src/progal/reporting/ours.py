@@ -34,6 +34,12 @@ How each table's metric is computed, fixed before any number is read:
   three instruction types.
 
 A claim whose variants have no result files gets no value and stays "not testable here".
+
+A **level** claim (ProGAL-VLA's own number against the paper's cell) has the same
+statistic on one variant: its interval the same two-level bootstrap of that one variant
+(Wilson's for a Recall@1, over one seed's queries). A comparison with a reference model also
+carries the reference's nominal success (:func:`progal.reporting.results.nominal_success`),
+which the verdict rule reads (:data:`progal.reporting.claims.NOMINAL_FLOOR`).
 """
 
 from __future__ import annotations
@@ -246,6 +252,11 @@ def cab_stat(groups: Groups) -> np.ndarray:
     return np.mean(np.asarray(values, float), axis=0)
 
 
+def _zero(groups: Groups) -> np.ndarray:
+    """A level's reference: nothing subtracted."""
+    return np.zeros(1)
+
+
 def _prevalence(groups: Groups) -> np.ndarray:
     return np.full(len(CAB_KEYS), np.mean([g[:, 1].mean() for g in groups]))
 
@@ -309,24 +320,73 @@ def _units(results_dir: Path, claim: Claim, row: str) -> tuple[Groups, Callable,
     return None
 
 
+def _retrieval_level(results_dir: Path, claim: Claim) -> Ours | None:
+    """Recall@1 of the subject at the column's N (marginal negatives, one seed's queries),
+    with Wilson's interval (statsmodels ``proportion_confint``)."""
+    from statsmodels.stats.proportion import proportion_confint
+
+    from progal.utils.io import read_json
+
+    n = int(claim.metric.split()[0].removeprefix("N="))
+    path = Path(results_dir) / "eval" / "retrieval" / f"{VARIANT_OF_ROW[claim.subject]}.json"
+    if not path.exists():
+        return None
+    cell = next(
+        r
+        for r in read_json(path)["rows"]
+        if r["n"] == n and r["k"] == 1 and r["negatives"] == "marginal"
+    )
+    k, q = round(cell["recall"] * cell["queries"]), cell["queries"]
+    lo, hi = proportion_confint(k, q, method="wilson")
+    return Ours(k / q, (float(min(lo, k / q)), float(max(hi, k / q))), "eval/retrieval")
+
+
+def reference_nominal(results_dir: str | Path, claim: Claim) -> dict[str, Any] | None:
+    """The nominal success of a comparison's reference model (``{"variant", "successes",
+    "n", "rate"}``), or None: a level, the chance reference, or no nominal rollouts."""
+    from progal.reporting.results import EVALUATED, Expected, nominal_success
+
+    variant = VARIANT_OF_ROW.get(claim.reference)
+    if claim.kind == "level" or variant is None:
+        return None
+    # the seeds the claim's own values pool (every seed folder, as nominal_rows reads them)
+    folder = Path(results_dir) / "rollouts" / variant
+    seeds = sorted(int(p.name.removeprefix("seed")) for p in folder.glob("seed[0-9]*"))
+    if not seeds:
+        return None
+    row = nominal_success(results_dir, [variant], Expected(None, None, tuple(seeds)))[0]
+    if row.get("status") != EVALUATED or not row.get("n"):
+        return None
+    return {k: row[k] for k in ("variant", "successes", "n", "rate")}
+
+
 def claim_value(
     results_dir: str | Path, claim: Claim, boot: int = BOOT, cache: dict | None = None
 ) -> Ours | None:
-    """Our value and interval of one claim (module docstring), or None without results.
-    ``cache`` keeps the bootstrap replicates of a (table, subject, reference) for the next
-    claim on the same pair."""
-    results_dir = Path(results_dir)
+    """Our value and interval of one claim (module docstring), with the reference model's
+    nominal success, or None without results. ``cache`` keeps the bootstrap replicates of a
+    (table, subject, reference) for the next claim on the same pair."""
+    o = _claim_value(Path(results_dir), claim, boot, cache)
+    if o is None:
+        return None
+    return Ours(o.value, o.interval, o.source, reference_nominal(results_dir, claim))
+
+
+def _claim_value(results_dir: Path, claim: Claim, boot: int, cache: dict | None) -> Ours | None:
     if not claim.testable:
         return None
     if claim.table == R.CORE and claim.metric.endswith("R@1"):
+        if claim.kind == "level":
+            return _retrieval_level(results_dir, claim)
         return _retrieval(results_dir, claim)
     subject = _units(results_dir, claim, claim.subject)
     if subject is None or not subject[0]:
         return None
     units, stat, source = subject
+    level = claim.kind == "level"
     chance = claim.reference.startswith(CHANCE)
-    reference = None if chance else _units(results_dir, claim, claim.reference)
-    if not chance and (reference is None or not reference[0]):
+    reference = None if chance or level else _units(results_dir, claim, claim.reference)
+    if not (chance or level) and (reference is None or not reference[0]):
         return None
     column = list(CAB_KEYS).index(claim.metric) if claim.table == R.CAB else 0
     metric = "" if claim.table == R.CAB else claim.metric  # CAB: one draw, every metric
@@ -334,10 +394,10 @@ def claim_value(
     if cache is None or key not in cache:
         effects = bootstrap_effects(
             units,
-            None if chance else reference[0],
+            None if chance or level else reference[0],
             stat,
             ratio=claim.kind == "ratio",
-            reference=_prevalence if chance else None,
+            reference=_prevalence if chance else _zero if level else None,
             boot=boot,
         )
         if cache is None:
@@ -364,4 +424,25 @@ def ours_from_results(
         o = claim_value(results_dir, claim, boot, cache)
         if o is not None and o.value is not None and math.isfinite(o.value):
             out[claim.id] = {"value": o.value, "interval": list(o.interval), "source": o.source}
+            if o.reference_nominal is not None:
+                out[claim.id]["reference_nominal"] = o.reference_nominal
+    return out
+
+
+def claim_verdicts(
+    results_dir: str | Path, ids: Sequence[str], boot: int = BOOT
+) -> dict[str, dict[str, Any]]:
+    """``{claim id: {"value", "interval", "verdict", "reason"}}`` for the claims ``ids``: the
+    claims table's own value, interval and verdict (:func:`claim_value`, then
+    :func:`progal.reporting.claims.decide`), for a notebook that shows one of its comparisons
+    beside another table."""
+    from progal.reporting.claims import BY_ID, decide
+
+    out, cache = {}, {}
+    for cid in ids:
+        claim = BY_ID[cid]
+        o = claim_value(results_dir, claim, boot, cache) or Ours(None)
+        verdict, reason = decide(claim, o.value, o.interval, o.reference_nominal)
+        interval = list(o.interval) if o.interval is not None else None
+        out[cid] = {"value": o.value, "interval": interval, "verdict": verdict, "reason": reason}
     return out

@@ -7,12 +7,14 @@ come from the evaluation's estimator (:func:`progal.evaluation.language_ignoranc
 a percentile bootstrap over scene probes, pooled over seeds by the report's collector); this
 module only compares them.
 
-The rule (:func:`lambda_verdicts`), per instruction type and compared variant: ``holds`` when
-the reference's whole 95% interval lies below the other's, ``fails`` when it lies above,
-``inconclusive at this n`` when the intervals overlap, ``not evaluated`` when either side has
-no row. Disjoint percentile intervals are a conservative test of a difference (two intervals
-can overlap while the difference's own interval excludes 0), so an ``inconclusive`` here says
-no more than that the probes did not separate the two.
+The verdict per instruction type and compared variant is not decided here: it is the claims
+table's verdict on the same comparison (:data:`CLAIM_OF`: ``li-factor-<type>`` against
+OpenVLA, ``li-<type>-vs-no-gac``, ``li-<type>-vs-l-to-fast``), the rule of
+:mod:`progal.reporting.claims` on the two-level bootstrap interval of the effect
+(:func:`progal.reporting.ours.claim_verdicts`), so one comparison has one interval and one
+verdict everywhere. (Until issue 42 this module judged by whether the two variants' own
+percentile intervals were disjoint, which gave "holds" where the claims table said "does not
+replicate".) ``not evaluated`` when either side has no Lambda row.
 """
 
 from __future__ import annotations
@@ -24,14 +26,30 @@ from typing import Any
 COMPARED = ("base_vla", "no_gac", "lang_to_fast")
 
 
+#: The claim of :mod:`progal.reporting.claims` behind each (compared variant, type).
+CLAIM_OF = {
+    "base_vla": "li-factor-{kind}",
+    "no_gac": "li-{kind}-vs-no-gac",
+    "lang_to_fast": "li-{kind}-vs-l-to-fast",
+}
+
+
+def claim_id(other: str, kind: str) -> str:
+    """The claim id that compares ProGAL's Lambda of instruction type ``kind`` with ``other``."""
+    return CLAIM_OF[other].format(kind=kind)
+
+
 def lambda_verdicts(
     rows: Iterable[Mapping[str, Any]],
+    verdicts: Mapping[str, Mapping[str, Any]],
     reference: str = "progal",
     others: Sequence[str] = COMPARED,
 ) -> list[dict[str, Any]]:
-    """One verdict per (instruction type, other variant) from pooled Lambda rows (each with
+    """One row per (instruction type, other variant) from pooled Lambda rows (each with
     ``variant``, ``type``, ``lambda``, ``low``, ``high``; rows without ``lambda`` are the
-    collector's 'not evaluated' rows and are skipped)."""
+    collector's 'not evaluated' rows and are skipped), the verdict, the effect and its
+    interval taken from ``verdicts`` (claim id -> ``{"verdict", "reason", "value",
+    "interval"}``, :func:`progal.reporting.ours.claim_verdicts`)."""
     table: dict[tuple[str, str], Mapping[str, Any]] = {
         (r["variant"], r["type"]): r for r in rows if r.get("lambda") is not None
     }
@@ -41,16 +59,12 @@ def lambda_verdicts(
         ref = table.get((reference, kind))
         for other in others:
             cmp = table.get((other, kind))
+            cid = claim_id(other, kind)
             row: dict[str, Any] = {"type": kind, "reference": reference, "other": other}
             if ref is None or cmp is None:
-                out.append({**row, "verdict": "not evaluated"})
+                out.append({**row, "claim": cid, "verdict": "not evaluated"})
                 continue
-            if ref["high"] < cmp["low"]:
-                verdict = "holds"
-            elif ref["low"] > cmp["high"]:
-                verdict = "fails"
-            else:
-                verdict = "inconclusive at this n"
+            judged = verdicts.get(cid, {})
             out.append(
                 {
                     **row,
@@ -58,7 +72,11 @@ def lambda_verdicts(
                     "interval_reference": [ref["low"], ref["high"]],
                     "lambda_other": cmp["lambda"],
                     "interval_other": [cmp["low"], cmp["high"]],
-                    "verdict": verdict,
+                    "claim": cid,
+                    "effect": judged.get("value"),
+                    "effect_interval": judged.get("interval"),
+                    "verdict": judged.get("verdict", "not testable here"),
+                    "reason": judged.get("reason", "no result of ours"),
                 }
             )
     return out
