@@ -266,25 +266,31 @@ def _prevalence(groups: Groups) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 
 
+def _recall_counts(results_dir: Path, claim: Claim, row: str) -> tuple[int, int] | None:
+    """(hits, queries) of Recall@1 of ``row``'s variant at the claim column's N, marginal
+    negatives, one seed's queries; None without its retrieval file."""
+    from progal.utils.io import read_json
+
+    n = int(claim.metric.split()[0].removeprefix("N="))
+    path = Path(results_dir) / "eval" / "retrieval" / f"{VARIANT_OF_ROW[row]}.json"
+    if not path.exists():
+        return None
+    cell = next(
+        r
+        for r in read_json(path)["rows"]
+        if r["n"] == n and r["k"] == 1 and r["negatives"] == "marginal"
+    )
+    return round(cell["recall"] * cell["queries"]), cell["queries"]
+
+
 def _retrieval(results_dir: Path, claim: Claim) -> Ours | None:
     """Recall@1 difference at the column's N, marginal negatives, one seed's queries:
     Newcombe's interval (statsmodels ``confint_proportions_2indep``)."""
     from statsmodels.stats.proportion import confint_proportions_2indep
 
-    from progal.utils.io import read_json
-
-    n = int(claim.metric.split()[0].removeprefix("N="))
-    counts = []
-    for row in (claim.subject, claim.reference):
-        path = Path(results_dir) / "eval" / "retrieval" / f"{VARIANT_OF_ROW[row]}.json"
-        if not path.exists():
-            return None
-        cell = next(
-            r
-            for r in read_json(path)["rows"]
-            if r["n"] == n and r["k"] == 1 and r["negatives"] == "marginal"
-        )
-        counts.append((round(cell["recall"] * cell["queries"]), cell["queries"]))
+    counts = [_recall_counts(results_dir, claim, row) for row in (claim.subject, claim.reference)]
+    if None in counts:
+        return None
     (k1, n1), (k2, n2) = counts
     lo, hi = confint_proportions_2indep(k1, n1, k2, n2, method="newcomb", compare="diff")
     value = k1 / n1 - k2 / n2
@@ -325,18 +331,10 @@ def _retrieval_level(results_dir: Path, claim: Claim) -> Ours | None:
     with Wilson's interval (statsmodels ``proportion_confint``)."""
     from statsmodels.stats.proportion import proportion_confint
 
-    from progal.utils.io import read_json
-
-    n = int(claim.metric.split()[0].removeprefix("N="))
-    path = Path(results_dir) / "eval" / "retrieval" / f"{VARIANT_OF_ROW[claim.subject]}.json"
-    if not path.exists():
+    counts = _recall_counts(results_dir, claim, claim.subject)
+    if counts is None:
         return None
-    cell = next(
-        r
-        for r in read_json(path)["rows"]
-        if r["n"] == n and r["k"] == 1 and r["negatives"] == "marginal"
-    )
-    k, q = round(cell["recall"] * cell["queries"]), cell["queries"]
+    k, q = counts
     lo, hi = proportion_confint(k, q, method="wilson")
     return Ours(k / q, (float(min(lo, k / q)), float(max(hi, k / q))), "eval/retrieval")
 
