@@ -13,9 +13,9 @@ and, for each verb that reads a profile, :func:`test_every_profile_verb_refuses_
 (a folder, a file that is not UTF-8, an infinite learning rate, a key given twice), each
 verb's required arguments filled from its parser.
 
-The README's generated table of bad inputs is :func:`readme_table` of these rows:
-``python tests/test_bad_inputs.py`` rewrites it, and :func:`test_the_readme_table_is_generated`
-fails when the two differ.
+The generated table of bad inputs (in ``paper/reproducibility.md``) is :func:`readme_table`
+of these rows: ``python tests/test_bad_inputs.py`` rewrites it, and
+:func:`test_the_readme_table_is_generated` fails when the two differ.
 """
 
 from __future__ import annotations
@@ -35,7 +35,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-README = REPO / "README.md"
+# the table lives in the report's reproducibility note since issue 42 (README keeps the promise)
+README = REPO / "paper" / "reproducibility.md"
 BEGIN, END = "<!-- bad-inputs:begin -->", "<!-- bad-inputs:end -->"
 COMMITTED_CKPT = "results/default/checkpoints/progal/seed0/policy.pt"
 
@@ -661,11 +662,11 @@ def _readme_with_table(text: str) -> str:
 
 def test_the_readme_table_is_generated() -> None:
     text = README.read_text()
-    assert BEGIN in text and END in text, "README has no generated table of bad inputs"
+    assert BEGIN in text and END in text, f"{README.name} has no generated table of bad inputs"
     assert _readme_with_table(text) == text, "run: python tests/test_bad_inputs.py"
 
 
-if __name__ == "__main__":  # rewrite the README's table from CASES
+if __name__ == "__main__":  # rewrite the table in paper/reproducibility.md from CASES
     README.write_text(_readme_with_table(README.read_text()))
 
 

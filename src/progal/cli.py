@@ -40,6 +40,7 @@ COMMAND_MODULES = [
     "progal.evaluation.eval_commands",
     "progal.theory.commands",
     "progal.reporting.paper",
+    "progal.reporting.readme",
 ]
 
 
