@@ -10,6 +10,8 @@
 #   ./reproduce.sh paper               build the replication report (paper/main.tex) from the
 #                                      results, to PDF where pdflatex is installed
 #   ./reproduce.sh targets             list tables and figures, and which are built
+#   ./reproduce.sh lab                 open the executed notebooks in JupyterLab (--name=value
+#                                      options go on to jupyter lab: --no-browser --port=8899)
 #   ./reproduce.sh unlock              clear the workflow lock a killed run left behind
 #   ./reproduce.sh --cluster slurm ... run the workflow through Snakemake's SLURM executor
 #   ./reproduce.sh --update-committed  run into results/<name>/ even where results are committed
@@ -42,7 +44,7 @@ usage_error() { printf '[reproduce] error: %s (try ./reproduce.sh help)\n' "$*" 
 VERB_GIVEN=""
 PROFILE_GIVEN=""
 CLUSTER_GIVEN=""
-VERBS="run test doctor table figure paper targets unlock"
+VERBS="run test doctor table figure paper targets unlock lab"
 POSITIONAL=()
 UNKNOWN=()
 while [ $# -gt 0 ]; do
@@ -52,9 +54,9 @@ while [ $# -gt 0 ]; do
     --cluster) [ $# -ge 2 ] || usage_error "--cluster needs a name (slurm)"; CLUSTER=$2; CLUSTER_GIVEN=1; shift 2 ;;
     --cluster=*) CLUSTER=${1#*=}; CLUSTER_GIVEN=1; shift ;;
     --update-committed) UPDATE_COMMITTED=1; shift ;;
-    -h|--help|help) sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help|help) sed -n '2,25p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     --) shift; POSITIONAL+=("$@"); break ;;
-    run|test|doctor|table|figure|paper|targets|unlock)
+    run|test|doctor|table|figure|paper|targets|unlock|lab)
       if [ -z "$VERB_GIVEN" ]; then
         VERB=$1; VERB_GIVEN=1; shift
         if [ "$VERB" = test ]; then ARGS=("$@"); break; fi
@@ -83,6 +85,10 @@ esac
 case "$VERB" in
   test) ;;
   doctor|targets) ARGS=(${UNKNOWN[@]+"${UNKNOWN[@]}"} ${POSITIONAL[@]+"${POSITIONAL[@]}"}) ;;
+  lab)
+    [ -z "$CLUSTER_GIVEN" ] || usage_error "'lab' takes no --cluster (it runs here)"
+    [ ${#POSITIONAL[@]} -eq 0 ] || usage_error "unknown argument '${POSITIONAL[0]}' for 'lab' (options for jupyter lab are written --name=value)"
+    ARGS=(${UNKNOWN[@]+"${UNKNOWN[@]}"}) ;;
   *)
     [ ${#UNKNOWN[@]} -eq 0 ] || usage_error "unknown option '${UNKNOWN[0]}' for '$VERB': it takes --profile NAME and --cluster NAME"
     case "$VERB" in
@@ -298,6 +304,28 @@ case "$VERB" in
     rule="${VERB}_${ARGS[0]//-/_}"
     snakemake_run "$rule" --allowed-rules "$rule" \
       || die "$VERB ${ARGS[0]} was not rebuilt (Snakemake says why above; where it names missing input files, ./reproduce.sh --profile $PROFILE writes them first)"
+    ;;
+  lab)
+    # the executed notebooks of the profile (results/<profile>/notebooks/*.ipynb); their sources,
+    # notebooks/*.py in jupytext's percent format, open as notebooks through jupytext's
+    # contents manager (a server extension of the jupytext in environment.lock)
+    bootstrap_venv
+    export PATH="$VENV/bin:$PATH"
+    nbdir=$(python -c 'import sys; from progal.config import load_profile, repo_relative; print(repo_relative(load_profile(sys.argv[1]).results_dir / "notebooks"))' "$PROFILE") \
+      || die "no profile '$PROFILE'"
+    ls "$nbdir"/*.ipynb >/dev/null 2>&1 \
+      || die "no executed notebooks in $nbdir: ./reproduce.sh --profile $PROFILE (or ./reproduce.sh table ID) writes them"
+    # the lab opens a copy under runs/lab/ (ignored): opening a notebook can mark it modified,
+    # and the lab's autosave must never rewrite the executed notebooks a table was built with
+    labdir="runs/lab/$(basename "$(dirname "$nbdir")")"
+    mkdir -p "$labdir"
+    cp -p "$nbdir"/*.ipynb "$labdir"/
+    nbdir=$labdir
+    say "JupyterLab on $nbdir (a copy of the executed notebooks; the sources notebooks/*.py open as notebooks too); Ctrl-C stops it"
+    local_root=()
+    [ "$(id -u)" -ne 0 ] || local_root=(--allow-root)   # jupyter refuses root without it (containers, CI)
+    exec jupyter lab --ServerApp.root_dir="$ROOT" --ServerApp.default_url="/lab/tree/$nbdir" \
+      ${local_root[@]+"${local_root[@]}"} ${ARGS[@]+"${ARGS[@]}"}
     ;;
   paper)
     bootstrap

@@ -121,8 +121,8 @@ def found_block(results_dir: str | Path, nominal: Sequence[Mapping[str, Any]]) -
     out += [
         "",
         "**Nominal success** (final rollouts on the evaluation scenes, every suite and seed "
-        "pooled): " + ", ".join(parts) + ". The baselines' committed rows are the pixel "
-        "stand-ins' (`paper/baselines.md`).",
+        "pooled): " + ", ".join(parts) + ". What the baselines are: "
+        "[`paper/baselines.md`](paper/baselines.md).",
         END,
     ]
     return "\n".join(out)
