@@ -91,10 +91,18 @@ def test_build_writes_every_table_and_note(results_copy):
     tables = [i for i in P.includes(P.MAIN_TEX.read_text()) if i.kind == "table"]
     assert all((out / i.generated).exists() for i in tables)
     assert len(record["tables"]) == len(tables) and record["pdf"] is None
-    for name in ("run.tex", "budget.tex", "variants.tex", *(f"md/{n}.tex" for n in P.NOTES)):
+    for name in (
+        "run.tex",
+        "budget.tex",
+        "variants.tex",
+        "summary.tex",
+        *(f"md/{n}.tex" for n in P.NOTES),
+    ):
         assert (out / name).stat().st_size > 0
     assert r"\newcommand{\ProgalMachine}" in (out / "run.tex").read_text()
     assert "hours of wall time on 2 cores" in (out / "budget.tex").read_text()
+    summary = (out / "summary.tex").read_text()  # page 1: the verdicts by group, from the claims
+    assert "not testable: the baseline fails nominally" in summary and "within ProGAL" in summary
     # the robustness table keeps the notebook's cells: its first row's variant is there
     assert "progal" in (out / "tables" / "robustness-robustness.tex").read_text()
     assert json.loads((out / "build.json").read_text())["profile"] == "default"

@@ -406,6 +406,65 @@ def budget_tex(results_dir: Path) -> str:
     )
 
 
+def summary_tex(results_dir: Path) -> str:
+    """``summary.tex``: page 1's answer, from the claims notebook's ``claims/claims.json``: the
+    verdict rule, the verdicts counted by group (within ProGAL, against the baselines,
+    absolute levels), ProGAL-VLA's headline levels beside the paper's with our intervals, and
+    the comparisons that can be tested here (the rows README's "What we found" shows,
+    :mod:`progal.reporting.readme`)."""
+    from progal.reporting.claims import EXCEED_FACTOR, GROUPS, NOMINAL_FLOOR, VERDICTS
+    from progal.reporting.readme import HEADLINE, headline_rows, testable_rows
+    from progal.utils.io import read_json
+
+    path = results_dir / "claims" / "claims.json"
+    if not path.exists():
+        return (
+            r"\emph{No claims table: run} \texttt{./reproduce.sh table claims} \emph{first.}" + "\n"
+        )
+    doc = read_json(path)
+    counts = doc["counts_by_group"]
+    rule = (
+        "Each claim of the paper is judged by a rule fixed in code before the results were "
+        "read (\\texttt{src/progal/reporting/claims.py}): a comparison with a model whose "
+        f"nominal success is below {NOMINAL_FLOOR * 100:.0f}\\% is \\emph{{not testable: the "
+        "baseline fails nominally}; our 95\\% interval must exclude zero and hold the paper's "
+        f"value, or our effect have its sign and 0.5--{EXCEED_FACTOR:g} times its size, to "
+        f"\\emph{{replicate}}; beyond {EXCEED_FACTOR:g} times it \\emph{{exceeds}}; an interval "
+        "holding both zero and the paper's value is \\emph{inconclusive at this n}; a level "
+        "replicates when our interval holds the paper's number. Counts by group:"
+    )
+    header = ["verdict", *GROUPS, "all"]
+    rows = [
+        [escape(v), *(str(counts[g][v]) for g in GROUPS), str(counts["all"][v])]
+        for v in VERDICTS
+        if counts["all"][v]
+    ]
+    levels = [
+        [escape(m), escape(t), p, escape(o), escape(v)]
+        for m, t, p, o, v in headline_rows(doc["rows"], HEADLINE)
+    ]
+    tested = [
+        [escape(c), escape(cmp), p, escape(o), escape(v)]
+        for c, cmp, p, o, v in testable_rows(doc["rows"])
+    ]
+    source = escape(repo_relative(path))
+    return (
+        "\\section*{The answer}\n"
+        + rule
+        + "\n\n"
+        + small_table([escape(h) for h in header], rows, width=0.8)
+        + "\n\\noindent ProGAL-VLA's headline levels, the paper's and ours (95\\% interval: a "
+        "two-level bootstrap over training seeds and episodes; Wilson's for Recall@1):\n\n"
+        + small_table(["metric", "paper table", "paper", "ours", "verdict"], levels, width=0.8)
+        + "\n\\noindent The comparisons that can be tested here (the reference model succeeds "
+        "nominally):\n\n"
+        + small_table(["claim", "comparison", "paper", "ours", "verdict"], tested)
+        + f"\n\\noindent Source: \\texttt{{{source}}}, written by \\texttt{{./reproduce.sh table "
+        "claims}} (notebook \\texttt{61\\_claims}); every claim's row is in the claims "
+        "table below.\n"
+    )
+
+
 def variants_tex() -> str:
     """``variants.tex``: the registered variants (the rows of ``progal variants``)."""
     from progal.models.commands import variant_rows
@@ -448,6 +507,7 @@ def build(profile, compile_pdf: bool = True) -> dict:
     atomic_write_text(out / "run.tex", run_tex(profile.name, results_dir, built_at))
     atomic_write_text(out / "budget.tex", budget_tex(results_dir))
     atomic_write_text(out / "variants.tex", variants_tex())
+    atomic_write_text(out / "summary.tex", summary_tex(results_dir))
     record = {
         "profile": profile.name,
         "commit": built_at,

@@ -46,6 +46,38 @@ def _cell(row: Mapping[str, Any]) -> str:
     return f"{_num(row['ours'])} [{_num(row['ours_low'])}, {_num(row['ours_high'])}]"
 
 
+def headline_rows(
+    rows: Sequence[Mapping[str, Any]], ids: Sequence[str] = HEADLINE
+) -> list[tuple[str, str, str, str, str]]:
+    """(metric, paper table, paper's value, ours [interval], verdict) of the level rows
+    ``ids`` of a claims table (``claims.json``'s rows), in that order."""
+    by = {r["claim"]: r for r in rows}
+    out = []
+    for cid in ids:
+        r = by.get(cid)
+        if r is not None:
+            metric = r["comparison"].split(" = ")[0].split(") ", 1)[-1]
+            table = r["source"].split("(")[-1].rstrip(")")
+            out.append((metric, table, f"{r['paper']:g}", _cell(r), r["verdict"]))
+    return out
+
+
+def testable_rows(rows: Sequence[Mapping[str, Any]]) -> list[tuple[str, str, str, str, str]]:
+    """(claim, comparison, paper's value, ours [interval], verdict) of every comparison that
+    is testable here (not a level, not "not testable ...")."""
+    return [
+        (
+            r["claim"],
+            r["comparison"],
+            "-" if r["paper"] is None else f"{r['paper']:g}",
+            _cell(r),
+            r["verdict"],
+        )
+        for r in rows
+        if r["group"] != "absolute level" and not r["verdict"].startswith("not testable")
+    ]
+
+
 def found_block(results_dir: str | Path, nominal: Sequence[Mapping[str, Any]]) -> str:
     """The markdown between :data:`BEGIN` and :data:`END` (both included)."""
     from progal.config import repo_relative
@@ -55,7 +87,6 @@ def found_block(results_dir: str | Path, nominal: Sequence[Mapping[str, Any]]) -
     results_dir = Path(results_dir)
     claims_path = results_dir / "claims" / "claims.json"
     doc = read_json(claims_path)
-    rows = {r["claim"]: r for r in doc["rows"]}
     counts = doc["counts_by_group"]
     rel = repo_relative(claims_path)
     out = [
@@ -89,29 +120,16 @@ def found_block(results_dir: str | Path, nominal: Sequence[Mapping[str, Any]]) -
         "| metric (paper table) | paper | ours | verdict |",
         "|---|---|---|---|",
     ]
-    for cid in HEADLINE:
-        r = rows.get(cid)
-        if r is None:
-            continue
-        metric = r["comparison"].split(" = ")[0].split(") ", 1)[-1]
-        table = r["source"].split("(")[-1].rstrip(")")
-        out.append(f"| {metric} ({table}) | {r['paper']:g} | {_cell(r)} | {r['verdict']} |")
-    testable = [
-        r
-        for r in doc["rows"]
-        if r["group"] != "absolute level" and not r["verdict"].startswith("not testable")
-    ]
+    for metric, table, paper, ours, verdict in headline_rows(doc["rows"], HEADLINE):
+        out.append(f"| {metric} ({table}) | {paper} | {ours} | {verdict} |")
     out += [
         "",
         "**The comparisons that can be tested here** (the reference succeeds nominally):",
         "",
     ]
     out += ["| claim | comparison | paper | ours | verdict |", "|---|---|---|---|---|"]
-    for r in testable:
-        paper = "-" if r["paper"] is None else f"{r['paper']:g}"
-        out.append(
-            f"| `{r['claim']}` | {r['comparison']} | {paper} | {_cell(r)} | {r['verdict']} |"
-        )
+    for cid, comparison, paper, ours, verdict in testable_rows(doc["rows"]):
+        out.append(f"| `{cid}` | {comparison} | {paper} | {ours} | {verdict} |")
     parts = []
     for n in nominal:
         if n.get("n"):
