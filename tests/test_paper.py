@@ -72,6 +72,7 @@ def results_copy(monkeypatch):
     root = REPO_ROOT / "runs" / f"pytest-paper-{uuid.uuid4().hex[:8]}"
     found = P.includes(P.MAIN_TEX.read_text())
     extra = [COMMITTED / "budget.json", COMMITTED / "latency" / "latency_files.csv"]
+    extra.append(COMMITTED / "claims" / "claims.json")  # page 1's summary
     for src in [i.source(COMMITTED) for i in found] + extra:
         dst = root / "default" / src.relative_to(COMMITTED)
         dst.parent.mkdir(parents=True, exist_ok=True)

@@ -460,7 +460,7 @@ def summary_tex(results_dir: Path) -> str:
         "nominally):\n\n"
         + small_table(["claim", "comparison", "paper", "ours", "verdict"], tested)
         + f"\n\\noindent Source: \\texttt{{{source}}}, written by \\texttt{{./reproduce.sh table "
-        "claims}} (notebook \\texttt{61\\_claims}); every claim's row is in the claims "
+        "claims} (notebook \\texttt{61\\_claims}); every claim's row is in the claims "
         "table below.\n"
     )
 
