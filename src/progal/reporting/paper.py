@@ -440,13 +440,10 @@ def summary_tex(results_dir: Path) -> str:
         if counts["all"][v]
     ]
     levels = [
-        [escape(m), escape(t), p, escape(o), escape(v)]
+        [f"{escape(m)} ({escape(t)})", p, escape(o), escape(v)]
         for m, t, p, o, v in headline_rows(doc["rows"], HEADLINE)
     ]
-    tested = [
-        [escape(c), escape(cmp), p, escape(o), escape(v)]
-        for c, cmp, p, o, v in testable_rows(doc["rows"])
-    ]
+    tested = [[escape(c), p, escape(o), escape(v)] for c, _, p, o, v in testable_rows(doc["rows"])]
     source = escape(repo_relative(path))
     return (
         "\\section*{The answer}\n"
@@ -455,10 +452,10 @@ def summary_tex(results_dir: Path) -> str:
         + small_table([escape(h) for h in header], rows, width=0.8)
         + "\n\\noindent ProGAL-VLA's headline levels, the paper's and ours (95\\% interval: a "
         "two-level bootstrap over training seeds and episodes; Wilson's for Recall@1):\n\n"
-        + small_table(["metric", "paper table", "paper", "ours", "verdict"], levels, width=0.8)
+        + small_table(["metric (paper table)", "paper", "ours", "verdict"], levels, width=0.8)
         + "\n\\noindent The comparisons that can be tested here (the reference model succeeds "
         "nominally):\n\n"
-        + small_table(["claim", "comparison", "paper", "ours", "verdict"], tested)
+        + small_table(["claim", "paper", "ours", "verdict"], tested, width=0.8)
         + f"\n\\noindent Source: \\texttt{{{source}}}, written by \\texttt{{./reproduce.sh table "
         "claims} (notebook \\texttt{61\\_claims}); every claim's row is in the claims "
         "table below.\n"
