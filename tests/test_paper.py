@@ -72,6 +72,7 @@ def results_copy(monkeypatch):
     root = REPO_ROOT / "runs" / f"pytest-paper-{uuid.uuid4().hex[:8]}"
     found = P.includes(P.MAIN_TEX.read_text())
     extra = [COMMITTED / "budget.json", COMMITTED / "latency" / "latency_files.csv"]
+    extra.append(COMMITTED / "claims" / "claims.json")  # page 1's summary
     for src in [i.source(COMMITTED) for i in found] + extra:
         dst = root / "default" / src.relative_to(COMMITTED)
         dst.parent.mkdir(parents=True, exist_ok=True)
@@ -91,10 +92,18 @@ def test_build_writes_every_table_and_note(results_copy):
     tables = [i for i in P.includes(P.MAIN_TEX.read_text()) if i.kind == "table"]
     assert all((out / i.generated).exists() for i in tables)
     assert len(record["tables"]) == len(tables) and record["pdf"] is None
-    for name in ("run.tex", "budget.tex", "variants.tex", *(f"md/{n}.tex" for n in P.NOTES)):
+    for name in (
+        "run.tex",
+        "budget.tex",
+        "variants.tex",
+        "summary.tex",
+        *(f"md/{n}.tex" for n in P.NOTES),
+    ):
         assert (out / name).stat().st_size > 0
     assert r"\newcommand{\ProgalMachine}" in (out / "run.tex").read_text()
     assert "hours of wall time on 2 cores" in (out / "budget.tex").read_text()
+    summary = (out / "summary.tex").read_text()  # page 1: the verdicts by group, from the claims
+    assert "not testable: the baseline fails nominally" in summary and "within ProGAL" in summary
     # the robustness table keeps the notebook's cells: its first row's variant is there
     assert "progal" in (out / "tables" / "robustness-robustness.tex").read_text()
     assert json.loads((out / "build.json").read_text())["profile"] == "default"
