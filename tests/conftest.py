@@ -134,18 +134,22 @@ def tiny_backbone(tmp_path_factory) -> Path:
 
 @pytest.fixture
 def token_arrays():
-    """Made-up training arrays of backbone tokens for Base OFT (what
-    ``progal.training.data.training_arrays`` returns), 12 rows: ``episodes`` demo episodes of
-    equal length. A factory, so a test picks the episode split."""
+    """Made-up training arrays for the baselines (what ``progal.training.data.training_arrays``
+    returns): E_t (three entities a frame) and the frame's backbone tokens, 12 rows:
+    ``episodes`` demo episodes of equal length. A factory, so a test picks the episode split."""
     import torch
 
     from progal.models.configuration import variant_config
     from progal.perception.backbone import TOKEN_GRID
+    from progal.perception.dataset import MAX_ENTITIES
+    from progal.perception.features import ENTITY_FEATURE_DIM
 
     def make(episodes: int = 1) -> dict:
         g = torch.Generator().manual_seed(0)
-        n, cfg = 12, variant_config("base_oft")
+        n, cfg = 12, variant_config("base_oft_pixels")
         return {
+            "entity_feats": torch.rand(n, MAX_ENTITIES, ENTITY_FEATURE_DIM, generator=g),
+            "entity_mask": (torch.arange(MAX_ENTITIES) < 3).expand(n, -1).clone(),
             "tokens": torch.randn(n, TOKEN_GRID**2, cfg.token_dim, generator=g).half(),
             "q": torch.randn(n, 9, generator=g) * 0.1 + 0.5,
             "instr_id": torch.zeros(n, dtype=torch.long),

@@ -496,6 +496,7 @@ def test_base_vla_predicts_and_trains_on_its_chunk() -> None:
     assert pixels.backbone.queries.shape[1] == 56
     for p in (p1, p8):
         p.set_instructions(["pick up the red mug", "put the block on the blue plate"])
+        p.eval()  # no entity shuffle: the losses below compare exactly
     batch = _batch(eight)  # eight actions a row
     with torch.no_grad():
         assert p8.predict_chunk(batch).shape == (3, 8, 7)
@@ -508,7 +509,7 @@ def test_base_vla_predicts_and_trains_on_its_chunk() -> None:
         assert out["action_chunk"].shape == (8, 7)
         first = p8.logits({k: v[:1] for k, v in batch.items()})[0, 0].log_softmax(-1)
         entropy = -(first.exp() * first).sum(-1).mean()
-        assert torch.allclose(out["entropy"], entropy)
+        assert torch.allclose(out["token_entropy"], entropy)
         assert torch.allclose(p8.ambiguity_score(batch)[:1], entropy[None])
 
 

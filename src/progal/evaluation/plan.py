@@ -64,6 +64,10 @@ EVALUATIONS: dict[str, tuple[str, ...]] = {
     "latency": ("progal", "base_vla", "base_oft"),
 }
 
+#: Variants only the paper profile trains (the pixel stand-ins): a table lists them only where
+#: their rows exist (:func:`progal.reporting.robustness.compared_variants`).
+EXTRA: frozenset[str] = frozenset({"base_vla_pixels", "base_oft_pixels", "base_oft_pixels_oracle"})
+
 #: Evaluations run once per training seed (the others once per variant, on seed 0's network).
 PER_SEED: frozenset[str] = frozenset({"cab", "language_ignorance"})
 

@@ -104,13 +104,21 @@ _ROW_FILE = re.compile(r"seed(\d+)\.jsonl")
 # --- which variants, and their files ---------------------------------------------------------
 
 
-def compared_variants(table: str = R.LIBERO) -> list[str]:
+def compared_variants(
+    table: str = R.LIBERO, results_dir: str | Path | None = None, split: str = SPLIT
+) -> list[str]:
     """The variants of the perturbation evaluation (``plan.EVALUATIONS``, in its order), then
     any variant standing for a row of the paper's ``table`` that the plan does not evaluate
-    (tab:failure_modes' w/o L_GAC): it appears as a "not evaluated" row unless rows exist."""
-    from progal.evaluation.plan import EVALUATIONS
+    (tab:failure_modes' w/o L_GAC): it appears as a "not evaluated" row unless rows exist.
+    The paper profile's extra variants (``plan.EXTRA``: the pixel stand-ins) are listed only
+    where ``results_dir`` holds their rows, so a profile without them has no row for them."""
+    from progal.evaluation.plan import EVALUATIONS, EXTRA
 
-    planned = list(EVALUATIONS[BENCHMARK])
+    planned = [
+        v
+        for v in EVALUATIONS[BENCHMARK]
+        if v not in EXTRA or (results_dir is not None and row_dir(results_dir, v, split).is_dir())
+    ]
     return planned + [v for v in PAPER_ROWS.get(table, {}) if v not in planned]
 
 
@@ -204,7 +212,7 @@ def nominal_rows(results_dir: str | Path, variant: str, split: str = SPLIT) -> l
 def other_variants(results_dir: str | Path, split: str = SPLIT) -> list[str]:
     """Row folders of the benchmark that no table here compares (listed, not drawn)."""
     root = Path(results_dir) / "eval" / BENCHMARK / split
-    known = set(compared_variants(R.FAILURE))
+    known = set(compared_variants(R.FAILURE, results_dir, split))
     return sorted(p.name for p in root.glob("*") if p.is_dir() and p.name not in known)
 
 
@@ -395,7 +403,7 @@ def robustness(results_dir: str | Path, split: str = SPLIT) -> list[dict]:
     nominal success (from the rollouts); ``levels`` says which perturbation levels the rates
     average over."""
     out = []
-    for variant in compared_variants(R.LIBERO):
+    for variant in compared_variants(R.LIBERO, results_dir, split):
         rows = load_rows(results_dir, variant, split)
         cells = {e["dimension"]: e for e in summary_cells(rows)}
         have = [d for d in COLUMN_OF_DIMENSION if d in cells]
@@ -439,7 +447,7 @@ def breakdown(results_dir: str | Path, split: str = SPLIT) -> list[dict]:
     sub-dimension, every level evaluated)."""
     column_of = {sub: column for column, sub in BREAKDOWN_SUBS.items()}
     out = []
-    for variant in compared_variants(R.BREAKDOWN):
+    for variant in compared_variants(R.BREAKDOWN, results_dir, split):
         rows = [r for r in load_rows(results_dir, variant, split) if _sub(r) in column_of]
         cells = {e["dimension"]: e for e in summary_cells(rows, key=lambda r: column_of[_sub(r)])}
         for column, sub in BREAKDOWN_SUBS.items():
@@ -457,7 +465,7 @@ def breakdown_levels(results_dir: str | Path, split: str = SPLIT) -> list[dict]:
     that has rows (a variant without any is one "not evaluated" record per column)."""
     column_of = {sub: column for column, sub in BREAKDOWN_SUBS.items()}
     out = []
-    for variant in compared_variants(R.BREAKDOWN):
+    for variant in compared_variants(R.BREAKDOWN, results_dir, split):
         rows = [r for r in load_rows(results_dir, variant, split) if _sub(r) in column_of]
         levels = sorted({int(r["level"]) for r in rows})
         for column, sub in BREAKDOWN_SUBS.items():
@@ -511,7 +519,7 @@ def failure_modes(
     episodes (``successes`` counts the episodes with that label). ``by_dimension``: the
     perturbation episodes dimension by dimension instead (a ``dimension`` field)."""
     out = []
-    for variant in compared_variants(R.FAILURE):
+    for variant in compared_variants(R.FAILURE, results_dir, split):
         rows = load_rows(results_dir, variant, split)
         if by_dimension:
             groups = [
@@ -548,7 +556,7 @@ def suites(results_dir: str | Path, split: str = SPLIT) -> list[dict]:
 
     out = []
     columns = {**COLUMN_OF_DIMENSION, **TOTAL_COLUMNS, "nominal": NOMINAL_COLUMN}
-    for variant in compared_variants(R.LIBERO):
+    for variant in compared_variants(R.LIBERO, results_dir, split):
         rows = load_rows(results_dir, variant, split) + nominal_rows(results_dir, variant, split)
         for suite in SUITE_NAMES:
             part = [r for r in rows if r["suite"] == suite]
