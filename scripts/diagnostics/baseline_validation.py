@@ -5,7 +5,8 @@ each snapshot, 40 validation episodes a snapshot) and ``train.json`` / ``train.t
 (its data key and training seconds) under ``results/<profile>/sweep/<variant>/``, and the same
 records of a ProGAL point trained on the same demos (``--progal DIR``: a sweep point of the full
 model run in a development copy of the profile, so that every row of the table trained on one
-data key). Writes ``--out`` (JSON) with one row per (variant, point, steps), and prints them.
+data key). Writes ``--out`` (JSON) with one row per (variant, point, steps), the same rows as a
+Markdown table beside it (``.md``, which ``paper/baselines.md`` links), and prints them.
 
     python scripts/diagnostics/baseline_validation.py \
         --progal results/dev38/sweep/progal/lr0.001_w128_c8 \
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from progal.config import git_commit, repo_relative
@@ -78,6 +80,17 @@ def main() -> int:
             "commit": git_commit(),
             "rows": rows,
         },
+    )
+    from tabulate import tabulate
+
+    shown = [{k: v for k, v in r.items() if k != "folder"} for r in rows]
+    md = args.out.with_suffix(".md")
+    md.write_text(
+        "Validation success of every sweep point (40 validation episodes a snapshot, 10 a "
+        f"suite), written by `{' '.join(['python', *sys.argv])}` at "
+        f"{git_commit().get('commit', '?')[:12]}.\n\n"
+        + tabulate(shown, headers="keys", tablefmt="github")
+        + "\n"
     )
     print_table(rows, title="validation sweeps (success per suite of 10 episodes each)")
     print(json.dumps({"written": str(args.out)}))
