@@ -540,13 +540,17 @@ def test_object_token_baselines_read_every_entity_as_a_set(name: str) -> None:
     assert policy.entity_scorer() == "entity attention"
 
 
-def test_the_baselines_loss_skips_the_padded_chunk_steps() -> None:
-    """``mask_padding``: a chunk step past ``action_valid`` does not enter the loss."""
-    policy = _make("base_oft").train()
+def test_the_baselines_loss_skips_the_motion_of_padded_chunk_steps() -> None:
+    """``mask_padding``: the motion of a chunk step past ``action_valid`` does not enter the
+    loss; its gripper command (what the expert does next) does."""
+    policy = _make("base_oft").eval()  # no entity shuffle: exact comparisons
     batch = _batch(policy.config)
     loss, _ = policy(batch)
     changed = batch["actions"].clone()
-    changed[1, 1:] = 5.0  # row 1 keeps one valid step: the rest is padding
+    changed[1, 1:, :6] = 5.0  # row 1 keeps one valid step: the rest is padding
     assert torch.isclose(loss, policy(batch | {"actions": changed})[0])
-    changed[1, 0] = 0.9
+    changed[1, 1:, 6] = -changed[1, 1:, 6]  # the padding's gripper command counts
+    assert not torch.isclose(loss, policy(batch | {"actions": changed})[0])
+    changed = batch["actions"].clone()
+    changed[1, 0, :6] = 0.9  # a valid step's motion counts
     assert not torch.isclose(loss, policy(batch | {"actions": changed})[0])

@@ -39,8 +39,9 @@ CAB gate thresholds; the instruction tokens' attention mass on each entity token
 retrieval score (:meth:`_Monolithic.entity_attention`).
 
 Loss masking (``mask_padding``): a chunk's steps past the end of its sub-goal are padding in the
-arrays (:func:`progal.perception.dataset.subgoal_chunk`) and never executed (a chunk stops at
-its first gripper event); the loss skips them, so the heads are not taught to hover there.
+arrays (:func:`progal.perception.dataset.subgoal_chunk`), whose motion is never executed (a
+chunk stops at its first gripper event); the loss skips their motion, so the heads are not
+taught to hover there, and keeps their gripper command (:meth:`_Monolithic.masked_mean`).
 
 ``proprio`` is standardised inside the network by the training rows' per-dimension mean and
 std (:meth:`_Backbone.set_input_stats`, called by the trainer; buffers saved in the checkpoint,
@@ -285,13 +286,20 @@ class _Monolithic(Policy):
         return batch
 
     def masked_mean(self, err: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Mean of a per-element loss ``err`` (B, chunk, 7) over the chunk steps inside the
-        active sub-goal (``action_valid``, with ``mask_padding``), else over every step."""
+        """Mean of a per-element loss ``err`` (B, chunk, 7): with ``mask_padding``, a chunk step
+        past the end of the active sub-goal (``action_valid``) enters with its gripper command
+        only, not its motion. The padding is a hold (zero motion, the gripper as the sub-goal
+        left it): its motion is never executed (a chunk stops at its first gripper event), but
+        its gripper command is what the expert does next (stay closed once it closed), and
+        masking it too left the close command on one chunk step a grasp: the first sweep point
+        of Base OFT so trained never closed the gripper (``results/default/sweep/history/``)."""
         if not self.cfg.mask_padding:
             return err.mean()
         steps = torch.arange(err.shape[1], device=err.device)
-        keep = (steps[None] < batch["action_valid"][:, None]).to(err.dtype)  # (B, chunk)
-        return (err * keep[..., None]).sum() / (keep.sum() * err.shape[-1]).clamp(min=1)
+        inside = (steps[None] < batch["action_valid"][:, None]).to(err.dtype)  # (B, chunk)
+        keep = inside[..., None].expand(-1, -1, err.shape[-1]).clone()
+        keep[..., -1] = 1.0  # the gripper command of every step
+        return (err * keep).sum() / keep.sum().clamp(min=1)
 
     def _last_attention(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, int, int]:
         """(last layer's head-averaged attention (B, T, T), scene tokens p, text tokens t)."""
