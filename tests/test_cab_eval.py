@@ -7,6 +7,7 @@ import pytest
 
 from progal.config import ConfigError
 from progal.evaluation.cab_eval import cab_items, cab_table, gated_scores
+from progal.utils.lock import LOCK_NAME
 
 
 def _rows(entropy, ambiguous, refused=None, correct=None) -> list[dict]:
@@ -142,7 +143,8 @@ def test_a_readers_policy_through_progal_eval_benchmark_cab(tmp_path, capsys, un
     unambiguous = [r for r in doc["rows"] if not r["ambiguous"]]
     assert len(unambiguous) == 2 and all(r["pick"] == "correct" for r in unambiguous)
     assert not (out / "seed0_test.json").exists()  # the test split needs --split evaluation
-    assert sorted(p.name for p in out.iterdir()) == ["seed0_metrics.json", "seed0_val.json"]
+    written = sorted(p.name for p in out.iterdir() if p.name != LOCK_NAME)  # the folder's lock
+    assert written == ["seed0_metrics.json", "seed0_val.json"]
     expert = "progal.evaluation.protocol:ExpertPolicy"
     assert main([*base, "--policy", expert, "--out", str(tmp_path / "x")]) == 2
     assert "ambiguity()" in capsys.readouterr().err and not (tmp_path / "x").exists()
