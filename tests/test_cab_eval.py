@@ -181,8 +181,7 @@ def test_an_interrupted_cab_run_resumes_and_says_where(
 
     monkeypatch.setattr(cab_eval, "cab_row", killed_after_two)
     out = tmp_path / "resumed"
-    with pytest.raises(KeyboardInterrupt):
-        run(out)
+    assert run(out) == 130  # Ctrl-C: one line, exit 130, the finished rows kept
     log = out / "seed0_val.rows.jsonl"
     logged = [json.loads(line) for line in log.read_text().splitlines()]
     assert [r["id"] for r in logged] == calls and not (out / "seed0_val.json").exists()

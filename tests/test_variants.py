@@ -131,7 +131,10 @@ def test_agent_acts_in_the_real_scene(name: str, demo, tiny_backbone) -> None:
     held = step.actions.shape == (1, 7) and not step.actions[0, :6].any()
     assert (step.actions.shape == (8, 7) or (held and name == "cond_L")) and not step.clarify
     if not held:
-        assert (step.entropy is None) == (name in ("cond_L", "base_oft_oracle"))
+        # no ambiguity score: cond_L (no SACA) and the pixel Base OFT (no entity attention)
+        assert (step.entropy is None) == (
+            name in ("cond_L", "base_oft_pixels", "base_oft_pixels_oracle")
+        )
 
 
 @pytest.mark.parametrize("name", ["no_slow", "no_slow_phase"])
