@@ -657,9 +657,14 @@ def output_file(path: str | Path, flag: str = "--out", suffix: str | None = None
 
 def repo_relative(path: str | Path) -> str:
     """``path`` relative to the repository when it lies inside it (results carry no machine
-    paths), else as given."""
-    p = Path(path).resolve()
-    return str(p.relative_to(REPO_ROOT)) if p.is_relative_to(REPO_ROOT) else str(path)
+    paths), else as given. Judged on the path as named (made absolute, ``..`` folded, symlinks
+    kept) before the resolved one, so a results folder that is a symlink into a cache outside
+    the checkout is still named by its place in the repository."""
+    named = Path(os.path.abspath(path))
+    for p in (named, Path(path).resolve()):
+        if p.is_relative_to(REPO_ROOT):
+            return str(p.relative_to(REPO_ROOT))
+    return str(path)
 
 
 def git_commit() -> dict[str, Any]:
