@@ -3,6 +3,8 @@
 #
 #   ./reproduce.sh                     run the main job on the default profile
 #   ./reproduce.sh --profile NAME      ... on another profile (smoke, default, paper, or a YAML path)
+#   ./reproduce.sh verify              re-simulate a sample of the committed episodes, each alone,
+#                                      from the committed checkpoints, and compare (reviewers: first)
 #   ./reproduce.sh test [PYTEST ARGS]  run the test suite
 #   ./reproduce.sh doctor              versions, render device, CPU threads, CUDA
 #   ./reproduce.sh table ID            regenerate one table   (./reproduce.sh targets lists them)
@@ -44,7 +46,7 @@ usage_error() { printf '[reproduce] error: %s (try ./reproduce.sh help)\n' "$*" 
 VERB_GIVEN=""
 PROFILE_GIVEN=""
 CLUSTER_GIVEN=""
-VERBS="run test doctor table figure paper targets unlock lab"
+VERBS="run verify test doctor table figure paper targets unlock lab"
 POSITIONAL=()
 UNKNOWN=()
 while [ $# -gt 0 ]; do
@@ -56,7 +58,7 @@ while [ $# -gt 0 ]; do
     --update-committed) UPDATE_COMMITTED=1; shift ;;
     -h|--help|help) sed -n '2,25p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     --) shift; POSITIONAL+=("$@"); break ;;
-    run|test|doctor|table|figure|paper|targets|unlock|lab)
+    run|verify|test|doctor|table|figure|paper|targets|unlock|lab)
       if [ -z "$VERB_GIVEN" ]; then
         VERB=$1; VERB_GIVEN=1; shift
         if [ "$VERB" = test ]; then ARGS=("$@"); break; fi
@@ -85,6 +87,9 @@ esac
 case "$VERB" in
   test) ;;
   doctor|targets) ARGS=(${UNKNOWN[@]+"${UNKNOWN[@]}"} ${POSITIONAL[@]+"${POSITIONAL[@]}"}) ;;
+  verify)
+    [ -z "$CLUSTER_GIVEN" ] || usage_error "'verify' takes no --cluster (it runs here)"
+    ARGS=(${UNKNOWN[@]+"${UNKNOWN[@]}"} ${POSITIONAL[@]+"${POSITIONAL[@]}"}) ;;
   lab)
     [ -z "$CLUSTER_GIVEN" ] || usage_error "'lab' takes no --cluster (it runs here)"
     [ ${#POSITIONAL[@]} -eq 0 ] || usage_error "unknown argument '${POSITIONAL[0]}' for 'lab' (options for jupyter lab are written --name=value)"
@@ -154,8 +159,15 @@ CMDS
   esac
 }
 
+render_ok() {
+  # the render device alone (progal doctor also checks WordNet, which bootstrap_wordnet installs:
+  # a doctor run here failed on a machine that had Vulkan but not yet WordNet)
+  "$VENV/bin/python" -c 'from progal.utils.render import check_render_device; check_render_device()' \
+    >/dev/null 2>&1
+}
+
 bootstrap_vulkan() {
-  if "$VENV/bin/progal" doctor >/dev/null 2>&1; then return 0; fi
+  if render_ok; then return 0; fi
   say "SAPIEN finds no Vulkan render device: it needs Mesa's lavapipe >= 24.3 (or a GPU driver)"
   local cmds
   cmds=$(vulkan_install_cmds) || die "not Debian 12 or 13: install a Vulkan driver with VK_KHR_external_semaphore_fd (Mesa >= 24.3) by hand"
@@ -165,7 +177,7 @@ bootstrap_vulkan() {
   fi
   say "installing Mesa's lavapipe (Debian $(cat /etc/debian_version))"
   bash -c "$cmds" >/dev/null
-  "$VENV/bin/progal" doctor >/dev/null || { "$VENV/bin/progal" doctor; die "still no render device after installing Mesa"; }
+  render_ok || { "$VENV/bin/progal" doctor; die "still no render device after installing Mesa"; }
   say "render device ready"
 }
 
@@ -284,6 +296,11 @@ case "$VERB" in
     bootstrap
     say "running the tests: pytest ${ARGS[*]:-}"
     exec python -m pytest "${ARGS[@]}"
+    ;;
+  verify)
+    bootstrap
+    say "re-simulating a sample of the committed episodes of profile $PROFILE, each alone: progal verify ${ARGS[*]:-}"
+    exec progal verify --profile "$PROFILE" ${ARGS[@]+"${ARGS[@]}"}
     ;;
   doctor)
     bootstrap_venv

@@ -417,7 +417,7 @@ CASES: list[Case] = [
         "`./reproduce.sh tset` (a mistyped verb)",
         "`unknown argument 'tset' for 'run'`, no verbs listed",
         _reproduce("tset"),
-        "unknown verb 'tset': the verbs are run, test",
+        "unknown verb 'tset': the verbs are run, verify, test",
     ),
     Case(
         "unknown-variant",

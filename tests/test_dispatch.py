@@ -138,5 +138,5 @@ def test_every_registered_policy_answers_the_interface() -> None:
         cfg = variant_config(name)
         assert isinstance(make_policy(cfg), Policy)
         assert cfg.agent in ("progal", "monolithic")
-        assert set(cfg.sweep_axes) <= {"width", "chunk"}
+        assert set(cfg.sweep_axes) <= {"width", "chunk", "dropout"}
         assert set(cfg.input_renames) <= set(cfg.input_keys)

@@ -357,11 +357,11 @@ def test_demos_are_written_atomically_and_resume(tmp_path) -> None:
 
 @pytest.mark.render
 def test_a_shard_is_the_same_bytes_whatever_its_worker_recorded_before(tmp_path) -> None:
-    """An episode's physics depends on what its env ran before (ManiSkill reuses the PhysX
-    scene across resets), so every shard gets an env of its own: a shard recorded after
-    another in the same process is the shard recorded first, byte for byte. (A worker that
-    kept its env recorded other trajectories for the same seeds, depending on the pool's
-    scheduling: the default profile's demos then differed between two runs.)"""
+    """A shard recorded after another in the same process is the shard recorded first, byte for
+    byte. (Before every reset built a new PhysX scene, a worker that kept its env between
+    shards recorded other trajectories for the same seeds, depending on the pool's scheduling:
+    the default profile's demos then differed between two runs; every shard has an env of its
+    own since, and every episode a new scene.)"""
     from progal.envs.demos import DemoSettings, collect_demos
 
     settings = DemoSettings(resolution=RES, episodes_per_shard=1, noise_fraction=1.0)
@@ -369,6 +369,59 @@ def test_a_shard_is_the_same_bytes_whatever_its_worker_recorded_before(tmp_path)
     collect_demos("long", 1, tmp_path / "first", 2, settings=settings, progress=False)
     after = (tmp_path / "after" / "long" / "shard_0002.h5").read_bytes()
     assert after == (tmp_path / "first" / "long" / "shard_0000.h5").read_bytes()
+
+
+def _episode_digests(env, seeds: list[int]) -> list[dict[str, str]]:
+    """The sha256 of every array of each seed's recorded expert episode (noisy actions)."""
+    import hashlib
+
+    from progal.envs.demos import DemoSettings, run_expert_episode
+
+    settings = DemoSettings(resolution=RES, noise_fraction=1.0)
+
+    def flat(tree, prefix=""):
+        for k, v in sorted(tree.items()):
+            yield from flat(v, f"{prefix}{k}/") if isinstance(v, dict) else [(prefix + k, v)]
+
+    rows = []
+    for seed in seeds:
+        ep = run_expert_episode(env, seed, settings, record=True)
+        assert ep is not None, f"the expert failed seed {seed}"
+        arrays = dict(flat(ep["arrays"]))
+        digest = {
+            k: hashlib.sha256(np.ascontiguousarray(v).tobytes()).hexdigest()
+            for k, v in arrays.items()
+        }
+        rows.append(digest | {"meta": json.dumps(ep["meta"], sort_keys=True)})
+    return rows
+
+
+@pytest.mark.render
+@pytest.mark.slow
+@pytest.mark.parametrize("perturbation", [None, "background/table:3"])
+def test_an_episode_is_a_function_of_its_seed_not_of_the_episodes_before(perturbation) -> None:
+    """Episodes k, k+1 of a task recorded after episode k-1 in the same env are those
+    recorded alone in a new env, byte for byte (every array: frames, states, actions, poses;
+    and the metadata). Every reset builds a new PhysX scene (``reconfiguration_freq=1``); with
+    the scene kept across resets, contact and solver state carried over and the same seed
+    gave other actions (``scripts/diagnostics/env_history.py``). Demos, evaluation, CAB,
+    language ignorance and retrieval all run episodes through this env class."""
+    first, rest = [0], [1, 2]
+
+    def digests(keep_scene: bool, seeds: list[int], skip: list[int]) -> list[dict[str, str]]:
+        env = _make("spatial", "rgb+depth+segmentation", perturbation=perturbation,
+                    **({"reconfiguration_freq": 0} if keep_scene else {}))  # fmt: skip
+        try:
+            _episode_digests(env, skip)
+            return _episode_digests(env, seeds)
+        finally:
+            env.close()
+
+    after, alone = digests(False, rest, first), digests(False, rest, [])
+    if perturbation is None:  # the control: the test sees history where there is some
+        assert digests(True, rest, first) != alone, "a kept scene no longer carries history"
+    for seed, a, b in zip(rest, after, alone, strict=True):
+        assert a == b, f"seed {seed}: {[k for k in a if a[k] != b[k]]} differ"
 
 
 @pytest.mark.render

@@ -554,3 +554,27 @@ def test_the_baselines_loss_skips_the_motion_of_padded_chunk_steps() -> None:
     changed = batch["actions"].clone()
     changed[1, 0, :6] = 0.9  # a valid step's motion counts
     assert not torch.isclose(loss, policy(batch | {"actions": changed})[0])
+
+
+def test_attn_block_keep_is_the_last_rows_of_the_full_block() -> None:
+    """The baselines' last block updates only their action queries (``keep``): the same
+    function of the inputs as the full block's last rows, and dropout 0 draws no randomness."""
+    from progal.models.vision import AttnBlock
+
+    torch.manual_seed(0)
+    blk = AttnBlock(32, 4, dropout=0.0).train()
+    x = torch.randn(3, 10, 32)
+    pad = torch.zeros(3, 10, dtype=torch.bool)
+    pad[0, 2:5] = True
+    state = torch.get_rng_state()
+    full, _ = blk(x, pad)
+    assert torch.equal(state, torch.get_rng_state())
+    kept, _ = blk(x, pad, keep=4)
+    assert kept.shape == (3, 4, 32)
+    torch.testing.assert_close(kept, full[:, -4:], rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="keep"):
+        blk(x, pad, weights=True, keep=4)
+    drop = AttnBlock(32, 4, dropout=0.5)
+    drop.load_state_dict(blk.state_dict())
+    assert not torch.equal(drop.train()(x, pad)[0], full)
+    torch.testing.assert_close(drop.eval()(x, pad)[0], blk.eval()(x, pad)[0])

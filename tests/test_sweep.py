@@ -45,14 +45,32 @@ def test_grid_varies_one_axis_at_a_time_around_the_base_point() -> None:
         lr=[0.001, 0.0003],
         width=[64, 128],
         chunk=[1, 8],
+        dropout=[0.0, 0.1],
         curve=[25, 50, 100],
     )
     names = sweep.grid(p, "base_vla")
-    assert names == ["lr0.001_w64_c1", "lr0.0003_w64_c1", "lr0.001_w128_c1", "lr0.001_w64_c8"]
+    assert names == [
+        "lr0.001_w64_c1",
+        "lr0.0003_w64_c1",
+        "lr0.001_w128_c1",
+        "lr0.001_w64_c8",
+        "lr0.001_w64_c1_d0.1",
+    ]
     assert all(sweep.parse_point(p, "base_vla", n) for n in names)
-    assert sweep.parse_point(p, "base_vla", "lr0.001_w64_c8") == (0.001, 64, 8)
+    assert sweep.parse_point(p, "base_vla", "lr0.001_w64_c8") == (0.001, 64, 8, 0.0)
+    assert sweep.parse_point(p, "base_vla", "lr0.001_w64_c1_d0.1").dropout == 0.1
+    assert sweep.point_overrides("base_vla", sweep.parse_point(p, "base_vla", names[-1])) == {
+        "dim": 64,
+        "chunk": 1,
+        "dropout": 0.1,
+    }
     # Base OFT keeps its chunk of 8; the full model sweeps its learning rate only
-    assert sweep.grid(p, "base_oft") == ["lr0.001_w64_c8", "lr0.0003_w64_c8", "lr0.001_w128_c8"]
+    assert sweep.grid(p, "base_oft") == [
+        "lr0.001_w64_c8",
+        "lr0.0003_w64_c8",
+        "lr0.001_w128_c8",
+        "lr0.001_w64_c8_d0.1",
+    ]
     assert sweep.grid(p, "progal") == ["lr0.001_w128_c8", "lr0.0003_w128_c8"]
     assert sweep.curve(p) == (25, 50, 100)
     with pytest.raises(ConfigError, match="not a point"):
@@ -133,7 +151,11 @@ def test_the_selected_budget_and_overrides_reach_training(tmp_path) -> None:
                 {"lr": 3e-4, "width": w, "chunk": c, "steps": 50},
             )
         vla = sweep.selected(p, "base_vla")
-        assert (vla["lr"], vla["steps"], vla["overrides"]) == (3e-4, 50, {"dim": 64, "chunk": 8})
+        assert (vla["lr"], vla["steps"], vla["overrides"]) == (
+            3e-4,
+            50,
+            {"dim": 64, "chunk": 8, "dropout": 0.0},
+        )
         ablation = sweep.selected(p, "no_gac")
         assert (ablation["steps"], ablation["overrides"]) == (50, {})
         assert sweep.selected(p, "base_oft") is None  # swept by nobody: the train section
@@ -169,7 +191,7 @@ def test_the_oracle_control_trains_with_base_ofts_selection(tmp_path) -> None:
             {"lr": 3e-4, "width": 128, "chunk": 8, "steps": 50},
         )
         oft, oracle = sweep.selected(p, "base_oft"), sweep.selected(p, "base_oft_oracle")
-        assert oracle == oft and oracle["overrides"] == {"dim": 128, "chunk": 8}
+        assert oracle == oft and oracle["overrides"] == {"dim": 128, "chunk": 8, "dropout": 0.0}
         assert sweep.selected(p, "base_vla") is None
     finally:
         import shutil
@@ -465,12 +487,15 @@ def swept_point(monkeypatch, tmp_path, token_arrays):
     )
     p = load_profile(path)
     validation = {**token_arrays(episodes=2), "source": "validation demos (test)"}
-    sweep.validation_arrays_path(p).parent.mkdir(parents=True, exist_ok=True)
-    torch.save(validation, sweep.validation_arrays_path(p))
+    vpath = sweep.validation_arrays_path(p, sweep.validation_detector("base_oft"))
+    vpath.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(validation, vpath)  # the arrays of the detector base_oft perceives through
     monkeypatch.setattr(data_mod, "demo_count", lambda profile: 4)
     point = sweep.grid(p, "base_oft")[0]
     out = sweep.sweep_dir(p, "base_oft") / point
-    sweep.learning_curve(p, "base_oft", point, 0.001, 32, 8, out, score=True)
+    sweep.learning_curve(
+        p, "base_oft", point, sweep.parse_point(p, "base_oft", point), out, score=True
+    )
     return path, p, point
 
 

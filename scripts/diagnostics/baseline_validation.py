@@ -33,6 +33,10 @@ def point_rows(variant: str, folder: Path, selected: dict | None) -> list[dict]:
     """One row per snapshot of the sweep point in ``folder``."""
     point = read_json(folder / "point.json")
     train = read_record(folder / "train.json")
+    timing = folder / "train.timing.json"  # where the seconds went once they left train.json
+    seconds = train.get("train_seconds")
+    if seconds is None and timing.exists():
+        seconds = read_json(timing).get("train_seconds")
     rows = []
     for snap in point["curve"]:
         chosen = bool(
@@ -46,7 +50,7 @@ def point_rows(variant: str, folder: Path, selected: dict | None) -> list[dict]:
                 "success": f"{snap['validation_successes']}/{snap['validation_episodes']}",
                 "rate": snap["validation_rate"],
                 **{s: snap["per_suite"][s] for s in ("spatial", "object", "goal", "long")},
-                "train_s (to the cap)": train.get("train_seconds"),
+                "train_s (to the cap)": seconds,
                 "data_key": train.get("data_key"),
                 "selected": "yes" if chosen else "",
                 "folder": repo_relative(folder),

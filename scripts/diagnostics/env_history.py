@@ -1,11 +1,12 @@
 """Does an episode depend on what its env ran before? The scripted expert on a few seeds of a
-suite, three ways: each seed in a fresh env; all in one env, one after another (what a demo
-shard and an evaluation task do); all in one env with ``reconfigure=True`` on every reset
-(a new PhysX scene per episode). Prints and writes, per way, each episode's action-array
-sha256 (first 12 hex digits), its length and the way's seconds.
+suite, three ways: each seed in a fresh env; all in one env with its PhysX scene kept across
+resets (``reconfiguration_freq=0``: what the tasks did before they reconfigured on every
+reset); all in one env as the tasks are made now (a new scene on every reset). Prints and
+writes, per way, each episode's action-array sha256 (first 12 hex digits), its length and the
+way's seconds.
 
-If the second way's digests differ from the first's, episodes carry their env's history;
-if the third's equal the first's, reconfiguring on reset removes it.
+If the second way's digests differ from the first's, a kept scene carries its history into
+the next episode; the third's must equal the first's.
 
 Usage: python scripts/diagnostics/env_history.py OUT.json --suite long --seeds 0 1 2
 """
@@ -43,13 +44,10 @@ def main() -> None:
         return {"seed": seed, "sha256": hashlib.sha256(actions.tobytes()).hexdigest()[:12],
                 "steps": len(actions)}  # fmt: skip
 
-    def one_env(reconfigure: bool) -> list[dict]:
+    def one_env(keep_scene: bool) -> list[dict]:
         env = make_demo_env(args.suite, settings)
-        if reconfigure:
-            reset = env.reset
-            env.reset = lambda seed=None, options=None: reset(
-                seed=seed, options={**(options or {}), "reconfigure": True}
-            )
+        if keep_scene:
+            env.unwrapped.reconfiguration_freq = 0  # ManiSkill's reset reads it at each call
         try:
             return [digest(env, s) for s in args.seeds]
         finally:
@@ -66,19 +64,21 @@ def main() -> None:
         return rows
 
     report = {"suite": args.suite, "seeds": args.seeds, "ways": {}}
-    for name, run in (("fresh env per episode", fresh),
-                      ("one env", lambda: one_env(False)),
-                      ("one env, reconfigure on reset", lambda: one_env(True))):  # fmt: skip
+    ways_to_run = (
+        ("fresh env per episode", fresh),
+        ("one env, scene kept", lambda: one_env(True)),
+        ("one env, new scene on reset (default)", lambda: one_env(False)),
+    )
+    for name, run in ways_to_run:
         t = time.perf_counter()
         rows = run()
         report["ways"][name] = {"episodes": rows, "seconds": round(time.perf_counter() - t, 1)}
         print(name, [r["sha256"] for r in rows], report["ways"][name]["seconds"], "s", flush=True)
     ways = report["ways"]
     first = [r["sha256"] for r in ways["fresh env per episode"]["episodes"]]
-    report["one env equals fresh"] = [r["sha256"] for r in ways["one env"]["episodes"]] == first
-    report["reconfigure equals fresh"] = [
-        r["sha256"] for r in ways["one env, reconfigure on reset"]["episodes"]
-    ] == first
+    for name in ("one env, scene kept", "one env, new scene on reset (default)"):
+        digests = [r["sha256"] for r in ways[name]["episodes"]]
+        report[f"{name}: equals fresh"] = digests == first
     with open(args.out, "w") as f:
         json.dump(report, f, indent=2)
     print(json.dumps({k: v for k, v in report.items() if k != "ways"}))

@@ -38,6 +38,7 @@ COMMAND_MODULES = [
     "progal.models.commands",
     "progal.evaluation.commands",
     "progal.evaluation.eval_commands",
+    "progal.evaluation.verify",
     "progal.theory.commands",
     "progal.reporting.paper",
     "progal.reporting.readme",

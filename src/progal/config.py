@@ -174,6 +174,12 @@ class BackboneConfig:
         noise_std: the largest Gaussian pixel-noise sigma (on [0, 1] intensities).
         centre_weight: the weight of the centre-heatmap loss against the class loss.
         seed: initialisation, frame sampling and augmentation.
+        robot_class: a ``robot`` pixel class (the robot's links, from the demos' segmentation),
+            so the learned detector also finds the robot (self-calibration reads it).
+        randomise: the fraction of training crops that also get the domain-randomisation
+            recipe (:func:`progal.perception.backbone.randomise`: procedural textures over
+            the table and floor, exposure, white balance, gamma, blur, stronger noise, RGB
+            dropout, scale with consistent depth); 0 is the mild recipe alone.
     """
 
     channels: tuple[int, int, int] = (16, 32, 64)
@@ -191,8 +197,12 @@ class BackboneConfig:
     noise_std: float = 0.03
     centre_weight: float = 1.0
     seed: int = 0
+    robot_class: bool = False
+    randomise: float = 0.0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.randomise <= 1.0:
+            raise ConfigError(f"backbone.randomise={self.randomise!r}: a fraction in [0, 1]")
         if not self.centre_weight >= 0:
             raise ConfigError(f"backbone.centre_weight={self.centre_weight!r} must be >= 0")
         if len(self.channels) != 3 or min(self.channels) < 4:
@@ -282,7 +292,8 @@ class SweepConfig:
     Points vary one axis at a time around the first value of each axis (a "star" design,
     :func:`progal.training.sweep.grid`): ``lr`` for every swept variant, ``width`` (the
     baselines' ``MonolithicConfig.dim``) for the image baselines, ``chunk`` (the action-chunk
-    length; OpenVLA's own is 1) for Base VLA only. Each point trains ``seed`` once to the cap
+    length; OpenVLA's own is 1) for Base VLA only, ``dropout`` (the baselines' residual dropout)
+    for both baselines. Each point trains ``seed`` once to the cap
     ``curve[-1]`` (<= ``train.steps``) and its snapshot at every step count in ``curve`` is
     rolled out on ``episodes_per_suite`` *validation* scenes per suite: a learning curve, so
     points are compared at equal steps and the budget is where validation success stops
@@ -297,6 +308,7 @@ class SweepConfig:
     lr: tuple[float, ...] = (1e-3,)
     width: tuple[int, ...] = (128,)
     chunk: tuple[int, ...] = (1,)
+    dropout: tuple[float, ...] = (0.0,)
     curve: tuple[int, ...] = ()
     episodes_per_suite: int = 5
 
@@ -311,6 +323,8 @@ class SweepConfig:
                 )
         if list(self.curve) != sorted(set(self.curve)):
             raise ConfigError(f"sweep.curve={list(self.curve)!r}: increasing step counts")
+        if any(not 0.0 <= d < 1.0 for d in self.dropout):
+            raise ConfigError(f"sweep.dropout={list(self.dropout)!r}: rates in [0, 1)")
 
 
 #: Where results go instead of results/ (a path inside the repository, relative to it):

@@ -70,7 +70,8 @@ def selection(wc):
 rule sweep_point:
     input:
         variant_arrays,
-        f"{RESULTS}/sweep/validation_arrays.pt",  # each snapshot's validation loss is recorded
+        # each snapshot's validation loss is recorded, on E_t of the variant's own detector
+        lambda wc: validation_arrays(wc.variant),
     output:
         f"{RESULTS}/sweep/{{variant}}/{{point}}/point.json",
     log:
@@ -124,7 +125,7 @@ def validation_arrays(variant):
 
 rule sweep_select:
     input:
-        rules.sweep_validation.output,
+        lambda wc: validation_arrays(wc.variant),
         lambda wc: expand(rules.sweep_point.output, variant=wc.variant, point=sweep_grid(wc.variant)),
     output:
         f"{RESULTS}/sweep/{{variant}}/best.json",

@@ -175,6 +175,9 @@ def run_expert_episode(env, seed: int, settings: DemoSettings, record: bool) -> 
         "templates": list(u.templates),
         "targets": list(u.episode.targets),
         "target_segmentation_ids": u.target_segmentation_ids(),
+        # pretraining labels of the backbone: the robot's links and the table and floor
+        "robot_segmentation_ids": {str(k): v for k, v in u.robot_segmentation_ids().items()},
+        "surface_segmentation_ids": u.surface_segmentation_ids(),
         "entities": [
             {
                 "role": e.role,
@@ -231,15 +234,15 @@ def write_shard(
 ) -> dict:
     """Record the episodes of one shard and move ``shard_XXXX.{h5,json}`` into place.
 
-    The recording workflow gives every shard an env of its own (``env=None``): an episode's
-    physics depends on the episodes its env ran before (ManiSkill reuses the PhysX scene
-    across resets), so a worker that kept its env between shards recorded other trajectories
-    for the same seeds depending on which shards it had drawn before, which the pool's
-    scheduling decides (measured: one shard re-recorded after another shard in the same env
-    differed in 50 of its arrays, actions included, from the same shard recorded first). With
-    an env per shard a shard is a function of its seeds and settings, whatever the worker
-    count or the order. A new env is cheap since the render context is kept
-    (:func:`progal.utils.render.keep_render_context`)."""
+    The recording workflow gives every shard an env of its own (``env=None``). This was the
+    first fix for episodes that depended on their env's history: when the PhysX scene was kept
+    across resets, a worker that kept its env between shards recorded other trajectories for
+    the same seeds depending on which shards it had drawn before, which the pool's scheduling
+    decides (measured: one shard re-recorded after another shard in the same env differed in
+    50 of its arrays, actions included, from the same shard recorded first). Every reset now
+    builds a new scene (:class:`progal.envs.tasks.ProGALTableEnv`), so an episode is a function
+    of its seed and settings in any env; the env per shard stays, and costs little since the
+    render context is kept (:func:`progal.utils.render.keep_render_context`)."""
     import h5py
 
     from progal.envs.tasks import MAX_EPISODE_STEPS, env_id

@@ -17,6 +17,8 @@ Interface used by the other stages (names are a contract):
   (``actor.per_scene_id``), whether it is a target. ``spec_of_segmentation_id(i)`` maps an
   instance-mask id back to its ObjectSpec (the detector's "as released" category knowledge;
   colour and size a GSM must perceive itself). ``target_segmentation_ids()``: one per sub-goal.
+  ``robot_segmentation_ids()`` (link ids and names), ``surface_segmentation_ids()`` (table and
+  floor): pretraining labels only.
 - ``env.unwrapped.policy_camera_params(recalibrated=False)``: the NOMINAL ``intrinsic_cv``,
   ``extrinsic_cv``, ``cam2world_gl`` of ``base_camera`` (numpy, unbatched), recorded before any
   perturbation; ``recalibrated=True`` gives the true current ones (the labelled "recalibrated"
@@ -44,11 +46,15 @@ The current sub-goal index is a function of the state, not of the history: with 
 (grasp o_j, place_on p_j), j* = the first pair whose object is not on its plate; the index is
 2 j* + 1 while o_j* is grasped, else 2 j*. So a policy cannot be out of step with it.
 
-Scenes from a pool: every env builds, once, ``pool_copies`` actors of each of the 32 object
-specs and one plate of each colour, parked off the table; a reset moves the episode's actors
-into place. Scenes therefore change without ``reconfigure`` (which costs 0.2-0.6 s), and
-segmentation ids are stable. A spec with more copies of one ObjectSpec than ``pool_copies``
-raises a clear error at reset. Single-env (CPU simulation) only: ``num_envs`` must be 1.
+Scenes from a pool: every scene holds ``pool_copies`` actors of each of the 32 object specs
+and one plate of each colour, parked off the table; a reset moves the episode's actors into
+place, so segmentation ids are the same in every episode. Every reset also reconfigures
+(``reconfiguration_freq=1``: a new PhysX scene, built in the same order), so that an episode
+is a function of its seed alone: with one scene kept across resets, the same seed gave other
+actions after other episodes had run in the env (contact and solver state carried over;
+``scripts/diagnostics/env_history.py``). It costs about 5% of an episode's time. A spec
+with more copies of one ObjectSpec than ``pool_copies`` raises a clear error at reset.
+Single-env (CPU simulation) only: ``num_envs`` must be 1.
 
 Departures from the paper's LIBERO setup (for the Departures table), each applied to every
 model alike: primitive objects instead of LIBERO's meshes (:mod:`progal.envs.objects`); the
@@ -175,6 +181,10 @@ class ProGALTableEnv(BaseEnv):
             raise ValueError(f"pool_copies={pool_copies!r}: at least 1")
         if kwargs.get("num_envs", 1) != 1:
             raise ValueError(f"num_envs={kwargs['num_envs']!r}: ProGAL tasks are single-env")
+        # a new PhysX scene on every reset: an episode is then a function of its seed alone
+        # (with the scene kept, one env's episodes depended on the episodes before them:
+        # contacts and solver state carried over). 0 keeps the scene (diagnostics only).
+        kwargs.setdefault("reconfiguration_freq", 1)
         kwargs.setdefault("control_mode", "pd_ee_delta_pose")
         kwargs.setdefault("reward_mode", "sparse")
         self.hooks = resolve_hooks(perturbation)
@@ -463,6 +473,17 @@ class ProGALTableEnv(BaseEnv):
             if e.segmentation_id == seg_id:
                 return e.spec
         return None
+
+    def robot_segmentation_ids(self) -> dict[int, str]:
+        """``{segmentation id: link name}`` of the robot's links (the backbone's ``robot``
+        pixel class and the oracle's robot pixels for self-calibration)."""
+        return {int(link.per_scene_id[0]): link.name for link in self.agent.robot.links}
+
+    def surface_segmentation_ids(self) -> list[int]:
+        """The segmentation ids of the table and the floor (where the backbone's pretraining
+        composites its procedural textures)."""
+        ts = self.table_scene
+        return [int(a.per_scene_id[0]) for a in (ts.table, ts.ground) if a is not None]
 
     def target_segmentation_ids(self) -> list[int]:
         """The segmentation id of each sub-goal's target, in sub-goal order."""

@@ -97,9 +97,10 @@ def make_gsm(
     ``self_calibrate`` (default off; :attr:`GSMConfig.self_calibrate`): the GSM fits the camera
     to the robot each episode (:mod:`progal.perception.self_calibration`) and lifts with the
     fit, or with the nominal calibration where the fit falls back. The robot's pixels come from
-    the segmentation's link ids (the oracle's, :class:`OracleRobotPixels`), for the learned
-    detector too until the backbone has a ``robot`` class: a learned robot mask replaces them
-    through the same :class:`~progal.perception.self_calibration.RobotPixels` interface."""
+    the segmentation's link ids (the oracle's, :class:`OracleRobotPixels`) for the oracle
+    detector, and for the learned one over a backbone without a ``robot`` class; over a
+    backbone with one (``BackboneConfig.robot_class``) from its robot pixels
+    (:class:`~progal.perception.learned_detector.LearnedRobotPixels`)."""
     from progal.perception.detector import labels_from_env
     from progal.perception.detector_factory import make_detector
     from progal.perception.gsm import GroundedStateModule, GSMConfig
@@ -122,11 +123,13 @@ def make_gsm(
             robot_links_from_env,
         )
 
+        pixels: Any = OracleRobotPixels(robot_links_from_env(env))
+        if not oracle and getattr(gsm.detector, "finds_robot", False):
+            from progal.perception.learned_detector import LearnedRobotPixels
+
+            pixels = LearnedRobotPixels(gsm.detector)
         calibrator = SelfCalibrator(
-            _robot_model(robot_base_from_env(env), panda_lite_model),
-            OracleRobotPixels(robot_links_from_env(env)),
-            calib,
-            seed=seed,
+            _robot_model(robot_base_from_env(env), panda_lite_model), pixels, calib, seed=seed
         )
     gsm.reset(seed, calibrator)
     return gsm, calib

@@ -5,7 +5,7 @@ processes (one env per (suite, perturbation) task, one agent per worker), and wr
 tidy row per episode to ``<out>/<policy>/seed<k>.jsonl``:
 
 - **resume**: a rerun reads the rows already there and reruns only the tasks with a missing
-  cell, each whole (an episode depends on what its env ran before), appending only what is
+  cell, each whole (a task's episodes share one env, as in an unbroken run), appending only what is
   missing, so a resumed or extended run writes the rows an unbroken one would; a row is
   appended with one ``write`` of a whole line and flushed, and a torn last line (a killed
   run) is cut off before anything is appended, so a file never half-holds a row and never
@@ -291,10 +291,10 @@ def _run_cells(
 
     extra = extra or {}
     files = {s: RowFile(out / f"seed{s}.jsonl", identity) for s in sorted({c.seed for c in cells})}
-    # a task with a missing cell reruns whole: its episodes share one env, and an episode's
-    # physics depends on what the env ran before (ManiSkill reuses the scene across resets),
-    # so a missing episode runs after its task's earlier ones, as in an unbroken run; rows
-    # already recorded are kept, and a rerun that disagrees with them is reported
+    # a task with a missing cell reruns whole: its episodes share one env, so a missing
+    # episode runs after its task's earlier ones, as in an unbroken run (since every reset
+    # builds a new scene, an episode no longer depends on them: this is the second guard);
+    # rows already recorded are kept, and a rerun that disagrees with them is reported
     pending = {(c.seed, *c.task) for c in cells if c.key not in files[c.seed].rows}
     groups = [g for g in tasks_of(cells) if (g[0].seed, *g[0].task) in pending]
     jobs = [(spec, group, resolution, final, max_steps) for group in groups]

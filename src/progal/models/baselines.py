@@ -179,7 +179,7 @@ class _Backbone(nn.Module):
         self.queries = nn.Parameter(torch.randn(1, n_queries, cfg.dim) * 0.02)
         self.type_emb = nn.Parameter(torch.zeros(4, cfg.dim))
         self.blocks = nn.ModuleList(
-            AttnBlock(cfg.dim, cfg.heads, cfg.mlp_ratio) for _ in range(cfg.layers)
+            AttnBlock(cfg.dim, cfg.heads, cfg.mlp_ratio, cfg.dropout) for _ in range(cfg.layers)
         )
         self.norm = nn.LayerNorm(cfg.dim)
         self.register_buffer("instr_tok", torch.zeros(0, 1, EMBED_DIM), persistent=False)
@@ -251,11 +251,14 @@ class _Backbone(nn.Module):
         free = torch.zeros(b, 1, dtype=torch.bool, device=x.device)
         scene_pad = free.expand(b, p) if scene_pad is None else scene_pad
         pad = torch.cat([scene_pad, ~tmask, free, free.expand(b, self.queries.shape[1])], 1)
-        maps = []
-        for blk in self.blocks:
-            x, w = blk(x, pad, weights)
+        maps, nq = [], self.queries.shape[1]
+        for i, blk in enumerate(self.blocks):
+            # the last block updates the queries only when no maps are asked for: the other
+            # tokens' outputs are never read (AttnBlock ``keep``)
+            last = i == len(self.blocks) - 1 and not weights
+            x, w = blk(x, pad, weights, keep=nq if last else None)
             maps.append(w)
-        return self.norm(x[:, -self.queries.shape[1] :]), maps, p
+        return self.norm(x[:, -nq:]), maps, p
 
 
 class _Monolithic(Policy):

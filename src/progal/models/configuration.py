@@ -185,9 +185,9 @@ class ProgalConfig:
         none; width and chunk hold their registered values."""
         return ()
 
-    def point_overrides(self, width: int, chunk: int) -> dict[str, Any]:
-        """The config overrides of a sweep grid point of this width and chunk: none, as
-        neither is swept for the full model and its ablations (:attr:`sweep_axes`)."""
+    def point_overrides(self, width: int, chunk: int, dropout: float = 0.0) -> dict[str, Any]:
+        """The config overrides of a sweep grid point of this width, chunk and dropout: none,
+        as none is swept for the full model and its ablations (:attr:`sweep_axes`)."""
         return {}
 
     @property
@@ -234,6 +234,8 @@ class MonolithicConfig:
     ``mask_padding``: the loss skips a chunk's steps past the end of the active sub-goal (the
     arrays pad them with a hold action that is never executed, since a chunk stops at its first
     gripper event: :func:`progal.evaluation.rollout.executable`).
+    ``dropout``: residual dropout in every transformer block, in training (a sweep axis: the
+    Base VLA's validation loss rose after 1500 steps at 0 while its training loss fell).
     """
 
     name: str = "base_vla"
@@ -253,8 +255,11 @@ class MonolithicConfig:
     detector: str = "learned"
     entity_dim: int = ENTITY_FEATURE_DIM
     mask_padding: bool = True
+    dropout: float = 0.0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.dropout < 1.0:
+            raise ConfigError(f"MonolithicConfig.dropout={self.dropout!r}: a rate in [0, 1)")
         if self.scene not in SCENES:
             raise ConfigError(f"MonolithicConfig.scene={self.scene!r}: choose one of {SCENES}")
         if self.detector not in DETECTOR_KINDS:
@@ -320,12 +325,12 @@ class MonolithicConfig:
     @property
     def sweep_axes(self) -> tuple[str, ...]:
         """The axes besides lr that a sweep varies (:func:`progal.training.sweep.axes`): the
-        width, and for the Base VLA the chunk (1 is OpenVLA's own)."""
-        return ("width", "chunk") if self.policy == "base_vla" else ("width",)
+        width, the residual dropout, and for the Base VLA the chunk (1 is OpenVLA's own)."""
+        return ("width", "chunk", "dropout") if self.policy == "base_vla" else ("width", "dropout")
 
-    def point_overrides(self, width: int, chunk: int) -> dict[str, Any]:
-        """The config overrides of a sweep grid point of this width and chunk."""
-        return {"dim": width, "chunk": chunk}
+    def point_overrides(self, width: int, chunk: int, dropout: float = 0.0) -> dict[str, Any]:
+        """The config overrides of a sweep grid point of this width, chunk and dropout."""
+        return {"dim": width, "chunk": chunk, "dropout": dropout}
 
     @property
     def of_full_model(self) -> bool:

@@ -26,7 +26,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from progal.planning.encoder import EMBED_DIM, sentence_encoder
+from progal.planning.encoder import EMBED_DIM, cached, sentence_encoder
 
 MAX_TOKENS = 32
 
@@ -178,10 +178,16 @@ class TokenProjector(nn.Module):
         return x + self.pos
 
 
-@cache
-def _token_embeddings(text: str) -> np.ndarray:
+def _tokens_of(text: str) -> np.ndarray:
     out = sentence_encoder().encode(text, output_value="token_embeddings")
     return np.asarray(out, dtype=np.float32)[:MAX_TOKENS]
+
+
+@cache
+def _token_embeddings(text: str) -> np.ndarray:
+    """MiniLM's token embeddings of one text, memoised and kept on disk
+    (:func:`progal.planning.encoder.cached`)."""
+    return cached(f"tokens{MAX_TOKENS}", text, _tokens_of)
 
 
 def instruction_tokens(texts: list[str]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -204,8 +210,9 @@ class AttnBlock(nn.Module):
     105 tokens: 39 ms forward + backward against 85 ms for the written-out softmax). The
     written-out path remains for ``weights=True``, which needs the weights themselves."""
 
-    def __init__(self, dim: int, heads: int, mlp_ratio: int = 4) -> None:
+    def __init__(self, dim: int, heads: int, mlp_ratio: int = 4, dropout: float = 0.0) -> None:
         super().__init__()
+        self.dropout = dropout  # on both residual branches, in training, when > 0
         self.n1, self.n2 = nn.LayerNorm(dim), nn.LayerNorm(dim)
         self.qkv = nn.Linear(dim, 3 * dim)
         self.proj = nn.Linear(dim, dim)
@@ -215,11 +222,25 @@ class AttnBlock(nn.Module):
         )
 
     def forward(
-        self, x: torch.Tensor, pad: torch.Tensor | None = None, weights: bool = False
+        self,
+        x: torch.Tensor,
+        pad: torch.Tensor | None = None,
+        weights: bool = False,
+        keep: int | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """``pad`` (B, T) True = a padding key (gets no attention)."""
+        """``pad`` (B, T) True = a padding key (gets no attention).
+
+        ``keep``: only the last ``keep`` tokens are updated and returned, (B, keep, d); every
+        token is still a key and value. For a last block whose other outputs nobody reads (the
+        baselines read their action queries only), this is the same function of the inputs
+        without the projection and MLP of the tokens that are dropped anyway (a third of a
+        Base OFT training step). Not with ``weights``, whose maps cover every token."""
         b, t, d = x.shape
+        if keep is not None and weights:
+            raise ValueError("AttnBlock: keep drops the rows that weights=True returns")
         q, k, v = self.qkv(self.n1(x)).view(b, t, 3, self.heads, d // self.heads).unbind(2)
+        if keep is not None:
+            x, q = x[:, t - keep :], q[:, t - keep :]
         q, k, v = (z.transpose(1, 2) for z in (q, k, v))  # (B, H, T, d_h)
         a = None
         if weights:
@@ -234,6 +255,13 @@ class AttnBlock(nn.Module):
                 mask = torch.zeros(b, 1, 1, t, dtype=q.dtype, device=q.device)
                 mask = mask.masked_fill(pad[:, None, None, :], float("-inf"))
             out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
-        out = out.transpose(1, 2).reshape(b, t, d)
-        x = x + self.proj(out)
-        return x + self.mlp(self.n2(x)), (a.mean(1) if a is not None else None)
+        out = out.transpose(1, 2).reshape(b, x.shape[1], d)
+        x = x + self._drop(self.proj(out))
+        return x + self._drop(self.mlp(self.n2(x))), (a.mean(1) if a is not None else None)
+
+    def _drop(self, h: torch.Tensor) -> torch.Tensor:
+        """Residual dropout (the transformer's own regulariser, Vaswani et al. 2017): a
+        no-op, drawing no random numbers, at ``dropout=0`` and in eval mode."""
+        if self.dropout > 0 and self.training:
+            return F.dropout(h, self.dropout, training=True)
+        return h

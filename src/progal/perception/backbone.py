@@ -31,9 +31,11 @@ open-vocabulary detectors and web-scale encoders; it knows only this benchmark's
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 import torch
@@ -47,6 +49,9 @@ from progal.perception.features import ENTITY_CATEGORIES
 
 #: The per-pixel classes: 0 is background, then the entity categories in their feature order.
 CLASSES: tuple[str, ...] = ("background", *ENTITY_CATEGORIES)
+#: The extra pixel class of a backbone pretrained with ``BackboneConfig.robot_class``: the
+#: robot's links, after :data:`CLASSES` (index ``len(CLASSES)``), never an entity.
+ROBOT = "robot"
 IGNORE = -1
 #: Depth enters as metres minus this offset (the tabletop lies about 0.5-1.2 m away).
 DEPTH_OFFSET_M = 1.0
@@ -57,6 +62,11 @@ ORACLE_DIM = len(CLASSES) + 1
 #: Channels of :func:`subcell_pool`: the centre peak's offset in its cell (u, v), the depth
 #: there and the peak's centre logit.
 SUBCELL_DIM = 4
+
+
+def pixel_classes(robot_class: bool) -> tuple[str, ...]:
+    """The class head's labels: :data:`CLASSES`, and :data:`ROBOT` after them if asked."""
+    return (*CLASSES, ROBOT) if robot_class else CLASSES
 
 
 def _block(cin: int, cout: int) -> nn.Sequential:
@@ -81,19 +91,22 @@ def backbone_input(rgb: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
 
 class DenseBackbone(nn.Module):
     """A three-level U-Net (GroupNorm, so a frame's output does not depend on its batch) with
-    four 1x1 heads: class, colour, size and centre logits, at the input's resolution."""
+    four 1x1 heads: class, colour, size and centre logits, at the input's resolution.
+    ``robot_class``: the class head also has the :data:`ROBOT` class (the last channel)."""
 
-    HEADS: ClassVar[dict[str, int]] = {
-        "class": len(CLASSES),
-        "colour": len(COLOURS),
-        "size": len(SIZES),
-        "centre": 1,
-    }
-
-    def __init__(self, channels: tuple[int, int, int] = (16, 32, 64)) -> None:
+    def __init__(
+        self, channels: tuple[int, int, int] = (16, 32, 64), robot_class: bool = False
+    ) -> None:
         super().__init__()
         c1, c2, c3 = channels
         self.channels = tuple(channels)
+        self.classes = pixel_classes(robot_class)
+        self.HEADS: dict[str, int] = {
+            "class": len(self.classes),
+            "colour": len(COLOURS),
+            "size": len(SIZES),
+            "centre": 1,
+        }
         self.enc1, self.enc2, self.enc3 = _block(4, c1), _block(c1, c2), _block(c2, c3)
         self.up2, self.dec2 = nn.ConvTranspose2d(c3, c2, 2, stride=2), _block(2 * c2, c2)
         self.up1, self.dec1 = nn.ConvTranspose2d(c2, c1, 2, stride=2), _block(2 * c1, c1)
@@ -210,7 +223,12 @@ def oracle_maps(
 
 
 def dense_targets(
-    segmentation: np.ndarray, entities: Iterable[dict[str, Any]], sigma: float, min_pixels: int
+    segmentation: np.ndarray,
+    entities: Iterable[dict[str, Any]],
+    sigma: float,
+    min_pixels: int,
+    robot_ids: Iterable[int] | None = None,
+    surface_ids: Iterable[int] | None = None,
 ) -> dict[str, np.ndarray]:
     """Per-pixel labels of one frame from its segmentation ids and the demo's entity table
     (``meta["entities"]``: segmentation_id, category, colour, size).
@@ -218,10 +236,15 @@ def dense_targets(
     Returns ``class`` (H, W) uint8, ``colour`` and ``size`` (H, W) int8 with :data:`IGNORE`
     where undefined (background; plates have no size), ``centre`` (H, W) uint8 (the heatmap
     x 255: the maximum over instances of exp(-r^2 / 2 sigma^2)). Robot, table and ground are
-    not in the entity table, so they are background.
+    not in the entity table, so they are background; with ``robot_ids`` (the robot's link
+    ids) the robot's pixels are class :data:`ROBOT` instead, and with ``surface_ids`` (table
+    and floor) ``surface`` (H, W) uint8 marks their pixels (where pretraining composites its
+    textures).
     """
     h, w = segmentation.shape
     cls = np.zeros((h, w), np.uint8)
+    if robot_ids is not None:
+        cls[np.isin(segmentation, [int(i) for i in robot_ids])] = len(CLASSES)
     colour = np.full((h, w), IGNORE, np.int8)
     size = np.full((h, w), IGNORE, np.int8)
     heat = np.zeros((h, w), np.float32)
@@ -238,12 +261,15 @@ def dense_targets(
         if n >= min_pixels:  # the peak on the pixel nearest the mask's mean, exactly 1 there
             cv, cu = np.round(np.argwhere(mask).mean(0))
             heat = np.maximum(heat, np.exp(-((vv - cv) ** 2 + (uu - cu) ** 2) / (2 * sigma**2)))
-    return {
+    out = {
         "class": cls,
         "colour": colour,
         "size": size,
         "centre": np.round(heat * 255).astype(np.uint8),
     }
+    if surface_ids is not None:
+        out["surface"] = np.isin(segmentation, [int(i) for i in surface_ids]).astype(np.uint8)
+    return out
 
 
 def pretraining_frames(
@@ -251,19 +277,24 @@ def pretraining_frames(
 ) -> dict[str, torch.Tensor]:
     """Every ``frame_stride``-th stored frame of the demos with its dense labels (at most
     ``max_frames``, evenly thinned): ``rgb`` (N, H, W, 3) uint8, ``depth`` (N, H, W) int16,
-    ``class`` / ``colour`` / ``size`` / ``centre`` as :func:`dense_targets`. Deterministic."""
+    ``class`` / ``colour`` / ``size`` / ``centre`` as :func:`dense_targets`, and ``surface``
+    when ``cfg.randomise`` composites textures there. Deterministic."""
     from progal.envs.demos import iter_demo_files
 
-    cols: dict[str, list[np.ndarray]] = {
-        k: [] for k in ("rgb", "depth", "class", "colour", "size", "centre")
-    }
+    keys = ["rgb", "depth", "class", "colour", "size", "centre"]
+    if cfg.randomise > 0:
+        keys.append("surface")
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in keys}
     for meta, traj in iter_demo_files(demo_paths):
         cam = traj["obs"]["sensor_data"]["base_camera"]
         step = cfg.frame_stride
         rgb, depth = np.asarray(cam["rgb"][::step]), np.asarray(cam["depth"][::step])
         seg = np.asarray(cam["segmentation"][::step])
+        ids = _label_ids(meta, cfg)
         for i in range(len(rgb)):
-            lab = dense_targets(seg[i, ..., 0], meta["entities"], cfg.centre_sigma, cfg.min_pixels)
+            lab = dense_targets(
+                seg[i, ..., 0], meta["entities"], cfg.centre_sigma, cfg.min_pixels, *ids
+            )
             cols["rgb"].append(rgb[i].astype(np.uint8))
             cols["depth"].append(depth[i, ..., 0].astype(np.int16))
             for k, v in lab.items():
@@ -276,10 +307,28 @@ def pretraining_frames(
     return {k: torch.from_numpy(np.stack([v[i] for i in keep])) for k, v in cols.items()}
 
 
-def class_weights(cls: torch.Tensor) -> torch.Tensor:
-    """Square-root inverse-frequency weights of the pixel classes, mean 1 over the classes
-    present (background is 85-90% of the pixels; an object class 1-2%)."""
-    counts = torch.bincount(cls.flatten().long(), minlength=len(CLASSES)).double()
+def _label_ids(meta: dict, cfg: BackboneConfig) -> tuple[list[int] | None, list[int] | None]:
+    """(robot link ids or None, table and floor ids or None) of a demo, as ``cfg`` needs them;
+    a clear error for demos recorded before their metadata held them."""
+    need = {
+        "robot_segmentation_ids": cfg.robot_class,
+        "surface_segmentation_ids": cfg.randomise > 0,
+    }
+    missing = [k for k, wanted in need.items() if wanted and k not in meta]
+    if missing:
+        raise ValueError(
+            f"the demos' metadata has no {', '.join(missing)} (recorded before the backbone's "
+            f"robot class and texture randomisation): record the demos again (progal demos)"
+        )
+    robot = [int(k) for k in meta["robot_segmentation_ids"]] if cfg.robot_class else None
+    surface = [int(k) for k in meta["surface_segmentation_ids"]] if cfg.randomise > 0 else None
+    return robot, surface
+
+
+def class_weights(cls: torch.Tensor, n_classes: int = len(CLASSES)) -> torch.Tensor:
+    """Square-root inverse-frequency weights of the ``n_classes`` pixel classes, mean 1 over
+    the classes present (background is 85-90% of the pixels; an object class 1-2%)."""
+    counts = torch.bincount(cls.flatten().long(), minlength=n_classes).double()
     w = torch.where(counts > 0, counts.sum() / counts.clamp(min=1), torch.zeros_like(counts))
     w = w.sqrt()
     return (w / w[counts > 0].mean()).float()
@@ -293,6 +342,169 @@ def centre_focal_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tenso
     pos_loss = -(torch.log(p) * (1 - p) ** 2)[pos].sum()
     neg_loss = -(torch.log(1 - p) * p**2 * (1 - target) ** 4)[~pos].sum()
     return (pos_loss + neg_loss) / pos.sum().clamp(min=1)
+
+
+#: Offset of the domain-randomisation generator's seed from the mild recipe's.
+DR_STREAM = 7_919_000_000
+
+
+@dataclass(frozen=True)
+class Randomisation:
+    """The domain-randomisation recipe of ``BackboneConfig.randomise`` (Tobin et al. 2017's
+    generic families): for each operation the chance it applies to a randomised crop and its
+    range. Chosen from the standard families before any development or evaluation number was
+    read; none of the evaluation's generators, textures or parameters (those blend stripes,
+    checks and value noise into the table's texture and shift the camera along one axis) nor
+    the development set's (stripes mixed with value noise): the textures here are Voronoi
+    mosaics and Gaussian blobs, the scale a zoom of the crop.
+
+    - ``scale``: the crop's content magnified by s (a region c / s px wide resized to c), the
+      depth divided by s, as if the camera were s times closer;
+    - ``texture``: a procedural texture composited over the table's and floor's pixels with
+      opacity in ``texture_alpha``;
+    - ``exposure`` (stops), ``white_balance`` (red and blue gains 1 +- x), ``gamma``;
+    - ``blur``: a Gaussian blur of sigma in ``blur_sigma`` px;
+    - ``noise``: Gaussian pixel noise up to ``noise_std``, depth noise (relative sigma
+      ``depth_noise``) and dropped depth pixels (``depth_dropout``);
+    - ``rgb_dropout``: the RGB replaced by mid grey (depth carries the geometry; the colour
+      loss skips the crop).
+    """
+
+    scale: tuple[float, float] = (0.7, 1.4)
+    p_texture: float = 0.6
+    texture_alpha: tuple[float, float] = (0.3, 1.0)
+    p_exposure: float = 0.5
+    exposure: tuple[float, float] = (-1.0, 0.8)
+    p_white_balance: float = 0.5
+    white_balance: float = 0.2
+    p_gamma: float = 0.5
+    gamma: tuple[float, float] = (0.6, 1.6)
+    p_blur: float = 0.3
+    blur_sigma: tuple[float, float] = (0.5, 1.5)
+    p_noise: float = 0.5
+    noise_std: float = 0.1
+    depth_noise: float = 0.01
+    depth_dropout: float = 0.03
+    p_rgb_dropout: float = 0.1
+
+
+RECIPE = Randomisation()
+
+
+def _uniform(lo: float, hi: float, g: torch.Generator) -> float:
+    return lo + (hi - lo) * float(torch.rand((), generator=g))
+
+
+def _resize(t: torch.Tensor, c: int, mode: str) -> torch.Tensor:
+    """(C, r, r) -> (C, c, c); bilinear with antialiasing, or nearest (labels, depth)."""
+    x = t[None].float()
+    if mode == "nearest":
+        return F.interpolate(x, size=(c, c), mode="nearest")[0]
+    return F.interpolate(x, size=(c, c), mode="bilinear", align_corners=False, antialias=True)[0]
+
+
+def zoom_crop(
+    x: torch.Tensor, labels: dict[str, torch.Tensor], c: int, flip: bool, g: torch.Generator
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """A crop of one full frame ``x`` (4, H, W) whose content is magnified by s in
+    ``RECIPE.scale``: a random region of side c / s (at most the frame) resized to c x c,
+    depth divided by the side ratio (missing depth stays missing), class, colour, size and
+    surface labels by nearest neighbour, the centre heatmap bilinear with each instance's peak
+    (the focal loss's positives, value 255) moved to the pixel its position maps to."""
+    _, h, w = x.shape
+    s = _uniform(*RECIPE.scale, g)
+    r = int(min(h, w, max(16, round(c / s))))
+    v = int(torch.randint(0, h - r + 1, (), generator=g))
+    u = int(torch.randint(0, w - r + 1, (), generator=g))
+    win = (slice(None), slice(v, v + r), slice(u, u + r))
+    ratio = c / r
+    rgb = _resize(x[win][:3], c, "bilinear")
+    depth = _resize(x[win][3:], c, "nearest")
+    metres = depth + DEPTH_OFFSET_M
+    depth = torch.where(metres > 0, metres / ratio - DEPTH_OFFSET_M, depth)
+    out = {}
+    for k, t in labels.items():
+        t2 = t[None] if t.dim() == 2 else t
+        if k == "centre":
+            heat = _resize(t2[win].float(), c, "bilinear")[0].clamp(max=254)
+            for pv, pu in (t2[0][win[1:]] == 255).nonzero().tolist():  # each peak, moved
+                heat[min(c - 1, int((pv + 0.5) * ratio)), min(c - 1, int((pu + 0.5) * ratio))] = 255
+            out[k] = heat.round().to(t.dtype)
+        else:
+            out[k] = _resize(t2[win], c, "nearest")[0].to(t.dtype)
+    img = torch.cat([rgb, depth], 0)
+    if flip:
+        img, out = img.flip(-1), {k: t.flip(-1) for k, t in out.items()}
+    return img, out
+
+
+def procedural_texture(c: int, g: torch.Generator) -> torch.Tensor:
+    """A (3, c, c) texture in [0, 1]: a Voronoi mosaic of 4-24 random colours, or 3-8 Gaussian
+    blobs of random colours over a random base colour (one or the other, even odds)."""
+    vv, uu = torch.meshgrid(torch.arange(c).float(), torch.arange(c).float(), indexing="ij")
+    if float(torch.rand((), generator=g)) < 0.5:
+        n = int(torch.randint(4, 25, (), generator=g))
+        sites = torch.rand(n, 2, generator=g) * c
+        colours = torch.rand(n, 3, generator=g)
+        d = (vv[..., None] - sites[:, 0]) ** 2 + (uu[..., None] - sites[:, 1]) ** 2
+        return colours[d.argmin(-1)].permute(2, 0, 1)
+    tex = torch.rand(3, 1, 1, generator=g).expand(3, c, c).clone()
+    for _ in range(int(torch.randint(3, 9, (), generator=g))):
+        cv, cu = (torch.rand(2, generator=g) * c).tolist()
+        sigma = _uniform(c / 16, c / 4, g)
+        a = torch.exp(-((vv - cv) ** 2 + (uu - cu) ** 2) / (2 * sigma**2))
+        tex = tex * (1 - a) + torch.rand(3, 1, 1, generator=g) * a
+    return tex
+
+
+def _gaussian_blur(rgb: torch.Tensor, sigma: float) -> torch.Tensor:
+    k = int(2 * math.ceil(2 * sigma) + 1)
+    t = torch.arange(k).float() - k // 2
+    w = torch.exp(-(t**2) / (2 * sigma**2))
+    w = w / w.sum()
+    x = F.pad(rgb[None], (k // 2,) * 4, mode="replicate")
+    x = F.conv2d(x, w.view(1, 1, 1, k).expand(3, 1, 1, k), groups=3)
+    return F.conv2d(x, w.view(1, 1, k, 1).expand(3, 1, k, 1), groups=3)[0]
+
+
+def randomise(
+    rgb: torch.Tensor, depth: torch.Tensor, surface: torch.Tensor, g: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor, bool]:
+    """The photometric and depth part of :class:`Randomisation` on one crop: RGB (3, c, c) in
+    [0, 1], the depth channel (1, c, c), the table and floor pixels ``surface`` (c, c) bool.
+    Returns (rgb, depth, whether the RGB was dropped)."""
+    p = RECIPE
+
+    def happens(prob: float) -> bool:
+        return float(torch.rand((), generator=g)) < prob
+
+    c = rgb.shape[-1]
+    if happens(p.p_texture):
+        alpha = _uniform(*p.texture_alpha, g)
+        tex = procedural_texture(c, g)
+        rgb = torch.where(surface[None], (1 - alpha) * rgb + alpha * tex, rgb)
+    if happens(p.p_exposure):
+        rgb = rgb * 2.0 ** _uniform(*p.exposure, g)
+    if happens(p.p_white_balance):
+        a = p.white_balance
+        gains = torch.tensor([1 + _uniform(-a, a, g), 1.0, 1 + _uniform(-a, a, g)])
+        rgb = rgb * gains.view(3, 1, 1)
+    rgb = rgb.clamp(0, 1)
+    if happens(p.p_gamma):
+        rgb = rgb ** _uniform(*p.gamma, g)
+    if happens(p.p_blur):
+        rgb = _gaussian_blur(rgb, _uniform(*p.blur_sigma, g))
+    if happens(p.p_noise):
+        sigma = _uniform(0.0, p.noise_std, g)
+        rgb = rgb + torch.randn(rgb.shape, generator=g) * sigma
+        metres = depth + DEPTH_OFFSET_M
+        noisy = metres * (1 + torch.randn(depth.shape, generator=g) * p.depth_noise)
+        keep = (torch.rand(depth.shape, generator=g) >= p.depth_dropout) & (metres > 0)
+        depth = torch.where(keep, noisy - DEPTH_OFFSET_M, torch.full_like(depth, -DEPTH_OFFSET_M))
+    drop = happens(p.p_rgb_dropout)
+    if drop:
+        rgb = torch.full_like(rgb, 0.5)
+    return rgb.clamp(0, 1), depth, drop
 
 
 class BackbonePretraining(nn.Module):
@@ -309,7 +521,7 @@ class BackbonePretraining(nn.Module):
     def __init__(self, cfg: BackboneConfig, weights: torch.Tensor) -> None:
         super().__init__()
         self.cfg = cfg
-        self.net = DenseBackbone(cfg.channels)
+        self.net = DenseBackbone(cfg.channels, cfg.robot_class)
         self.register_buffer("weights", weights.float())
         self.register_buffer("step", torch.zeros((), dtype=torch.long))
 
@@ -327,7 +539,20 @@ class BackbonePretraining(nn.Module):
             out = torch.stack([t[i, ..., v0[i] : v0[i] + c, u0[i] : u0[i] + c] for i in range(b)])
             return torch.where(flip.view(-1, *[1] * (out.dim() - 1)), out.flip(-1), out)
 
+        full = x
         x = crop(x)
+        labels = {k: crop(batch[k]) for k in ("class", "colour", "size", "centre")}
+        chosen, g_dr = torch.zeros(b, dtype=torch.bool), None
+        if cfg.randomise > 0:  # its own stream: the mild recipe's draws stay those without it
+            g_dr = torch.Generator().manual_seed(cfg.seed * 1_000_003 + int(self.step) + DR_STREAM)
+            chosen = torch.rand(b, generator=g_dr) < cfg.randomise
+            surface = crop(batch["surface"])
+            for i in map(int, chosen.nonzero().flatten()):
+                frame = {k: batch[k][i] for k in (*labels, "surface")}
+                x[i], lab = zoom_crop(full[i], frame, c, bool(flip[i]), g_dr)
+                for k in labels:
+                    labels[k][i] = lab[k]
+                surface[i] = lab["surface"]
         rgb, depth = x[:, :3], x[:, 3:]
         jitter = lambda s: 1 + (torch.rand(b, 1, 1, 1, generator=g) * 2 - 1) * s  # noqa: E731
         rgb = rgb * jitter(cfg.brightness)
@@ -337,7 +562,10 @@ class BackbonePretraining(nn.Module):
         rgb = (rgb - grey) * jitter(cfg.saturation) + grey
         sigma = torch.rand(b, 1, 1, 1, generator=g) * cfg.noise_std
         rgb = (rgb + torch.randn(rgb.shape, generator=g) * sigma).clamp(0, 1)
-        labels = {k: crop(batch[k]) for k in ("class", "colour", "size", "centre")}
+        for i in map(int, chosen.nonzero().flatten()):
+            rgb[i], depth[i], drop = randomise(rgb[i], depth[i], surface[i].bool(), g_dr)
+            if drop:  # no colour to learn from a frame without RGB
+                labels["colour"][i] = IGNORE
         return torch.cat([rgb, depth], 1), labels
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
@@ -386,7 +614,7 @@ def load_backbone(path: str | Path) -> DenseBackbone:
     try:
         state = torch.load(p, map_location="cpu", weights_only=False)
         cfg = BackboneConfig(**{**state["config"], "channels": tuple(state["config"]["channels"])})
-        net = DenseBackbone(cfg.channels)
+        net = DenseBackbone(cfg.channels, cfg.robot_class)
         net.load_state_dict(state["model"])
     except Exception as err:
         raise CheckpointError(

@@ -55,6 +55,7 @@ from progal.perception.lifting import (
     camera_position,
     corrected_centroid,
     inlier_points,
+    lies_flat,
 )
 from progal.perception.memory import EntityMemory
 
@@ -77,6 +78,10 @@ class GSMConfig:
     #: The first ``calib_frames`` frames of an episode feed the fit; it runs at the first
     #: (so lifting starts calibrated) and again at the last of them (more arm poses).
     calib_frames: int = 3
+    #: Drop a detection whose points lie flat on the surface around it
+    #: (:func:`progal.perception.lifting.lies_flat`: a texture or shadow taken for an object).
+    #: OFF by default: every committed result keeps every detection (the canonical run decides).
+    reject_flat: bool = False
 
     def __post_init__(self) -> None:
         if not 1 <= self.n_max <= 256:
@@ -133,13 +138,21 @@ def entity_size(feats: np.ndarray) -> str:
 
 
 def entity_features(
-    det: Detection, frame: Frame, calib: dict[str, Any], bias: float, min_points: int
+    det: Detection,
+    frame: Frame,
+    calib: dict[str, Any],
+    bias: float,
+    min_points: int,
+    reject_flat: bool = False,
 ) -> np.ndarray | None:
-    """The node vector of one detection (module docstring), or None with < min_points depth."""
+    """The node vector of one detection (module docstring), or None with < min_points depth
+    (or, with ``reject_flat``, when its points lie flat on the surface around it)."""
     k = np.asarray(calib["intrinsic_cv"], np.float64)
     ext = np.asarray(calib["extrinsic_cv"], np.float64)
     pts = backproject(frame.depth, k, ext, det.mask)
     if len(pts) < min_points:
+        return None
+    if reject_flat and lies_flat(frame.depth, k, det.mask):
         return None
     cam = camera_position(ext)
     pts = inlier_points(pts, cam)
@@ -216,7 +229,7 @@ class GroundedStateModule:
         detections = self.detector.detect(frame)
         t1 = time.perf_counter()
         for det in detections:
-            f = entity_features(det, frame, calib, c.surface_bias, c.min_points)
+            f = entity_features(det, frame, calib, c.surface_bias, c.min_points, c.reject_flat)
             if f is not None:
                 dets.append(det)
                 feats.append(f)

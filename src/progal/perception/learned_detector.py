@@ -31,7 +31,7 @@ import torch
 from scipy import ndimage
 
 from progal.config import ConfigError
-from progal.perception.backbone import CLASSES, DenseBackbone, backbone_input
+from progal.perception.backbone import CLASSES, ROBOT, DenseBackbone, backbone_input
 from progal.perception.detector import Detection, Frame, mask_box
 
 
@@ -93,6 +93,18 @@ class LearnedDetector:
 
     def detect(self, frame: Frame) -> list[Detection]:
         return self.from_maps(*self.maps(frame))
+
+    @property
+    def finds_robot(self) -> bool:
+        """Whether the backbone has the ``robot`` pixel class (``BackboneConfig.robot_class``)."""
+        return ROBOT in self.backbone.classes
+
+    def robot_mask(self, frame: Frame) -> np.ndarray:
+        """(H, W) bool: the pixels whose most probable class is the robot."""
+        if not self.finds_robot:
+            raise ValueError("this backbone has no robot class (BackboneConfig.robot_class)")
+        prob, _ = self.maps(frame)
+        return prob.argmax(0) == self.backbone.classes.index(ROBOT)
 
     def from_maps(self, prob: np.ndarray, centre: np.ndarray) -> list[Detection]:
         """Instances from one frame's maps (module docstring, steps 2-5)."""
@@ -157,3 +169,17 @@ class StoredFramesDetector:
             raise IndexError("more frames asked of a stored sequence than it holds")
         i, self.next = self.next, self.next + 1
         return self.detector.from_maps(self.prob[i], self.centre[i])
+
+
+class LearnedRobotPixels:
+    """The robot's pixels as the learned detector sees them (its ``robot`` class), for the
+    self-calibration (:class:`progal.perception.self_calibration.RobotPixels`): a mask with no
+    link labels, so each point is matched against every link of its frame."""
+
+    def __init__(self, detector: LearnedDetector) -> None:
+        if not detector.finds_robot:
+            raise ValueError("this backbone has no robot class (BackboneConfig.robot_class)")
+        self.detector = detector
+
+    def __call__(self, frame: Frame) -> tuple[np.ndarray, None]:
+        return self.detector.robot_mask(frame), None

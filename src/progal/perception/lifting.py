@@ -12,20 +12,70 @@ from __future__ import annotations
 import numpy as np
 
 
+def camera_points(depth: np.ndarray, k: np.ndarray, sel: np.ndarray) -> np.ndarray:
+    """Camera-frame points (M, 3) in metres of the pixels ``sel`` of ``depth`` (mm, float)."""
+    v, u = np.nonzero(sel)
+    z = depth[v, u] / 1000.0
+    fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
+    return np.stack([(u + 0.5 - cx) / fx * z, (v + 0.5 - cy) / fy * z, z], axis=1)
+
+
 def backproject(
     depth_mm: np.ndarray, intrinsic: np.ndarray, extrinsic: np.ndarray, mask: np.ndarray | None
 ) -> np.ndarray:
     """World-frame points (M, 3) in metres of the pixels in ``mask`` with depth > 0."""
     depth = np.asarray(depth_mm).reshape(depth_mm.shape[0], depth_mm.shape[1]).astype(np.float64)
     sel = depth > 0 if mask is None else (np.asarray(mask, bool) & (depth > 0))
-    v, u = np.nonzero(sel)
-    z = depth[v, u] / 1000.0
-    fx, fy, cx, cy = intrinsic[0, 0], intrinsic[1, 1], intrinsic[0, 2], intrinsic[1, 2]
-    cam = np.stack([(u + 0.5 - cx) / fx * z, (v + 0.5 - cy) / fy * z, z], axis=1)
+    cam = camera_points(depth, intrinsic, sel)
     ext = np.eye(4)
     ext[:3, :4] = np.asarray(extrinsic, np.float64)[:3, :4]
     cam2world = np.linalg.inv(ext)
     return cam @ cam2world[:3, :3].T + cam2world[:3, 3]
+
+
+#: A mask whose points rise less than this above the surface around it lies flat on it (a
+#: texture or a shadow, not an object: the thinnest entity, a plate, is 10 mm thick).
+FLAT_MAX_M = 0.005
+#: The ring of surrounding pixels the local surface is fitted to: from ``FLAT_RING_PX[0]`` to
+#: ``FLAT_RING_PX[1]`` pixels outside the mask.
+FLAT_RING_PX = (2, 7)
+
+
+def lies_flat(
+    depth_mm: np.ndarray, intrinsic: np.ndarray, mask: np.ndarray, flat_max: float = FLAT_MAX_M
+) -> bool:
+    """Whether a mask's points lie on the surface around it, within ``flat_max`` metres (its
+    90th-percentile height above the plane fitted to a ring of pixels around it).
+
+    The check needs no extrinsics: both the mask and its ring are back-projected in the
+    camera frame, so it holds under a moved camera too. A pattern on the table that the
+    detector takes for an object lies in the table's plane; every real entity rises above it.
+    The plane is a least-squares fit (SVD) of the ring's points, refitted once on those within
+    3 robust standard deviations (the ring may touch another object or the gripper). Too few
+    ring or mask points with depth: not flat (nothing is rejected on too little evidence)."""
+    from scipy import ndimage
+
+    depth = np.asarray(depth_mm).reshape(depth_mm.shape[0], depth_mm.shape[1]).astype(np.float64)
+    k = np.asarray(intrinsic, np.float64)
+    mask = np.asarray(mask, bool)
+    inner = ndimage.binary_dilation(mask, iterations=FLAT_RING_PX[0])
+    outer = ndimage.binary_dilation(mask, iterations=FLAT_RING_PX[1])
+    ring = camera_points(depth, k, outer & ~inner & (depth > 0))
+    pts = camera_points(depth, k, mask & (depth > 0))
+    if len(ring) < 20 or len(pts) < 4:
+        return False
+
+    def plane(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        c = p.mean(0)
+        return c, np.linalg.svd(p - c, full_matrices=False)[2][-1]
+
+    centre, normal = plane(ring)
+    res = (ring - centre) @ normal
+    keep = np.abs(res) <= 3 * (1.4826 * np.median(np.abs(res - np.median(res))) + 1e-4)
+    if keep.sum() >= 20:  # refit once on the ring's inliers
+        centre, normal = plane(ring[keep])
+    height = np.abs((pts - centre) @ normal)
+    return float(np.quantile(height, 0.9)) < flat_max
 
 
 def camera_position(extrinsic: np.ndarray) -> np.ndarray:

@@ -468,6 +468,7 @@ def action_fit_cmd(args: argparse.Namespace) -> int:
     from sklearn.metrics import mean_absolute_error, r2_score
 
     from progal.models.checkpoint import load_checkpoint
+    from progal.models.configuration import detector_of
     from progal.training.data import policy_inputs, training_arrays
     from progal.training.sweep import load_validation_arrays
 
@@ -477,7 +478,11 @@ def action_fit_cmd(args: argparse.Namespace) -> int:
     policy, _ = load_checkpoint(ckpt)
     policy.eval()
     train = args.split == "train"
-    arrays = training_arrays(profile, chunk=CHUNK) if train else load_validation_arrays(profile)
+    arrays = (
+        training_arrays(profile, chunk=CHUNK)
+        if train  # held out: E_t of the detector the policy perceives through
+        else load_validation_arrays(profile, detector_of(policy.config))
+    )
     policy.prepare(arrays, fit_stats=False)  # the checkpoint's own input statistics
     data = policy_inputs(arrays, policy.config)
     n = len(data["actions"])
@@ -508,6 +513,9 @@ def action_fit_cmd(args: argparse.Namespace) -> int:
             "checkpoint": repo_relative(ckpt),
             "profile": profile.name,
             "split": args.split,
+            # the detector whose E_t the rows carry, and the arrays' source (demo build)
+            "detector": detector_of(policy.config),
+            "arrays": str(arrays.get("source")),
             "rows": len(rows),
             "of": n,
             "dims": table,

@@ -94,15 +94,13 @@ def plateau_curve_cmd(args: argparse.Namespace) -> int:
     point = args.point or (
         str(read_json(best)["point"]) if best.exists() else grid(profile, args.variant)[0]
     )
-    lr, width, chunk = parse_point(profile, args.variant, point)
+    pt = parse_point(profile, args.variant, point)
     out = plateau_dir(profile, args.variant, point, args.demos_fraction, cap)
     rows = learning_curve(
         profile,
         args.variant,
         point,
-        lr,
-        width,
-        chunk,
+        pt,
         out,
         steps=plateau_steps(profile, cap),
         demos_fraction=args.demos_fraction,

@@ -45,22 +45,41 @@ import json
 import math
 import re
 from pathlib import Path
+from typing import NamedTuple
 
 from progal.command_registry import command
 from progal.config import ConfigError, Profile, load_profile, repo_relative
 from progal.utils.io import read_json, read_record, timing_path, write_record
 from progal.utils.tables import Count, print_table
 
-POINT_RE = re.compile(r"^lr(?P<lr>[0-9.e+-]+)_w(?P<width>\d+)_c(?P<chunk>\d+)$")
+POINT_RE = re.compile(
+    r"^lr(?P<lr>[0-9.e+-]+)_w(?P<width>\d+)_c(?P<chunk>\d+)(?:_d(?P<dropout>[0-9.e+-]+))?$"
+)
 
 
-def point_name(lr: float, width: int, chunk: int) -> str:
-    return f"lr{lr:g}_w{width}_c{chunk}"
+class Point(NamedTuple):
+    """A sweep grid point: learning rate, width, chunk and residual dropout (the last three
+    are overrides of the baselines' ``MonolithicConfig``; the full model sweeps lr only)."""
+
+    lr: float
+    width: int
+    chunk: int
+    dropout: float = 0.0
+
+    @property
+    def name(self) -> str:
+        return point_name(*self)
+
+
+def point_name(lr: float, width: int, chunk: int, dropout: float = 0.0) -> str:
+    """``lr{lr}_w{width}_c{chunk}``, and ``_d{dropout}`` when the dropout is not 0 (so the
+    points recorded before dropout was an axis keep their names)."""
+    return f"lr{lr:g}_w{width}_c{chunk}" + (f"_d{dropout:g}" if dropout else "")
 
 
 def axes(profile: Profile, variant: str) -> dict[str, tuple]:
-    """The axes swept for ``variant``: lr always, and its config's ``sweep_axes`` (width for
-    the image baselines; chunk for Base VLA). An axis a variant does not sweep holds its
+    """The axes swept for ``variant``: lr always, and its config's ``sweep_axes`` (width and
+    dropout for the baselines; chunk for Base VLA). An axis a variant does not sweep holds its
     registered value."""
     from progal.models.configuration import variant_config
 
@@ -70,6 +89,7 @@ def axes(profile: Profile, variant: str) -> dict[str, tuple]:
         "lr": sw.lr,
         "width": sw.width if "width" in swept else (cfg.width,),
         "chunk": sw.chunk if "chunk" in swept else (cfg.chunk,),
+        "dropout": sw.dropout if "dropout" in swept else (getattr(cfg, "dropout", 0.0),),
     }
 
 
@@ -82,7 +102,8 @@ def grid(profile: Profile, variant: str) -> list[str]:
     """The point names of ``variant``: a one-factor-at-a-time ("star") design around the
     base point (the first value of each axis), in a fixed order. A product grid would cost
     more for the same questions (is the variant limited by its learning rate, its width, its
-    chunk?); the number of epochs is answered by every point's learning curve."""
+    chunk, its regularisation?); the number of epochs is answered by every point's learning
+    curve."""
     ax = axes(profile, variant)
     base = tuple(v[0] for v in ax.values())
     points = [base]
@@ -91,22 +112,22 @@ def grid(profile: Profile, variant: str) -> list[str]:
     return [point_name(*p) for p in points]
 
 
-def parse_point(profile: Profile, variant: str, name: str) -> tuple[float, int, int]:
-    """(lr, width, chunk) of a grid point; an error naming the grid when it is not one."""
+def parse_point(profile: Profile, variant: str, name: str) -> Point:
+    """The :class:`Point` of a grid point's name; an error naming the grid when it is not one."""
     m = POINT_RE.match(name)
     if not m or name not in grid(profile, variant):
         raise ConfigError(
             f"{name!r} is not a point of profile {profile.name!r}'s sweep of {variant}; its "
             f"points are: {', '.join(grid(profile, variant))}"
         )
-    return float(m["lr"]), int(m["width"]), int(m["chunk"])
+    return Point(float(m["lr"]), int(m["width"]), int(m["chunk"]), float(m["dropout"] or 0.0))
 
 
-def point_overrides(variant: str, width: int, chunk: int) -> dict:
-    """The config overrides of a point (image baselines: width and chunk)."""
+def point_overrides(variant: str, pt: Point) -> dict:
+    """The config overrides of a point (baselines: width, chunk and dropout)."""
     from progal.models.configuration import variant_config
 
-    return variant_config(variant).point_overrides(width, chunk)
+    return variant_config(variant).point_overrides(pt.width, pt.chunk, pt.dropout)
 
 
 def sweep_dir(profile: Profile, variant: str) -> Path:
@@ -144,7 +165,15 @@ def selected(profile: Profile, variant: str) -> dict | None:
     return {
         "lr": float(best["lr"]),
         "steps": int(best["steps"]),
-        "overrides": point_overrides(variant, int(best["width"]), int(best["chunk"])),
+        "overrides": point_overrides(
+            variant,
+            Point(
+                float(best["lr"]),
+                int(best["width"]),
+                int(best["chunk"]),
+                float(best.get("dropout", 0.0)),
+            ),
+        ),
         "from": repo_relative(path),
     }
 
@@ -229,13 +258,13 @@ def sweep_point_cmd(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     if args.variant not in profile.sweep.variants:
         raise ConfigError(f"profile {profile.name!r} does not sweep {args.variant!r}")
-    lr, width, chunk = parse_point(profile, args.variant, args.point)
+    pt = parse_point(profile, args.variant, args.point)
     out = sweep_dir(profile, args.variant) / args.point
     if args.restore:
-        rows = restore_point(profile, args.variant, lr, width, chunk, out)
+        rows = restore_point(profile, args.variant, pt, out)
         print_table(rows, as_json=args.json, title=f"{args.variant} {args.point}: restored")
         return 0
-    rows = learning_curve(profile, args.variant, args.point, lr, width, chunk, out, score=True)
+    rows = learning_curve(profile, args.variant, args.point, pt, out, score=True)
     print_table(
         rows,
         as_json=args.json,
@@ -247,9 +276,7 @@ def sweep_point_cmd(args: argparse.Namespace) -> int:
 def _train_point(
     profile: Profile,
     variant: str,
-    lr: float,
-    width: int,
-    chunk: int,
+    pt: Point,
     out: Path,
     steps: tuple[int, ...],
     demos_fraction: float = 1.0,
@@ -260,7 +287,7 @@ def _train_point(
 
     tcfg = dataclasses.replace(
         profile.train,
-        lr=lr,
+        lr=pt.lr,
         steps=steps[-1],
         warmup_steps=min(profile.train.warmup_steps, steps[-1]),
     )
@@ -272,13 +299,11 @@ def _train_point(
         tcfg,
         snapshots=steps[:-1],
         demos_fraction=demos_fraction,
-        **point_overrides(variant, width, chunk),
+        **point_overrides(variant, pt),
     )
 
 
-def restore_point(
-    profile: Profile, variant: str, lr: float, width: int, chunk: int, out: Path
-) -> list[dict]:
+def restore_point(profile: Profile, variant: str, pt: Point, out: Path) -> list[dict]:
     """Retrain a recorded point's checkpoints, which are not committed (``.pt`` files are
     git-ignored) and which ``sweep-select`` scores again: the point's training is deterministic,
     so the retrained snapshots are the networks its recorded rollouts ran. Each is checked
@@ -297,7 +322,7 @@ def restore_point(
         raise ConfigError(f"{out}/point.json does not exist: there is no recorded point to restore")
     recorded = recorded_networks(out, steps)
     work = out / ".restore"  # an interrupted restore resumes there
-    _train_point(profile, variant, lr, width, chunk, work, steps)
+    _train_point(profile, variant, pt, work, steps)
     rows = []
     for n in steps:
         path = snapshot_path(work, n, steps[-1])
@@ -354,7 +379,7 @@ def score_point(
     from progal.errors import CheckpointError
     from progal.models.checkpoint import load_checkpoint
 
-    varrays = load_validation_arrays(profile) if varrays is None else varrays
+    varrays = variant_validation_arrays(profile, variant) if varrays is None else varrays
     ran = recorded_networks(out, steps)
     losses = {}
     for n in steps:
@@ -404,9 +429,7 @@ def learning_curve(
     profile: Profile,
     variant: str,
     point: str,
-    lr: float,
-    width: int,
-    chunk: int,
+    pt: Point,
     out: Path,
     steps: tuple[int, ...] | None = None,
     demos_fraction: float = 1.0,
@@ -422,7 +445,7 @@ def learning_curve(
     from progal.evaluation.nominal import rollout_suites
 
     seed, steps = profile.sweep.seed, steps or curve(profile)
-    summary = _train_point(profile, variant, lr, width, chunk, out, steps, demos_fraction)
+    summary = _train_point(profile, variant, pt, out, steps, demos_fraction)
     rows, results = [], []
     for n in steps:
         rows += [
@@ -456,9 +479,10 @@ def learning_curve(
         {
             "variant": variant,
             "point": point,
-            "lr": lr,
-            "width": width,
-            "chunk": chunk,
+            "lr": pt.lr,
+            "width": pt.width,
+            "chunk": pt.chunk,
+            "dropout": pt.dropout,
             "seed": seed,
             "batch_size": summary["batch_size"],
             "samples": summary["samples"],
@@ -504,9 +528,9 @@ def ablation_curve_cmd(args: argparse.Namespace) -> int:
             f"{args.variant} trains nothing: it rolls out {SHARED_NETWORK[args.variant]}"
         )
     point = args.point or ablation_point(profile)
-    lr, width, chunk = parse_point(profile, "progal", point)
+    pt = parse_point(profile, "progal", point)
     out = profile.results_dir / "ablations" / args.variant / point
-    rows = learning_curve(profile, args.variant, point, lr, width, chunk, out)
+    rows = learning_curve(profile, args.variant, point, pt, out)
     print_table(
         rows,
         as_json=args.json,
@@ -520,8 +544,9 @@ def snapshot_path(out: Path, steps: int, cap: int) -> Path:
     return out / ("policy.pt" if steps == cap else f"policy_s{steps}.pt")
 
 
-#: The detector of the sweep's validation arrays: the baselines' validation loss reads only
-#: their backbone tokens, q_t and actions, so their E_t come from the oracle.
+#: The detector of ``validation_arrays.pt``, the arrays ``progal sweep-validation`` writes first
+#: (E_t of the oracle); a variant's validation loss and held-out action fit read the arrays of
+#: the detector it perceives through (:func:`variant_validation_arrays`).
 SWEEP_DETECTOR = "oracle"
 
 
@@ -531,6 +556,20 @@ def validation_arrays_path(profile: Profile, detector: str = SWEEP_DETECTOR) -> 
     retrieval reads those of the detector a variant perceives through)."""
     name = "validation_arrays" + ("" if detector == SWEEP_DETECTOR else f"_{detector}")
     return profile.results_dir / "sweep" / f"{name}.pt"
+
+
+def validation_detector(variant: str) -> str:
+    """The detector whose validation arrays ``variant`` is scored on: the one it perceives
+    through (the object-token baselines and the GSM-reading variants read E_t; a score on the
+    oracle's E_t would grade a learned-detector model on perception it never trained with)."""
+    from progal.models.configuration import detector_of, variant_config
+
+    return detector_of(variant_config(variant))
+
+
+def variant_validation_arrays(profile: Profile, variant: str) -> dict:
+    """:func:`load_validation_arrays` of the detector ``variant`` perceives through."""
+    return load_validation_arrays(profile, validation_detector(variant))
 
 
 def load_validation_arrays(profile: Profile, detector: str = SWEEP_DETECTOR) -> dict:
@@ -719,6 +758,7 @@ def select(rows: list[dict], budget: int) -> dict:
             -r["lr"],
             -r["width"],
             -r.get("chunk", 1),
+            -r.get("dropout", 0.0),
         ),
     )
 
@@ -761,14 +801,17 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     if missing:
         raise ConfigError(f"sweep points not run yet for {args.variant}: {', '.join(missing)}")
     steps = curve(profile)
-    varrays = load_validation_arrays(profile)
+    varrays = variant_validation_arrays(profile, args.variant)
     source = str(varrays.get("source"))
     losses = {name: recorded_losses(root / name, steps, source) for name in names}
     rows = []
     for name in names:
         point = read_record(root / name / "point.json")
         keys = ("point", "lr", "width", "chunk", "samples", "batch_size", "train_seconds")
-        rows += [{**{k: point[k] for k in keys}, **c} for c in point["curve"]]
+        rows += [
+            {**{k: point[k] for k in keys}, "dropout": point.get("dropout", 0.0), **c}
+            for c in point["curve"]
+        ]
     # the loss only breaks ties at the top: a point with a row there is scored from its
     # snapshots when it has no recorded losses; the others' losses are shown when recorded
     eligible = [r for r in rows if r["steps"] <= profile.train.steps]
@@ -802,6 +845,7 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
             "lr": r["lr"],
             "width": r["width"],
             "chunk": r["chunk"],
+            "dropout": r["dropout"],
             "steps": r["steps"],
             "validation success": Count(r["validation_successes"], r["validation_episodes"]),
             "validation loss": None
@@ -827,6 +871,7 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
             "lr": best["lr"],
             "width": best["width"],
             "chunk": best["chunk"],
+            "dropout": best["dropout"],
             "steps": best["steps"],
             "budget_steps": steps[-1],
             "table": recorded,

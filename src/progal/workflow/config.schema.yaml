@@ -149,6 +149,8 @@ properties:
       noise_std: {type: number, minimum: 0, maximum: 0.5, default: 0.03}
       centre_weight: {type: number, minimum: 0, default: 1.0}
       seed: {type: integer, minimum: 0, default: 0}
+      robot_class: {type: boolean, default: false}
+      randomise: {type: number, minimum: 0, maximum: 1, default: 0.0}
   eval:
     type: object
     default: {}
@@ -250,7 +252,7 @@ properties:
     additionalProperties: false
     description: >
       The recorded tuning on validation scenes (progal.config.SweepConfig): around the first
-      value of each axis (lr; width for the image baselines; chunk for Base VLA) one axis is
+      value of each axis (lr; width and dropout for the baselines; chunk for Base VLA) one axis is
       varied at a time; each point trains seed `seed` to the cap (the last of `curve`) and its
       snapshots at the `curve` steps are scored on validation rollouts; the best (point,
       steps) is what every seed of the variant trains with.
@@ -284,6 +286,13 @@ properties:
         uniqueItems: true
         default: [1]
         description: Base VLA's action-chunk lengths (1 is OpenVLA's own).
+      dropout:
+        type: array
+        items: {type: number, minimum: 0, exclusiveMaximum: 1}
+        minItems: 1
+        uniqueItems: true
+        default: [0.0]
+        description: The baselines' residual dropout rates (MonolithicConfig.dropout; 0 first).
       curve:
         type: array
         items: {type: integer, minimum: 1}
