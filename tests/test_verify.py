@@ -93,3 +93,48 @@ def test_verify_reproduces_a_run_and_catches_a_changed_record(tmp_path, monkeypa
     captured = capsys.readouterr()
     assert json.loads(captured.out)[0]["identical"] == "1/2"
     assert "'steps'" in captured.err and "spatial.json" in captured.err
+
+
+def test_cab_and_language_ignorance_records_are_compared_by_their_own_fields() -> None:
+    row = {"text": "grasp the red mug", "pick": "correct", "correct": 1, "entropy": 0.3}
+    assert compare(row, row | {"entropy": 0.3 + ENTROPY_TOL / 2}, "cab") == {}
+    assert set(compare(row, row | {"pick": "wrong", "correct": 0}, "cab")) == {"pick", "correct"}
+    probe = {"instructions": ["a", "b"], "classes": ["sector1", "clarify"]}
+    rerun = {"instructions": ("a", "b"), "classes": ("sector1", "clarify")}
+    assert compare(probe, rerun, "language-ignorance") == {}
+    moved = rerun | {"classes": ("sector1", "sector2")}
+    assert set(compare(probe, moved, "language-ignorance")) == {"classes"}
+
+
+def test_every_table_lists_the_committed_records_of_the_default_profile() -> None:
+    """Each table of verify finds records in the committed default results, and each record
+    names a checkpoint path and the file it came from."""
+    from progal.config import load_profile
+    from progal.evaluation.verify import TABLES
+
+    results = load_profile("default").results_dir
+    for table, records in ((t, f(results)) for t, f in TABLES.items()):
+        assert records, table
+        assert all(r.table == table and r.source.is_file() for r in records)
+        assert {r.kind for r in records} <= {"episode", "cab", "language-ignorance"}
+
+
+def test_the_cpu_kernels_are_pinned_to_avx2_where_the_cpu_has_it() -> None:
+    """Importing progal pins ATen's, oneDNN's and MKL's code paths to AVX2 on a CPU that has
+    it (so an AVX-512 machine computes as the committed AVX2 one did), and keeps a user's own
+    setting."""
+    import os
+    import subprocess
+    import sys
+
+    cpuinfo = Path("/proc/cpuinfo")
+    has_avx2 = cpuinfo.exists() and " avx2" in cpuinfo.read_text(errors="replace")
+    names = ("ATEN_CPU_CAPABILITY", "ONEDNN_MAX_CPU_ISA", "MKL_CBWR")
+    env = {k: v for k, v in os.environ.items() if k not in names}
+    code = f"import os, progal; print([os.environ.get(n) for n in {names!r}])"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    expected = ["avx2", "AVX2", "AVX2"] if has_avx2 else [None, None, None]
+    assert out.stdout.strip() == repr(expected)
+    env["MKL_CBWR"] = "COMPATIBLE"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip().endswith("'COMPATIBLE']")
