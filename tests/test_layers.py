@@ -8,7 +8,8 @@ modules it names in ``COMMAND_MODULES`` counted as lazy imports of ``progal.cli`
 
 Layers, lowest first; a module may import from its own layer or a lower one:
 
-0. floor: errors, utils, the command registry, the profile (``config``), the seed protocol;
+0. floor: errors, utils, the command registry, the profile (``config``), the seed protocol,
+   the demo-build check (``builds``);
 1. the stages below the models: envs, perception, planning;
 2. models; 3. training; 4. evaluation and theory; 5. reporting and the workflow registry;
 6. the modules that register ``progal`` subcommands (``cli.COMMAND_MODULES``), which wire the
@@ -36,6 +37,7 @@ LAYERS: dict[str, int] = {
     "progal.command_registry": FLOOR,
     "progal.config": FLOOR,
     "progal.seeds": FLOOR,
+    "progal.builds": FLOOR,
     "progal.envs": STAGES,
     "progal.perception": STAGES,
     "progal.planning": STAGES,

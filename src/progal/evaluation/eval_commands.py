@@ -235,7 +235,7 @@ def _variant_spec(profile, variant: str, seed: int, recalibrated: bool, checkpoi
     from progal.evaluation.evaluator import AgentSpec, config_hash
     from progal.models.checkpoint import load_checkpoint
     from progal.models.configuration import trained_as
-    from progal.training.data import backbone_path
+    from progal.training.data import backbone_path, data_key_of
     from progal.training.runs import run_dir
     from progal.utils.io import file_digest
 
@@ -251,6 +251,10 @@ def _variant_spec(profile, variant: str, seed: int, recalibrated: bool, checkpoi
         "policy": variant,
         "checkpoint_sha256": file_digest(ckpt),
         "config_hash": config_hash(meta.get("config", {})),
+        # the demo build the policy trained on (None: a checkpoint from before it was
+        # recorded): every evaluation row and file carries it, and the tables refuse to pool
+        # two (progal.training.data.one_build)
+        "data_key": data_key_of(meta.get("data")),
     }
     return spec, identity
 

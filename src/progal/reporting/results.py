@@ -167,13 +167,14 @@ def cab_per_seed(
     file, the split it was scored on, the paper row it stands for, and the counts behind
     Clar@Ambig (of the ambiguous instructions) and Unambig SR (of the unambiguous ones). A
     missing file is one row per gate the variant would have, with the reason as status."""
+    from progal.builds import one_build
     from progal.evaluation.cab_eval import gates_for
     from progal.evaluation.plan import EVALUATIONS
     from progal.utils.io import read_json
 
     root = Path(results_dir)
     want = want or expected(root)
-    rows = []
+    rows, builds = [], {}
     for variant in variants or EVALUATIONS["cab"]:
         for seed in want.seeds:
             path = _cab_dir(root, variant) / f"seed{seed}_metrics.json"
@@ -190,7 +191,9 @@ def cab_per_seed(
                     for gate in gates_for(variant)
                 ]
                 continue
-            for t in read_json(path)["table"]:
+            doc = read_json(path)
+            builds[_relative(path, root)] = doc.get("data_key")
+            for t in doc["table"]:
                 n_amb = int(t["n_ambiguous"])
                 n_unamb = int(t["n"]) - n_amb
                 rows.append(
@@ -213,6 +216,7 @@ def cab_per_seed(
                         "file": _relative(path, root),
                     }
                 )
+    one_build(builds, f"the CAB table of {root}")
     return rows
 
 
@@ -380,8 +384,10 @@ def retrieval_rows(
 
     root = Path(results_dir)
     want = want or expected(root)
+    from progal.builds import one_build
+
     folder = root / "eval" / "retrieval"
-    out = []
+    out, builds = [], {}
     for variant in variants or EVALUATIONS["retrieval"]:
         own = folder / f"{variant}.json"
         pattern = rf"{re.escape(variant)}_[0-9a-f]{{12}}\.json"
@@ -393,6 +399,8 @@ def retrieval_rows(
             out.append({"variant": variant, "checkpoint": "own", "status": status})
         for path in ([own] if status == EVALUATED else []) + others:
             doc = read_json(path)
+            if path == own:  # a development checkpoint's file is shown, not pooled
+                builds[_relative(path, root)] = doc.get("data_key")
             checkpoint = "own" if path == own else f"other ({doc['checkpoint_sha256'][:12]})"
             for r in doc["rows"]:
                 rate = wilson(round(r["recall"] * r["queries"]), r["queries"])
@@ -418,6 +426,7 @@ def retrieval_rows(
                         "file": _relative(path, root),
                     }
                 )
+    one_build(builds, f"the retrieval table of {root}")
     return out
 
 
@@ -443,6 +452,7 @@ def li_files(
     """(variant, seed, status, document or None, file) of every language-ignorance file the
     table expects, ``eval/language_ignorance/<split>/<variant>/seed<k>.json``, read once for
     :func:`li_per_seed` and :func:`li_pooled`."""
+    from progal.builds import one_build
     from progal.evaluation.plan import EVALUATIONS
     from progal.utils.io import read_json
 
@@ -455,6 +465,10 @@ def li_files(
             status = want.status(variant, path, root)
             doc = read_json(path) if status == EVALUATED else None
             out.append((variant, seed, status, doc, _relative(path, root)))
+    one_build(
+        {file: doc.get("data_key") for *_, doc, file in out if doc is not None},
+        f"the language-ignorance table of {root} ({split} scenes)",
+    )
     return out
 
 

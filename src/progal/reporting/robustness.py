@@ -156,10 +156,28 @@ def load_rows(
 ) -> list[dict]:
     """Every episode row of the variant's row files (none when there are no files);
     ``benchmark`` :data:`RECALIBRATED` reads the Camera dimension's recalibrated mode."""
+    from progal.builds import one_build
     from progal.utils.io import read_jsonl
 
     files = row_files(results_dir, variant, split, benchmark)
-    return [row for path in files for row in read_jsonl(path)]
+    rows = [(path, i, row) for path in files for i, row in enumerate(read_jsonl(path))]
+    one_build(
+        {f"{path.name} row {i + 1}": row.get("data_key") for path, i, row in rows},
+        f"{row_dir(results_dir, variant, split, benchmark)}",
+    )
+    return [row for _, _, row in rows]
+
+
+def table_build(results_dir: str | Path, variants: Iterable[str], split: str = SPLIT) -> None:
+    """Refuse a perturbation table whose variants' rows come from two demo builds
+    (:func:`progal.builds.one_build`; each variant's own rows are checked by :func:`load_rows`)."""
+    from progal.builds import one_build
+
+    one_build(
+        {v: next((r.get("data_key") for r in load_rows(results_dir, v, split)), None)
+         for v in variants if row_files(results_dir, v, split)},
+        f"the perturbation table of {results_dir}",
+    )  # fmt: skip
 
 
 def recalibrated_record(results_dir: str | Path, variant: str, split: str = SPLIT) -> dict:
@@ -403,6 +421,7 @@ def robustness(results_dir: str | Path, split: str = SPLIT) -> list[dict]:
     nominal success (from the rollouts); ``levels`` says which perturbation levels the rates
     average over."""
     out = []
+    table_build(results_dir, compared_variants(R.LIBERO, results_dir, split), split)
     for variant in compared_variants(R.LIBERO, results_dir, split):
         rows = load_rows(results_dir, variant, split)
         cells = {e["dimension"]: e for e in summary_cells(rows)}

@@ -17,6 +17,7 @@ from typing import Any
 
 import torch
 
+from progal.builds import data_key_of, one_build  # noqa: F401  (re-exported: older callers)
 from progal.config import ConfigError, Profile, repo_relative
 from progal.envs.episode import SUITE_NAMES
 from progal.models.configuration import VariantConfig
@@ -48,17 +49,6 @@ def demo_dirs(profile: Profile, suites: tuple[str, ...] = SUITE_NAMES) -> list[P
 def demo_count(profile: Profile) -> int:
     """How many demonstrations the profile's training arrays are built from (every suite)."""
     return sum(json.loads((d / "index.json").read_text())["episodes"] for d in demo_dirs(profile))
-
-
-def data_key_of(source: Any) -> str | None:
-    """The demo build's key in an arrays ``source`` (a JSON string or a dict, as arrays and
-    checkpoints carry it); None when it names none (hand-made arrays, older records)."""
-    if isinstance(source, str):
-        try:
-            source = json.loads(source)
-        except json.JSONDecodeError:
-            return None
-    return source.get("key") if isinstance(source, dict) else None
 
 
 def manifest_path(profile: Profile) -> Path:
