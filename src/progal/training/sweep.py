@@ -775,6 +775,7 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     select one (:func:`select`) and write ``best.json`` with the table; ``--show`` only
     prints the table recorded there (the workflow retrains a variant whose best.json is newer
     than its checkpoints, so a look at the table must not rewrite it)."""
+    from progal.builds import one_build
     from progal.training.data import demo_count
 
     profile = load_profile(args.profile)
@@ -800,6 +801,15 @@ def sweep_select_cmd(args: argparse.Namespace) -> int:
     missing = [p for p in names if not (root / p / "point.json").exists()]
     if missing:
         raise ConfigError(f"sweep points not run yet for {args.variant}: {', '.join(missing)}")
+    one_build(  # the points of one table trained on one demo build (progal.builds)
+        {
+            name: read_json(root / name / "train.json").get("data_key")
+            if (root / name / "train.json").exists()
+            else None
+            for name in names
+        },
+        f"the {args.variant} sweep ({repo_relative(root)})",
+    )
     steps = curve(profile)
     varrays = variant_validation_arrays(profile, args.variant)
     source = str(varrays.get("source"))
