@@ -462,6 +462,71 @@ def summary_tex(results_dir: Path) -> str:
     )
 
 
+def run_data_keys(results_dir: Path) -> list[str]:
+    """The demo builds the profile's final policies trained on (each ``train.json``'s
+    ``data_key``; ``unrecorded`` for runs from before it was recorded), sorted."""
+    from progal.builds import UNRECORDED
+    from progal.utils.io import read_json
+
+    found = {
+        str(read_json(p).get("data_key") or UNRECORDED)
+        for p in results_dir.glob("checkpoints/*/seed*/train.json")
+    }
+    return sorted(found)
+
+
+#: CSV columns that hold a row's episode or query count (the first one found is named).
+_COUNT_COLUMNS = ("n", "episodes", "queries", "instructions", "scenes")
+
+
+def source_line(inc: Include, profile_name: str, results_dir: Path, built_at: str) -> str:
+    """The provenance that ends the caption of ``inc``: the target and the command that
+    rebuilds it, the file the report reads, the run (commit, data key), the seeds and where
+    the counts are (a table's count column; a figure draws the table of its target)."""
+    import pandas as pd
+
+    from progal.config import load_profile
+    from progal.workflow.targets import TARGETS
+
+    target = TARGETS[inc.target]
+    try:
+        seeds = ", ".join(str(s) for s in load_profile(profile_name).seeds)
+    except ConfigError:
+        seeds = "as its files record"
+    keys = run_data_keys(results_dir)
+    data = (
+        "data key " + ", ".join(keys) + (" (MIXED)" if len(keys) > 1 else "")
+        if keys
+        else "no trained policy"
+    )
+    counts = "n: in its figure's table"
+    if inc.kind == "table":
+        try:
+            cols = list(pd.read_csv(inc.source(results_dir), nrows=0).columns)
+        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError):
+            cols = []
+        named = next((c for c in _COUNT_COLUMNS if c in cols), None)
+        counts = f"n: column {named}" if named else "n: in its cells"
+    return (
+        f"[{target.id}: ./reproduce.sh {target.kind} {target.id} (notebooks/{target.stem}.py); "
+        f"{repo_relative(inc.source(results_dir))}; run at {built_at}, {data}; "
+        f"seeds {seeds}; {counts}]"
+    )
+
+
+def sources_tex(found: list[Include], profile_name: str, results_dir: Path, built_at: str) -> str:
+    """``sources.tex``: one macro per table and figure of main.tex, its provenance
+    (:func:`source_line`), which ``\\ProgalSource{target}{stem}`` prints at the end of the
+    caption."""
+    lines = []
+    for inc in found:
+        text = escape(source_line(inc, profile_name, results_dir, built_at))
+        text = re.sub(r"/(?!\d)", lambda _: r"/\allowbreak{}", text)
+        name = f"ProgalSrc@{inc.target}@{inc.stem}"
+        lines.append(rf"\expandafter\def\csname {name}\endcsname{{\footnotesize {text}}}")
+    return "\n".join(lines) + "\n"
+
+
 def variants_tex() -> str:
     """``variants.tex``: the registered variants (the rows of ``progal variants``)."""
     from progal.models.commands import variant_rows
@@ -505,6 +570,7 @@ def build(profile, compile_pdf: bool = True) -> dict:
     atomic_write_text(out / "budget.tex", budget_tex(results_dir))
     atomic_write_text(out / "variants.tex", variants_tex())
     atomic_write_text(out / "summary.tex", summary_tex(results_dir))
+    atomic_write_text(out / "sources.tex", sources_tex(found, profile.name, results_dir, built_at))
     record = {
         "profile": profile.name,
         "commit": built_at,
