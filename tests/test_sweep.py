@@ -421,6 +421,18 @@ def test_plateau_curve_steps_extend_the_sweep_curve_by_doublings() -> None:
     assert plateau_steps(p, 40) == (25, 40)
 
 
+def test_plateau_snapshots_named_by_the_user_end_with_the_cap() -> None:
+    from progal.config import ConfigError
+    from progal.training.plateau import snapshot_steps
+
+    p = _profile(curve=[25, 50, 100])
+    assert snapshot_steps(p, 800, None) == (25, 50, 100, 200, 400, 800)
+    assert snapshot_steps(p, 800, "100,800") == (100, 800)
+    for bad in ("100,600", "800,100", "x,800", "", "0,800", "800,800"):
+        with pytest.raises(ConfigError, match="--snapshots"):
+            snapshot_steps(p, 800, bad)
+
+
 def test_demo_subsets_are_nested_whole_episodes() -> None:
     import json
 

@@ -11,6 +11,8 @@ seeds:
 - ``--cap N`` trains one run (cosine schedule to N) and scores snapshots at the sweep's
   curve steps below N and at every doubling of the sweep's cap up to N
   (:func:`plateau_steps`): success against steps past the cap;
+- ``--snapshots`` names the snapshot steps instead (fewer rollouts when the early part of the
+  curve is on record already);
 - ``--demos-fraction F`` trains on a seeded, nested subset of the demo episodes
   (:func:`progal.training.data.episode_subset`): success against demos (25 / 50 / 100%).
 
@@ -64,6 +66,27 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--cap", type=int, help="train to this many steps (default: the profile's cap, train.steps)"
     )
+    p.add_argument(
+        "--snapshots",
+        help="comma-separated steps whose snapshots are rolled out, increasing, the last the "
+        "cap (default: the sweep's curve below the cap, then doublings of its cap: "
+        "plateau_steps); fewer snapshots cost fewer validation rollouts",
+    )
+
+
+def snapshot_steps(profile: Profile, cap: int, raw: str | None) -> tuple[int, ...]:
+    """``--snapshots`` parsed and checked against ``cap``, or :func:`plateau_steps`."""
+    if raw is None:
+        return plateau_steps(profile, cap)
+    try:
+        steps = tuple(int(x) for x in raw.split(",") if x.strip())
+    except ValueError:
+        raise ConfigError(f"--snapshots {raw!r}: give whole step counts, e.g. 6000,8000") from None
+    if not steps or list(steps) != sorted(set(steps)) or steps[0] < 1 or steps[-1] != cap:
+        raise ConfigError(
+            f"--snapshots {raw!r}: increasing step counts >= 1 that end with the cap ({cap})"
+        )
+    return steps
 
 
 @command(
@@ -95,6 +118,7 @@ def plateau_curve_cmd(args: argparse.Namespace) -> int:
         str(read_json(best)["point"]) if best.exists() else grid(profile, args.variant)[0]
     )
     pt = parse_point(profile, args.variant, point)
+    steps = snapshot_steps(profile, cap, args.snapshots)
     out = plateau_dir(profile, args.variant, point, args.demos_fraction, cap)
     rows = learning_curve(
         profile,
@@ -102,7 +126,7 @@ def plateau_curve_cmd(args: argparse.Namespace) -> int:
         point,
         pt,
         out,
-        steps=plateau_steps(profile, cap),
+        steps=steps,
         demos_fraction=args.demos_fraction,
     )
     title = (
