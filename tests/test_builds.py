@@ -40,7 +40,10 @@ def test_the_perturbation_and_cab_tables_refuse_two_builds(tmp_path) -> None:
     _rows(folder, 1, "k1")
     _rows(rb.row_dir(tmp_path, "no_gac"), 0, "k3")
     with pytest.raises(ConfigError, match="perturbation table"):
-        rb.table_build(tmp_path, ["progal", "no_gac"])
+        rb.table_build(
+            {v: rb.load_rows(tmp_path, v) for v in ("progal", "no_gac")},
+            f"the perturbation table of {tmp_path}",
+        )
 
     cab = tmp_path / "eval" / "cab" / "progal"
     cab.mkdir(parents=True)

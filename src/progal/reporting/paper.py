@@ -520,8 +520,7 @@ def sources_tex(found: list[Include], profile_name: str, results_dir: Path, buil
     caption."""
     lines = []
     for inc in found:
-        text = escape(source_line(inc, profile_name, results_dir, built_at))
-        text = re.sub(r"/(?!\d)", lambda _: r"/\allowbreak{}", text)
+        text = cell(source_line(inc, profile_name, results_dir, built_at))
         name = f"ProgalSrc@{inc.target}@{inc.stem}"
         lines.append(rf"\expandafter\def\csname {name}\endcsname{{\footnotesize {text}}}")
     return "\n".join(lines) + "\n"

@@ -168,16 +168,13 @@ def load_rows(
     return [row for _, _, row in rows]
 
 
-def table_build(results_dir: str | Path, variants: Iterable[str], split: str = SPLIT) -> None:
-    """Refuse a perturbation table whose variants' rows come from two demo builds
-    (:func:`progal.builds.one_build`; each variant's own rows are checked by :func:`load_rows`)."""
+def table_build(rows: Mapping[str, Sequence[dict]], what: str) -> None:
+    """Refuse a perturbation table whose variants' rows (``variant -> its rows``, as
+    :func:`load_rows` read them: each variant's own rows are checked there) come from two demo
+    builds (:func:`progal.builds.one_build`)."""
     from progal.builds import one_build
 
-    one_build(
-        {v: next((r.get("data_key") for r in load_rows(results_dir, v, split)), None)
-         for v in variants if row_files(results_dir, v, split)},
-        f"the perturbation table of {results_dir}",
-    )  # fmt: skip
+    one_build({v: r[0].get("data_key") for v, r in rows.items() if r}, what)
 
 
 def recalibrated_record(results_dir: str | Path, variant: str, split: str = SPLIT) -> dict:
@@ -421,9 +418,11 @@ def robustness(results_dir: str | Path, split: str = SPLIT) -> list[dict]:
     nominal success (from the rollouts); ``levels`` says which perturbation levels the rates
     average over."""
     out = []
-    table_build(results_dir, compared_variants(R.LIBERO, results_dir, split), split)
-    for variant in compared_variants(R.LIBERO, results_dir, split):
-        rows = load_rows(results_dir, variant, split)
+    variants = compared_variants(R.LIBERO, results_dir, split)
+    loaded = {v: load_rows(results_dir, v, split) for v in variants}
+    table_build(loaded, f"the perturbation table of {results_dir}")
+    for variant in variants:
+        rows = loaded[variant]
         cells = {e["dimension"]: e for e in summary_cells(rows)}
         have = [d for d in COLUMN_OF_DIMENSION if d in cells]
         extra = {"levels": _levels(rows), "source": row_dir(".", variant, split).as_posix()}
