@@ -578,3 +578,45 @@ def test_attn_block_keep_is_the_last_rows_of_the_full_block() -> None:
     drop.load_state_dict(blk.state_dict())
     assert not torch.equal(drop.train()(x, pad)[0], full)
     torch.testing.assert_close(drop.eval()(x, pad)[0], blk.eval()(x, pad)[0])
+
+
+def test_length_grouped_batches_see_every_row_once_and_pad_less() -> None:
+    """``group_by_length`` (the registered object-token baselines): an epoch of
+    :func:`progal.training.trainer.batches` still holds every row exactly once, in an order
+    fixed by the seed; its batches share their entity count far more than shuffled ones do, so
+    the slots :func:`compact_entities` keeps shrink; the ProGAL variants keep plain batches;
+    a pixel config cannot ask for grouping."""
+    from progal.errors import ConfigError
+    from progal.training.trainer import batches
+
+    policy = _make("base_oft")
+    assert policy.config.group_by_length and _make("progal").batch_lengths({}) is None
+    policy.set_instructions(["pick up the red mug", "put the small block on the blue plate"])
+    g = torch.Generator().manual_seed(0)
+    n, slots = 640, 16
+    counts = torch.randint(1, slots + 1, (n,), generator=g)
+    data = {
+        "row": torch.arange(n),
+        "entity_mask": torch.arange(slots)[None] < counts[:, None],
+        "instr_id": torch.randint(0, 2, (n,), generator=g),
+    }
+    lengths = policy.batch_lengths(data)
+    assert len(lengths) == n
+
+    def epoch(lens):
+        it = batches(data, 32, seed=3, lengths=lens)
+        return [next(it) for _ in range(n // 32)]
+
+    grouped, plain = epoch(lengths), epoch(None)
+    assert sorted(torch.cat([b["row"] for b in grouped]).tolist()) == list(range(n))
+    again = epoch(lengths)
+    assert all(torch.equal(a["row"], b["row"]) for a, b in zip(grouped, again, strict=True))
+
+    def mean_slots(bs):
+        return sum(int(b["entity_mask"].sum(1).max()) for b in bs) / len(bs)
+
+    assert mean_slots(grouped) < 0.75 * mean_slots(plain)
+    with pytest.raises(ValueError, match="lengths"):
+        next(batches(data, 32, seed=0, lengths=lengths[:-1]))
+    with pytest.raises(ConfigError, match="group_by_length"):
+        variant_config("base_oft_pixels", group_by_length=True)

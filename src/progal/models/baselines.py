@@ -281,6 +281,20 @@ class _Monolithic(Policy):
         if fit_stats:
             self.set_input_stats(arrays["q"])
 
+    def batch_lengths(self, data: Mapping[str, torch.Tensor]) -> list[int] | None:
+        """With ``group_by_length``: each row's entity count, then its instruction's token
+        count, as one sortable int (entities first: a batch then shares its entity count and
+        spans few instruction lengths; :func:`compact_entities` and
+        :meth:`_Backbone.instruction` cut the padding that every row of a batch shares). The
+        instruction table must be set (:meth:`prepare`)."""
+        if not self.cfg.group_by_length:
+            return None
+        words = self.backbone.instr_mask.sum(1)
+        if len(words) == 0:
+            raise ValueError(f"{self.cfg.name}: prepare() the instruction table before batching")
+        key = data["entity_mask"].sum(1) * (self.backbone.instr_mask.shape[1] + 1)
+        return (key + words[data["instr_id"]]).tolist()
+
     def training_batch(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """The batch a training step sees: entity slots compacted, their order shuffled
         (:func:`compact_entities`)."""

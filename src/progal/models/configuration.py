@@ -236,6 +236,13 @@ class MonolithicConfig:
     gripper event: :func:`progal.evaluation.rollout.executable`).
     ``dropout``: residual dropout in every transformer block, in training (a sweep axis: the
     Base VLA's validation loss rose after 1500 steps at 0 while its training loss fell).
+    ``group_by_length`` (entity scenes): length-grouped training batches (Hugging Face's
+    ``group_by_length``; :meth:`progal.models.baselines._Monolithic.batch_lengths`): a step's
+    cost grows with its batch's largest entity set and longest instruction (16 and about 28,
+    against means of 7.2 and 15.3), and grouping cuts a step by about a third
+    (``scripts/diagnostics/train_bench_build.py``). Off by default, so a checkpoint written
+    before the field existed reads as trained without it; the registered object-token
+    baselines set it.
     """
 
     name: str = "base_vla"
@@ -256,6 +263,7 @@ class MonolithicConfig:
     entity_dim: int = ENTITY_FEATURE_DIM
     mask_padding: bool = True
     dropout: float = 0.0
+    group_by_length: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.dropout < 1.0:
@@ -296,6 +304,11 @@ class MonolithicConfig:
             )
         if self.chunk < 1:
             raise ConfigError(f"MonolithicConfig.chunk={self.chunk!r} must be >= 1")
+        if self.group_by_length and self.scene != "entities":
+            raise ConfigError(
+                "MonolithicConfig.group_by_length=True groups rows by their entity count: "
+                "it needs scene='entities'"
+            )
 
     @property
     def input_keys(self) -> tuple[str, ...]:
@@ -410,10 +423,12 @@ VARIANTS: dict[str, Callable[[], VariantConfig]] = {
     "no_slow_qnorm": lambda: ProgalConfig(
         name="no_slow_qnorm", query_from="instruction", query_norm=True
     ),
-    "base_vla": lambda: MonolithicConfig(name="base_vla", policy="base_vla", chunk=1),
-    "base_oft": lambda: MonolithicConfig(name="base_oft", policy="base_oft"),
+    "base_vla": lambda: MonolithicConfig(
+        name="base_vla", policy="base_vla", chunk=1, group_by_length=True
+    ),
+    "base_oft": lambda: MonolithicConfig(name="base_oft", policy="base_oft", group_by_length=True),
     "base_oft_oracle": lambda: MonolithicConfig(
-        name="base_oft_oracle", policy="base_oft", detector="oracle"
+        name="base_oft_oracle", policy="base_oft", detector="oracle", group_by_length=True
     ),
     # the pixel stand-ins (patch tokens of the frozen backbone), trained in the paper profile
     "base_vla_pixels": lambda: MonolithicConfig(

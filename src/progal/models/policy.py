@@ -55,6 +55,13 @@ class Policy(nn.Module, ABC):
         scales its inputs as training did); only training fits them, an evaluation of a
         loaded checkpoint keeps the stored ones."""
 
+    def batch_lengths(self, data: Mapping[str, torch.Tensor]) -> list[int] | None:
+        """One sequence length per row of ``data`` (its training inputs) for length-grouped
+        batches (:func:`progal.training.trainer.batches`), or None for plain shuffled ones:
+        the default, which every ProGAL variant keeps (its step, about 115 ms at batch 128 on one
+        thread, fits its budget, and its results were trained on plain batches)."""
+        return None
+
     def set_instructions(self, texts: list[str]) -> None:
         """The instruction table the batches' ``instr_id`` index (a rollout's: its episode's
         one instruction). A no-op by default: a policy that reads the sentence embedding L of

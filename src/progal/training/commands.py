@@ -403,7 +403,8 @@ def train_bench_cmd(args: argparse.Namespace) -> int:
         seed_everything(0)
         policy = make_policy(cfg)
         policy.prepare(arrays, fit_stats=False)
-        it = batches(policy_inputs(arrays, cfg), profile.train.batch_size, 0)
+        data = policy_inputs(arrays, cfg)
+        it = batches(data, profile.train.batch_size, 0, policy.batch_lengths(data))
         ms = sum(timed_steps(policy, it, profile.train.lr, args.steps)) / args.steps * 1e3
         budget = round(ms * profile.train.steps / 6e4, 1)
         rows.append(

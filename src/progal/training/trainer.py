@@ -27,7 +27,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -63,18 +63,35 @@ def seed_everything(seed: int) -> None:
     torch.use_deterministic_algorithms(True, warn_only=False)
 
 
-def batches(data: Mapping[str, torch.Tensor], batch_size: int, seed: int) -> Iterator[Batch]:
+def batches(
+    data: Mapping[str, torch.Tensor],
+    batch_size: int,
+    seed: int,
+    lengths: Sequence[int] | None = None,
+) -> Iterator[Batch]:
     """Endless shuffled mini-batches over the rows of ``data`` (tensors sharing dim 0).
 
-    The order depends only on ``seed`` and the epoch, so a resumed run can skip ahead.
+    ``lengths`` (one int per row, a policy's :meth:`~progal.models.policy.Policy.batch_lengths`):
+    length-grouped batches, Hugging Face's ``get_length_grouped_indices`` (the Trainer's
+    ``group_by_length``): each epoch's random permutation is cut into mega-batches of 50
+    batches, each sorted by length, so a batch holds rows of similar sequence length and pads
+    little. Every row is still seen once per epoch. The order depends only on ``seed``, the
+    epoch and ``lengths``, so a resumed run can skip ahead.
     """
     n = len(next(iter(data.values())))
     if n == 0:
         raise ValueError("the training set is empty: were the demonstrations made?")
+    if lengths is not None and len(lengths) != n:
+        raise ValueError(f"batches: {len(lengths)} lengths for {n} rows")
     epoch = 0
     while True:
         g = torch.Generator().manual_seed(seed * 100_003 + epoch)
-        perm = torch.randperm(n, generator=g)
+        if lengths is None:
+            perm = torch.randperm(n, generator=g)
+        else:
+            from transformers.trainer_pt_utils import get_length_grouped_indices
+
+            perm = torch.tensor(get_length_grouped_indices(lengths, batch_size, generator=g))
         for i in range(0, n - batch_size + 1 if n >= batch_size else 1, batch_size):
             idx = perm[i : i + batch_size]
             yield {k: v[idx] for k, v in data.items()}
@@ -270,7 +287,8 @@ def train(
     log = LossLog(
         Path(log_path) if log_path else ckpt_path.parent / LOSS_LOG, cfg.log_every, start, window
     )
-    it = batches(data, cfg.batch_size, seed)
+    group = getattr(model, "batch_lengths", None)  # a Policy's length grouping, if it has one
+    it = batches(data, cfg.batch_size, seed, group(data) if group else None)
     for _ in range(start):  # replay the batch order so a resumed run equals an unbroken one
         next(it)
 
