@@ -234,7 +234,13 @@ snakemake_run() {
     snakemake --snakefile workflow/Snakefile --configfile "$cfg" --cores 1 "${wf[@]}" --unlock >/dev/null
   fi
   # tests plan a verb's jobs without running them (tests/test_render_and_workflow.py)
-  [ -n "${PROGAL_REPRODUCE_DRY_RUN:-}" ] && set -- "$@" --dry-run
+  if [ -n "${PROGAL_REPRODUCE_DRY_RUN:-}" ]; then
+    set -- "$@" --dry-run
+  else
+    # demos and arrays live in a content-keyed cache outside the checkout ($PROGAL_CACHE,
+    # default ~/.cache/progal; 'off' keeps them here), so another clone resumes in minutes
+    progal cache-link --profile "$PROFILE"
+  fi
   say "snakemake on profile '$PROFILE' ($cfg), $cores cores: $*"
   # Snakemake leads its own process group (job control on for this one command), recorded in
   # .snakemake/progal-run.pgid so that the next run finds the jobs of a killed one; Ctrl-C and

@@ -26,6 +26,7 @@ COMMAND_MODULES = [
     "progal.doctor",
     "progal.workflow.commands",
     "progal.workflow.reap",
+    "progal.workflow.cache",
     "progal.workflow.agreement",
     "progal.envs.commands",
     "progal.planning.commands",
