@@ -35,7 +35,7 @@ def test_a_second_clone_finds_the_first_ones_intermediates(results, tmp_path) ->
     assert {r["done"] for r in rows} == {"linked"}
     for rel in cache.INTERMEDIATES:
         here = p.results_dir / rel
-        assert here.is_symlink() and here.resolve().parent == (root / "t").resolve()
+        assert here.is_symlink() and here.resolve().parent == root.resolve()
     (p.results_dir / "demos" / "index.json").write_text("{}")
     assert {r["done"] for r in cache.link_intermediates(p, root)} == {"kept"}
     shutil.rmtree(results)  # a fresh clone

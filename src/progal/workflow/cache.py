@@ -91,8 +91,10 @@ def cache_key(profile: Profile, rel: str, src: Path = REPO_ROOT / "src" / "proga
 def cache_path(
     profile: Profile, rel: str, root: Path, src: Path = REPO_ROOT / "src" / "progal"
 ) -> Path:
-    """``<root>/<profile>/<rel with / as ->-<key>``: intermediate ``rel``'s cache folder."""
-    return root / profile.name / f"{rel.replace('/', '-')}-{cache_key(profile, rel, src)}"
+    """``<root>/<rel with / as ->-<key>``: intermediate ``rel``'s cache folder. The profile's
+    name is not part of it: a copy of a profile under another name (a development run) with
+    the same settings shares its intermediates."""
+    return root / f"{rel.replace('/', '-')}-{cache_key(profile, rel, src)}"
 
 
 def _has_files(path: Path) -> bool:
