@@ -8,8 +8,8 @@ from a file this module writes under ``results/<profile>/paper/`` from the profi
   (``results/<profile>/<target>/<stem>.csv``), the same cells, nothing recomputed;
 - each ``\\ProgalFigure{target}{stem}{caption}`` names the notebook's PDF figure
   (``results/<profile>/<target>/<stem>.pdf``), included as it is;
-- ``md/<name>.tex``: the markdown notes of ``paper/`` (departures, reproducibility) in LaTeX,
-  so that each is written once, in the repository's markdown;
+- ``md/<name>.tex``: the markdown notes of ``paper/`` (baselines, departures, reproducibility)
+  in LaTeX, so that each is written once, in the repository's markdown;
 - ``run.tex``: the profile, the commit the report was built at, the machine the latency was
   measured on and the compute ledger (``results/<profile>/budget.json``).
 
@@ -42,7 +42,7 @@ from progal.utils.io import atomic_write_json, atomic_write_text
 PAPER_DIR = REPO_ROOT / "paper"
 MAIN_TEX = PAPER_DIR / "main.tex"
 #: the markdown notes of paper/ that main.tex includes (``\input{\resultsdir/paper/md/NAME}``)
-NOTES = ("departures", "reproducibility")
+NOTES = ("baselines", "departures", "reproducibility")
 
 _LATEX_SPECIALS = {
     "\\": r"\textbackslash{}",
