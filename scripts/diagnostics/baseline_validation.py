@@ -10,6 +10,7 @@ Markdown table beside it (``.md``, which ``paper/baselines.md`` links), and prin
 
     python scripts/diagnostics/baseline_validation.py \
         --progal results/dev38/sweep/progal/lr0.001_w128_c8 \
+        [--extra 'base_oft, plain batches=results/default/diagnostics/baselines/ungrouped/...'] \
         --out results/default/diagnostics/baselines/validation_sweeps.json
 
 Nothing here trains or rolls out: the numbers are the sweep's own records.
@@ -63,6 +64,13 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--profile-dir", type=Path, default=Path("results/default"))
     ap.add_argument("--progal", type=Path, help="a ProGAL sweep point on the same demos")
+    ap.add_argument(
+        "--extra",
+        action="append",
+        default=[],
+        metavar="LABEL=DIR",
+        help="a diagnostic point on the same demos (e.g. base_oft, plain batches=DIR), repeatable",
+    )
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     rows: list[dict] = []
@@ -73,14 +81,22 @@ def main() -> int:
             rows += point_rows(variant, folder, best)
     if args.progal is not None:
         rows += point_rows("progal", args.progal, None)
+    for extra in args.extra:
+        label, sep, folder = extra.partition("=")
+        if not sep:
+            ap.error(f"--extra {extra!r}: give LABEL=DIR")
+        rows += point_rows(label, Path(folder), None)
     atomic_write_json(
         args.out,
         {
             "what": "validation success of every sweep point (40 validation episodes a snapshot)",
             "command": "python scripts/diagnostics/baseline_validation.py "
             + " ".join(
-                f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if v is not None
-            ),
+                f"--{k.replace('_', '-')} {v}"
+                for k, v in vars(args).items()
+                if v is not None and k != "extra"
+            )
+            + "".join(f" --extra '{e}'" for e in args.extra),
             "commit": git_commit(),
             "rows": rows,
         },

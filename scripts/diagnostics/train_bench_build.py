@@ -2,9 +2,11 @@
 
 Runs ``progal train-bench --variants V --steps N --json`` at one thread (``OMP_NUM_THREADS=1``,
 the thread count every policy training runs at, ``progal.training.runs.TRAIN_THREADS``) and at
-two, and writes the rows with the command, the commit, the arrays' data key and the shape of
-their batches (entity slots and instruction tokens: a step's cost grows with the longest set
-and the longest instruction of its batch) to ``--out``:
+two, each on the batches every variant trains on and on plain shuffled ones
+(``--plain-batches``: what the baselines' length grouping saves), and writes the rows with the
+command, the commit, the arrays' data key and the shape of their batches (entity slots and
+instruction tokens: a step's cost grows with the longest set and the longest instruction of its
+batch) to ``--out``:
 
     python scripts/diagnostics/train_bench_build.py \
         --out results/default/diagnostics/baselines/train_bench_<data key>.json
@@ -52,20 +54,22 @@ def batch_shape(profile_name: str) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variants", default="base_oft,base_vla,progal")
-    ap.add_argument("--steps", type=int, default=30)
+    ap.add_argument("--steps", type=int, default=100)  # two mega-batches of grouped batches
     ap.add_argument("--profile", default="default")
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
     runs = {}
-    for threads in (1, 2):
+    for threads, plain in ((1, False), (1, True), (2, False), (2, True)):
         cmd = ["progal", "train-bench", "--variants", args.variants, "--steps", str(args.steps),
                "--profile", args.profile, "--json"]  # fmt: skip
+        cmd += ["--plain-batches"] if plain else []
         env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
         done = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
         if done.returncode != 0:
             print(done.stderr, file=sys.stderr)
             return done.returncode
-        runs[f"{threads} thread{'s' if threads > 1 else ''}"] = {
+        label = f"{threads} thread{'s' if threads > 1 else ''}{', plain batches' if plain else ''}"
+        runs[label] = {
             "command": f"OMP_NUM_THREADS={threads} " + " ".join(cmd),
             "rows": json.loads(done.stdout),
         }

@@ -369,6 +369,12 @@ def _configure_bench(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--width", type=positive_int, help="override MonolithicConfig.dim of the baselines"
     )
+    p.add_argument(
+        "--plain-batches",
+        action="store_true",
+        help="plain shuffled batches for every variant, even those that train on "
+        "length-grouped ones (MonolithicConfig.group_by_length): what the grouping saves",
+    )
 
 
 @command(
@@ -404,12 +410,14 @@ def train_bench_cmd(args: argparse.Namespace) -> int:
         policy = make_policy(cfg)
         policy.prepare(arrays, fit_stats=False)
         data = policy_inputs(arrays, cfg)
-        it = batches(data, profile.train.batch_size, 0, policy.batch_lengths(data))
+        lengths = None if args.plain_batches else policy.batch_lengths(data)
+        it = batches(data, profile.train.batch_size, 0, lengths)
         ms = sum(timed_steps(policy, it, profile.train.lr, args.steps)) / args.steps * 1e3
         budget = round(ms * profile.train.steps / 6e4, 1)
         rows.append(
             {
                 "variant": name,
+                "batches": "plain" if lengths is None else "length-grouped",
                 "ms/step": round(ms, 1),
                 "params": sum(p.numel() for p in policy.parameters()),
                 f"min per {profile.train.steps} steps": budget,
