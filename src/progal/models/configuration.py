@@ -617,8 +617,9 @@ ALLOWED_DIFFERENCES: dict[str, frozenset[str]] = {
     "base_oft": frozenset(),  # its own reference: a different policy class
     "base_vla": frozenset({"policy", "chunk"}),
     "base_oft_oracle": frozenset({"detector"}),
-    "base_vla_pixels": frozenset({"scene", "mask_padding"}),
-    "base_oft_pixels": frozenset({"scene", "mask_padding"}),
+    # patch scenes have no entity count to group batches by (group_by_length needs entities)
+    "base_vla_pixels": frozenset({"scene", "mask_padding", "group_by_length"}),
+    "base_oft_pixels": frozenset({"scene", "mask_padding", "group_by_length"}),
     "base_oft_pixels_oracle": frozenset({"oracle_maps"}),
 }
 
