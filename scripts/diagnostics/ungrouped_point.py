@@ -33,13 +33,9 @@ def main() -> int:
     args = ap.parse_args()
     profile = load_profile(args.profile)
     pt = sweep.parse_point(profile, args.variant, args.point)
-    grouped = sweep.point_overrides
-
-    def ungrouped(variant: str, point) -> dict:
-        return {**grouped(variant, point), "group_by_length": False}
-
-    sweep.point_overrides = ungrouped  # _train_point reads it through the module
-    rows = sweep.learning_curve(profile, args.variant, args.point, pt, Path(args.out))
+    rows = sweep.learning_curve(
+        profile, args.variant, args.point, pt, Path(args.out), overrides={"group_by_length": False}
+    )
     for row in rows:
         print(row)
     return 0

@@ -280,9 +280,11 @@ def _train_point(
     out: Path,
     steps: tuple[int, ...],
     demos_fraction: float = 1.0,
+    overrides: dict | None = None,
 ) -> dict:
     """Train a point once to the cap (``steps[-1]``) with a snapshot at every other step
-    count: the training of :func:`learning_curve` and :func:`restore_point`."""
+    count: the training of :func:`learning_curve` and :func:`restore_point`. ``overrides``:
+    config fields set on top of the point's (a diagnostic run; the sweep sets none)."""
     from progal.training.runs import train_variant
 
     tcfg = dataclasses.replace(
@@ -299,7 +301,7 @@ def _train_point(
         tcfg,
         snapshots=steps[:-1],
         demos_fraction=demos_fraction,
-        **point_overrides(variant, pt),
+        **{**point_overrides(variant, pt), **(overrides or {})},
     )
 
 
@@ -434,18 +436,20 @@ def learning_curve(
     steps: tuple[int, ...] | None = None,
     demos_fraction: float = 1.0,
     score: bool = False,
+    overrides: dict | None = None,
 ) -> list[dict]:
     """Train ``variant`` once to the cap with snapshots at every ``curve`` step, roll each
     snapshot out on the validation scenes, write ``out/point.json``; return the rows.
     ``steps`` replaces the profile's curve and ``demos_fraction`` trains on a subset of the
-    demo episodes (both for ``progal plateau-curve``; the sweep uses neither). ``score``
+    demo episodes (both for ``progal plateau-curve``; the sweep uses neither); ``overrides``
+    sets config fields on top of the point's (:func:`_train_point`). ``score``
     (``sweep-point``) also records each snapshot's validation loss (:func:`score_point`),
     before ``point.json``, so that a finished point always has the selection's tie-break."""
     from progal.envs.episode import SUITE_NAMES
     from progal.evaluation.nominal import rollout_suites
 
     seed, steps = profile.sweep.seed, steps or curve(profile)
-    summary = _train_point(profile, variant, pt, out, steps, demos_fraction)
+    summary = _train_point(profile, variant, pt, out, steps, demos_fraction, overrides)
     rows, results = [], []
     for n in steps:
         rows += [
